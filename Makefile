@@ -1,0 +1,44 @@
+# gdbench: `make setup` installs everything a fresh machine lacks; `make test` runs the tests.
+PY ?= python3.11
+VENV ?= .venv
+BIN := $(VENV)/bin
+export MUJOCO_GL ?= osmesa
+export PYOPENGL_PLATFORM ?= osmesa
+
+.PHONY: setup system venv test lint spatial object bench clean
+
+setup: system venv
+
+system:
+	@if ! ldconfig -p | grep -q libOSMesa; then \
+	  echo "installing Debian's libosmesa6 (software OpenGL for headless MuJoCo rendering)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6 >/dev/null; \
+	fi
+
+venv: $(BIN)/gdbench
+
+$(BIN)/gdbench: pyproject.toml
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade "pip>=24"
+	$(BIN)/pip install -q -e ".[dev]"
+	@touch $@
+
+test: venv
+	$(BIN)/python -m pytest -q -ra
+
+lint: venv
+	$(BIN)/ruff check gdbench tests bench
+
+spatial: setup
+	$(BIN)/gdbench run --suite libero_spatial --policy scripted
+	$(BIN)/gdbench report tables
+
+object: setup
+	$(BIN)/gdbench run --suite libero_object --policy scripted
+	$(BIN)/gdbench report tables
+
+bench: venv
+	$(BIN)/python bench/bench_step.py
+
+clean:
+	rm -rf $(VENV) *.egg-info
