@@ -199,6 +199,10 @@ class ScriptedExpert:
             g["speed"] = 1.0
             if np.linalg.norm(hover - pos) < 0.012 or self.phase_steps > 60:
                 self._enter("descend")
+            if np.linalg.norm(hover[:2] - pos[:2]) > 0.03:
+                # travel at (at least) the current height; drop only once above the grasp, so the
+                # fingers never sweep through tall neighbours on the way
+                hover = np.array([hover[0], hover[1], max(hover[2], pos[2])])
             return hover, yaw, pre_grip if self.phase_steps <= 3 else HOLD if g["kind"] == "rim" else OPEN
         if self.phase == "descend":
             g["speed"] = 0.5

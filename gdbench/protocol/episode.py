@@ -17,7 +17,7 @@ import numpy as np
 
 from gdbench.policies.base import Policy, TaskInfo, check_actions
 from gdbench.protocol.results import EpisodeError, EpisodeResult
-from gdbench.protocol.seeds import policy_episode_seed
+from gdbench.seeding import policy_episode_seed
 from gdbench.sim.env import GdbenchEnv
 from gdbench.suites.spec import TaskSpec
 

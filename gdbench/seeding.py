@@ -1,4 +1,4 @@
-"""Seeds derived from names, never from global RNG state or process order."""
+"""Seeds derived from names, never from global RNG state or process order (no imports: usable by every layer)."""
 
 from __future__ import annotations
 
