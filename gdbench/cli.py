@@ -20,7 +20,7 @@ EXIT_USAGE = 2
 
 
 class _Group(click.Group):
-    def invoke(self, ctx: click.Context):  # noqa: ANN201
+    def invoke(self, ctx: click.Context):
         from gdbench.protocol.store import StoreError
         from gdbench.report.tables import ReportError
         from gdbench.suites.errors import GdbenchError
@@ -73,7 +73,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
 
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
     from gdbench.protocol.executor import Job, run_jobs
-    from gdbench.protocol.store import RunStore, new_run_id
+    from gdbench.protocol.store import RunStore, StoreError, new_run_id
     from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
     from gdbench.suites.errors import GdbenchError
     from gdbench.suites.init_states import load_task_states
@@ -116,7 +116,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         }
         try:
             store = RunStore.create(root, new_run_id(f"{suite.name}-{card.name}"), config)
-        except Exception as e:  # StoreError carries the path and the reason
+        except StoreError as e:  # carries the path and the reason
             raise GdbenchError(str(e)) from None
     done = store.done_keys()
     jobs = [
@@ -164,7 +164,13 @@ def report() -> None:
 @click.option("--out", type=click.Path(), help="Output folder (default: results/tables).")
 def report_tables(runs: tuple[str, ...], out: str | None) -> None:
     """Per-task and per-suite success tables (CSV + Markdown), each rate with its trial count."""
-    from gdbench.report.tables import aggregate, find_runs, format_suite_table_text, load_episodes, write_tables
+    from gdbench.report.tables import (
+        aggregate,
+        find_runs,
+        format_suite_table_text,
+        load_episodes,
+        write_tables,
+    )
 
     paths = [Path(r) for r in runs] or [results_dir() / "runs"]
     agg = aggregate(load_episodes(find_runs(paths)))
@@ -227,7 +233,7 @@ def plan(suites: tuple[str, ...], mode: str) -> None:
     for name in names:
         s = load_suite(name)
         if mode == "write":
-            path = write_suite_states(s, progress=lambda t: click.echo(f"  {name}/{t}"))
+            path = write_suite_states(s, progress=lambda t, n=name: click.echo(f"  {n}/{t}"))
             click.echo(f"wrote {len(s.tasks)} x {s.trials} init states of {name}; manifest {path}")
             continue
         diffs = verify_suite_states(s, progress=lambda t: None)

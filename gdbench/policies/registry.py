@@ -87,7 +87,7 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> dict[str, Any]:
     return out
 
 
-def make_policy(card: PolicyCard, seed: int = 0):  # noqa: ANN201
+def make_policy(card: PolicyCard, seed: int = 0):
     """Instantiate the card's adapter with its params (imported only now)."""
     module, _, attr = ADAPTERS[card.adapter].partition(":")
     cls = getattr(importlib.import_module(module), attr)

@@ -39,7 +39,7 @@ class _Worker:
         self.policy = None
         self.policy_key: tuple | None = None
 
-    def env_for(self, job: Job):  # noqa: ANN201
+    def env_for(self, job: Job):
         from gdbench.sim.env import GdbenchEnv
         from gdbench.suites.init_states import load_task_states
         from gdbench.suites.spec import load_suite
@@ -60,7 +60,7 @@ class _Worker:
         self.envs[key] = (env, task)
         return self.envs[key]
 
-    def policy_for(self, job: Job):  # noqa: ANN201
+    def policy_for(self, job: Job):
         from gdbench.policies.registry import PolicyCard, make_policy
 
         key = (job.policy_name, job.policy_adapter, job.policy_params, job.policy_seed)

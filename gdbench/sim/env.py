@@ -22,7 +22,7 @@ observation) and :meth:`GdbenchEnv.observe` (only the cameras a policy will read
 from __future__ import annotations
 
 import string
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -63,7 +63,7 @@ def mat_to_quat(mat: np.ndarray) -> np.ndarray:
 class GdbenchEnv(gym.Env):
     """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(
         self,

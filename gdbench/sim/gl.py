@@ -49,7 +49,7 @@ def _egl_works(timeout: float = 30.0) -> bool:
         return False
     try:
         out = subprocess.run(
-            [sys.executable, "-c", _EGL_PROBE], capture_output=True, text=True, timeout=timeout
+            [sys.executable, "-c", _EGL_PROBE], capture_output=True, text=True, timeout=timeout, check=False
         )
     except (OSError, subprocess.TimeoutExpired):
         return False

@@ -16,13 +16,12 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import array_to_string
 
 from gdbench.sim.objects import ObjectModel, to_mujoco_object
-
-from robosuite.environments.manipulation.manipulation_env import ManipulationEnv  # noqa: E402
-from robosuite.models.arenas import TableArena  # noqa: E402
-from robosuite.models.tasks import ManipulationTask  # noqa: E402
-from robosuite.utils.mjcf_utils import array_to_string  # noqa: E402
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 TABLE_TOP_Z = 0.8
@@ -121,7 +120,7 @@ class TableScene(ManipulationEnv):
     def _setup_observables(self) -> OrderedDict:
         return OrderedDict()  # gdbench builds observations itself (see gdbench.sim.env)
 
-    def reward(self, action=None) -> float:  # noqa: ANN001 - robosuite signature
+    def reward(self, action=None) -> float:
         return 0.0
 
     # ------------------------------------------------------------------ physics
@@ -135,7 +134,7 @@ class TableScene(ManipulationEnv):
 
     def control_step(self, action: np.ndarray) -> None:
         """Advance one control step (``control_timestep`` of physics) with the OSC/gripper controllers."""
-        substeps = int(round(self.control_timestep / self.model_timestep))
+        substeps = round(self.control_timestep / self.model_timestep)
         policy_step = True
         for _ in range(substeps):
             self.sim.step1()

@@ -34,7 +34,7 @@ def manifest_path(suite: str, root: Path | None = None) -> Path:
     return (root or suites_dir()) / "init_states" / f"{suite}.json"
 
 
-def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarray]:
     """Sample the ``task.trials`` frozen states of a task (builds the scene unless ``env`` is given)."""
     from gdbench.sim.env import GdbenchEnv
 
@@ -49,7 +49,7 @@ def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarr
     return states, seeds
 
 
-def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> Path:  # noqa: ANN001
+def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> Path:
     """Generate and write the frozen states of every task of ``suite``; returns the manifest path."""
     d = states_dir(suite.name, root)
     d.mkdir(parents=True, exist_ok=True)
@@ -58,7 +58,7 @@ def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None
         states, seeds = generate_task_states(task)
         np.savez_compressed(d / f"{task.name}.npz", states=states, seeds=seeds)
         manifest["tasks"][task.name] = {
-            "trials": int(len(states)),
+            "trials": len(states),
             "state_size": int(states.shape[1]),
             "hashes": [state_hash(s) for s in states],
         }
@@ -76,7 +76,7 @@ class Difference:
     message: str
 
 
-def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> list[Difference]:  # noqa: ANN001
+def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> list[Difference]:
     """Regenerate every frozen state and compare with the committed files; [] when identical."""
     diffs: list[Difference] = []
     for task in suite.tasks:

@@ -16,7 +16,7 @@ import gymnasium as gym
 from gdbench.suites.spec import available_suites, load_suite
 
 
-def make_env(suite: str, task: str, suites_root: str | None = None, **kwargs: Any):  # noqa: ANN201
+def make_env(suite: str, task: str, suites_root: str | None = None, **kwargs: Any):
     """Build the env of ``suite/task`` with its frozen init states."""
     from gdbench.sim.env import GdbenchEnv
     from gdbench.suites.init_states import load_task_states

@@ -18,8 +18,8 @@ from typing import Any
 
 from gdbench.paths import suites_dir
 from gdbench.sim.objects import CATALOGUE, ObjectModel, build_model
-from gdbench.suites.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
 from gdbench.sim.predicates import Predicate, parse_predicate
+from gdbench.suites.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
