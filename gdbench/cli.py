@@ -39,10 +39,12 @@ class _Group(click.Group):
               help="Folder of policy cards (default: the checkout's policies/).")
 def cli(suites_dir: str | None, policies_dir: str | None) -> None:
     """gdbench: seeded, resumable evaluation of manipulation policies on LIBERO-style suites."""
-    if suites_dir:
-        os.environ["GDBENCH_SUITES_DIR"] = suites_dir
-    if policies_dir:
-        os.environ["GDBENCH_POLICIES_DIR"] = policies_dir
+    for option, value, env in (("--suites-dir", suites_dir, "GDBENCH_SUITES_DIR"),
+                               ("--policies-dir", policies_dir, "GDBENCH_POLICIES_DIR")):
+        if value:
+            if not Path(value).is_dir():
+                raise click.BadParameter(f"{value!r} is not a folder", param_hint=option)
+            os.environ[env] = value
 
 
 # ---------------------------------------------------------------------------- run
@@ -98,7 +100,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         card = card.with_overrides(parse_policy_args(policy_args))
         store = None
     suite = load_suite(suite_name)
-    task_specs = [suite.task(t) for t in tasks] if tasks else list(suite.tasks)
+    task_specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
     n_trials = trials or suite.trials
     for t in task_specs:
         if n_trials > t.trials:

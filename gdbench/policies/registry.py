@@ -101,4 +101,9 @@ def make_policy(card: PolicyCard, seed: int = 0):
     kwargs = dict(card.params)
     if "seed" in sig.parameters:
         kwargs.setdefault("seed", seed)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as e:
+        raise PolicyCardError(
+            f"policy {card.name!r} (adapter {card.adapter}) rejected its parameters {card.params}: {e}"
+        ) from None

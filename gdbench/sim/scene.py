@@ -42,6 +42,30 @@ def yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
+# robosuite's agentview crops the table's sides (a cabinet at the edge falls out of view); gdbench's
+# looks at the whole table top from the same side, a little higher and wider.
+AGENTVIEW_POS = (0.58, 0.0, 1.45)
+AGENTVIEW_TARGET = (-0.04, 0.0, 0.82)
+AGENTVIEW_FOVY = 60.0
+
+
+def _aim_camera(arena: TableArena, name: str, pos: tuple[float, float, float],
+                target: tuple[float, float, float], fovy: float) -> None:
+    cam = arena.worldbody.find(f"./camera[@name='{name}']")
+    if cam is None:
+        raise RuntimeError(f"the table arena has no camera {name!r}")
+    p, t = np.asarray(pos), np.asarray(target)
+    z = (p - t) / np.linalg.norm(p - t)  # MuJoCo cameras look along their -z axis
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    for attr in ("quat", "euler", "axisangle", "zaxis"):
+        cam.attrib.pop(attr, None)
+    cam.set("pos", array_to_string(p))
+    cam.set("xyaxes", array_to_string(np.concatenate([x, y])))
+    cam.set("fovy", str(fovy))
+
+
 class TableScene(ManipulationEnv):
     """A Panda at a table with the given objects; physics only (gdbench renders and observes itself)."""
 
@@ -71,6 +95,7 @@ class TableScene(ManipulationEnv):
         arena = TableArena(table_full_size=TABLE_FULL_SIZE, table_friction=(1.0, 0.005, 0.0001),
                            table_offset=(0, 0, TABLE_TOP_Z))
         arena.set_origin([0, 0, 0])
+        _aim_camera(arena, "agentview", AGENTVIEW_POS, AGENTVIEW_TARGET, AGENTVIEW_FOVY)
         self._mj_objects = []
         for so in self.scene_objects:
             obj = to_mujoco_object(so.name, so.model)
