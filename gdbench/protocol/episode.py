@@ -132,7 +132,8 @@ def run_episode(
                     where = "policy"
                     obs = env.observe(cameras=())
                     if req.cameras:
-                        frames.capture(t)
+                        if t not in frames.frames:
+                            frames.capture(t)
                         obs.update(frames.stacked(t))
                     if not req.privileged:
                         obs.pop("privileged", None)
@@ -150,8 +151,9 @@ def run_episode(
                     ever[k] = ever.get(k, False) or v
                 if on_step is not None:
                     on_step(env, info)
-                frames.maybe_capture(t)
                 done = term or trunc
+                if not done:
+                    frames.maybe_capture(t)
             success = bool(info["success"])
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), where, traceback.format_exc(limit=8))
