@@ -71,7 +71,7 @@ def test_only_read_frames_are_rendered(env, task, monkeypatch) -> None:
     calls: list[tuple[str, ...] | None] = []
     original = type(env).observe
 
-    def counting(self, cameras=None):  # noqa: ANN001, ANN202
+    def counting(self, cameras=None):
         calls.append(cameras)
         return original(self, cameras)
 
@@ -109,7 +109,7 @@ def test_policy_exception_is_an_error_not_a_failure(env, task) -> None:
 
 def test_bad_action_chunk_is_a_policy_error(env, task) -> None:
     class NaNPolicy(RecordingPolicy):
-        def act(self, obs):  # noqa: ANN001, ANN202
+        def act(self, obs):
             return np.full((5, 7), np.nan)
 
     res = run_episode(env, NaNPolicy(history=(0,)), task, 0, "nan")
