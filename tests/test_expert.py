@@ -1,0 +1,33 @@
+"""The scripted expert solves every task (two frozen trials each) and the random policy does not."""
+
+from __future__ import annotations
+
+import pytest
+
+import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.policies.scripted import RandomPolicy, ScriptedExpert
+from gdbench.protocol.episode import run_episode
+from gdbench.suites.init_states import manifest_path
+from gdbench.suites.registry import make_env
+from gdbench.suites.spec import load_suite
+
+CASES = [(s, t.name) for s in ("libero_spatial", "libero_object") if manifest_path(s).is_file()
+         for t in load_suite(s).tasks]
+
+
+@pytest.mark.parametrize(("suite", "task"), CASES)
+def test_expert_solves_task_and_random_does_not(suite: str, task: str) -> None:
+    env = make_env(suite, task, cameras=())
+    spec = env.task
+    try:
+        for trial in (0, 37):
+            res = run_episode(env, ScriptedExpert(), spec, trial, "scripted")
+            assert res.error is None, res.error
+            assert res.success, (suite, task, trial, res.steps, res.subgoals)
+            assert res.steps < env.max_episode_steps
+            assert all(res.subgoals.values())
+        res = run_episode(env, RandomPolicy(), spec, 0, "random")
+        assert res.error is None and not res.success
+        assert res.steps == env.max_episode_steps
+    finally:
+        env.close()
