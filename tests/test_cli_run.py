@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -300,11 +301,10 @@ def test_resume_unknown_run_exits_2(tmp_path: Path) -> None:
 
 
 def test_suite_without_init_states_exits_2(tmp_path: Path) -> None:
-    if not (REPO_DIR / "suites" / "libero_object.toml").is_file():
-        pytest.skip("libero_object.toml is not written yet")
-    if (REPO_DIR / "suites" / "init_states" / "libero_object.json").is_file():
-        pytest.skip("libero_object has frozen init states now")
-    p = gdbench("run", "--suite", "libero_object", "--out", str(tmp_path / "out"))
+    suites = tmp_path / "suites"
+    suites.mkdir()
+    shutil.copy(REPO_DIR / "suites" / "libero_object.toml", suites / "libero_object.toml")
+    p = gdbench("--suites-dir", str(suites), "run", "--suite", "libero_object", "--out", str(tmp_path / "out"))
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
     assert "Traceback" not in p.stderr
     assert "no frozen init states for libero_object/" in p.stderr
