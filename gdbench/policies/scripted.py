@@ -194,7 +194,9 @@ class ScriptedExpert:
         g = self.grasp
         point, yaw = g["point"], g["yaw"]
         hover = point + np.array([0, 0, 0.09])
-        pre_grip = OPEN if g["kind"] != "rim" or self.phase_steps > 3 else CLOSE
+        # rims are pinched with a half-open hand (close for 3 steps, then hold) so the outer finger
+        # fits between a bowl and the wall of a drawer; bodies are approached fully open
+        open_grip = (CLOSE if self.phase_steps <= 3 else HOLD) if g["kind"] == "rim" else OPEN
         if self.phase == "approach":
             g["speed"] = 1.0
             if np.linalg.norm(hover - pos) < 0.012 or self.phase_steps > 60:
@@ -203,12 +205,12 @@ class ScriptedExpert:
                 # travel at (at least) the current height; drop only once above the grasp, so the
                 # fingers never sweep through tall neighbours on the way
                 hover = np.array([hover[0], hover[1], max(hover[2], pos[2])])
-            return hover, yaw, pre_grip if self.phase_steps <= 3 else HOLD if g["kind"] == "rim" else OPEN
+            return hover, yaw, open_grip
         if self.phase == "descend":
             g["speed"] = 0.5
             if np.linalg.norm(point - pos) < 0.006 or self.phase_steps > 40:
                 self._enter("close")
-            return point, yaw, HOLD if g["kind"] == "rim" else OPEN
+            return point, yaw, HOLD if g["kind"] == "rim" else OPEN  # keep the half-open hand
         if self.phase == "close":
             if self.phase_steps >= 8:
                 self._enter("lift")

@@ -180,21 +180,31 @@ class TableScene(ManipulationEnv):
         return int(mujoco.mj_stateSize(self.mj_model, STATE_SPEC))
 
     def restore(self, state: np.ndarray) -> None:
-        """Reset to ``state`` (from :meth:`get_state`) and re-seed the controllers from it."""
+        """Reset to ``state`` (from :meth:`get_state`) and re-seed the controllers from it.
+
+        This is robosuite's soft reset without its costly parts (reloading the controller
+        configuration, rebuilding observables): ``mj_resetData`` + ``mj_setState`` restore every
+        integration quantity, and the controllers' goals are re-seeded from the restored pose,
+        which is all the state they carry from one control step to the next (each part
+        controller's cached reference data is recomputed first, or the goals would be re-seeded from
+        the previous episode's last pose).
+        """
         if state.shape != (self.state_size(),):
             raise ValueError(f"state has shape {state.shape}, this scene needs ({self.state_size()},)")
-        self.reset()  # soft reset: robosuite bookkeeping, fresh controllers
         m, d = self.mj_model, self.mj_data
         mujoco.mj_resetData(m, d)
         mujoco.mj_setState(m, d, np.ascontiguousarray(state, dtype=np.float64), STATE_SPEC)
         mujoco.mj_forward(m, d)
         robot = self.robots[0]
         robot.composite_controller.update_state()
-        robot.composite_controller.reset()
+        for controller in robot.composite_controller.part_controllers.values():
+            controller.update(force=True)  # reference pose, Jacobians, mass matrix of the restored state
+        robot.composite_controller.reset()  # goals := the restored pose
         for arm in robot.arms:
             robot.gripper[arm].current_action = np.zeros(robot.gripper[arm].dof)
         self.timestep = 0
         self.cur_time = 0.0
+        self.done = False
 
     def compose_state(self, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         """The integration state with the robot at its home pose and free objects at ``poses`` (pos, wxyz)."""
