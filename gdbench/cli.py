@@ -111,7 +111,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     if store is None:
         config = {
             "suite": suite.name, "suite_version": suite.version, "tasks": [t.name for t in task_specs],
-            "trials": n_trials, "policy": card.name, "policy_card": card.path or card.name,
+            "trials": n_trials, "policy": card.name, "policy_card": card.path or policy_name,
             "policy_adapter": card.adapter, "policy_params": card.params, "policy_seed": policy_seed,
             "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
             "max_steps": {t.name: t.max_steps for t in task_specs},

@@ -1,14 +1,18 @@
 """Policy cards (``policies/*.toml``) and lazily imported adapters.
 
 A card names an ``adapter`` and its ``params``; ``--policy NAME`` finds ``policies/NAME.toml``,
-``--policy path/to/card.toml`` reads that file, and ``--policy-arg key=value`` overrides a
-parameter (values parsed as TOML: numbers, booleans, strings, lists).
+``--policy path/to/card.toml`` reads that file, ``--policy my_pkg.my_module:make_policy`` loads a
+researcher's own Python policy (the ``python`` adapter: the factory is called with the card's
+params and must return an object following :class:`gdbench.policies.base.Policy`), and
+``--policy-arg key=value`` overrides a parameter (values parsed as TOML: numbers, booleans,
+strings, lists).
 """
 
 from __future__ import annotations
 
 import importlib
 import inspect
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +24,9 @@ from gdbench.suites.errors import GdbenchError, UnknownNameError, choices_text, 
 ADAPTERS: dict[str, str] = {
     "scripted": "gdbench.policies.scripted:ScriptedExpert",
     "random": "gdbench.policies.scripted:RandomPolicy",
+    "python": "",  # params["factory"] = "module:callable"
 }
+_FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 class PolicyCardError(GdbenchError):
@@ -44,6 +50,9 @@ def available_policies(directory: Path | None = None) -> list[str]:
 
 
 def load_card(name_or_path: str, directory: Path | None = None) -> PolicyCard:
+    if _FACTORY.match(name_or_path):
+        return PolicyCard(name_or_path.rpartition(":")[2], "python", {"factory": name_or_path},
+                          f"Python policy {name_or_path}", "")
     p = Path(name_or_path)
     if p.suffix == ".toml":
         if not p.is_file():
@@ -87,10 +96,21 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> dict[str, Any]:
     return out
 
 
-def make_policy(card: PolicyCard, seed: int = 0):
+def _import(target: str, card: PolicyCard) -> Any:
+    module, _, attr = target.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except ImportError as e:
+        raise PolicyCardError(f"policy {card.name!r}: cannot import {module!r} ({e}); is it on PYTHONPATH?") from None
+    except AttributeError:
+        raise PolicyCardError(f"policy {card.name!r}: module {module!r} has no attribute {attr!r}") from None
+
+
+def make_policy(card: PolicyCard, seed: int = 0) -> Any:
     """Instantiate the card's adapter with its params (imported only now)."""
-    module, _, attr = ADAPTERS[card.adapter].partition(":")
-    cls = getattr(importlib.import_module(module), attr)
+    if card.adapter == "python":
+        return _make_python_policy(card, seed)
+    cls = _import(ADAPTERS[card.adapter], card)
     sig = inspect.signature(cls)
     unknown = [k for k in card.params if k not in sig.parameters]
     if unknown:
@@ -107,3 +127,27 @@ def make_policy(card: PolicyCard, seed: int = 0):
         raise PolicyCardError(
             f"policy {card.name!r} (adapter {card.adapter}) rejected its parameters {card.params}: {e}"
         ) from None
+
+
+def _make_python_policy(card: PolicyCard, seed: int) -> Any:
+    from gdbench.policies.base import Policy, Requirements
+
+    params = dict(card.params)
+    target = params.pop("factory", None)
+    if not isinstance(target, str) or not _FACTORY.match(target):
+        raise PolicyCardError(f"policy {card.name!r} (adapter python): params.factory must be 'module:callable', "
+                              f"got {target!r}")
+    factory = _import(target, card)
+    if "seed" in inspect.signature(factory).parameters:
+        params.setdefault("seed", seed)
+    try:
+        policy = factory(**params)
+    except TypeError as e:
+        raise PolicyCardError(f"policy {card.name!r}: {target}({params}) failed: {e}") from None
+    missing = [m for m in ("requirements", "reset", "act", "close") if not hasattr(policy, m)]
+    if missing or not isinstance(policy, Policy) or not isinstance(policy.requirements, Requirements):
+        raise PolicyCardError(
+            f"policy {card.name!r}: {target} returned {type(policy).__name__}, which does not follow the Policy "
+            f"protocol (needs a Requirements 'requirements' attribute and reset/act/close; missing: {missing or 'none'})"
+        )
+    return policy

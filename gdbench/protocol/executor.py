@@ -12,6 +12,8 @@ import multiprocessing as mp
 import traceback
 from collections import OrderedDict
 from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,8 +114,25 @@ def _run_job(job: Job) -> EpisodeResult:
     return _WORKER.run(job)
 
 
+def _crash_result(job: Job, detail: str) -> EpisodeResult:
+    from gdbench.seeding import trial_seed
+
+    return EpisodeResult(
+        suite=job.suite, suite_version=job.suite_version, task=job.task, trial=job.trial,
+        seed=trial_seed(job.suite, job.task, job.trial), init_state_hash="", policy=job.policy_name,
+        policy_seed=job.policy_seed, success=False, steps=0,
+        error=EpisodeError("WorkerCrashed", detail, "harness"),
+    )
+
+
 def run_jobs(jobs: list[Job], workers: int) -> Iterator[EpisodeResult]:
-    """Run ``jobs`` and yield each result as soon as it is done."""
+    """Run ``jobs`` and yield each result as soon as it is done.
+
+    A worker process that dies (a segfault in a renderer or a policy, the OOM killer) does not
+    hang or end the run: the episodes it may have been running are retried one at a time in a
+    fresh process, and the one that kills its process again is recorded as a ``WorkerCrashed``
+    error. Every other episode is unaffected (each depends only on its own trial).
+    """
     jobs = sorted(jobs, key=lambda j: (j.suite, j.task, j.trial))
     if workers <= 1 or len(jobs) <= 1:
         _init_worker()
@@ -124,13 +143,42 @@ def run_jobs(jobs: list[Job], workers: int) -> Iterator[EpisodeResult]:
         finally:
             _WORKER.close()
         return
+    suspects: list[Job] = []
+    yield from _pool_run(jobs, min(workers, len(jobs)), suspects)
+    for job in suspects:  # isolate: one job per fresh process
+        alone: list[Job] = []
+        results = list(_pool_run([job], 1, alone))
+        yield results[0] if results else _crash_result(
+            job, "the worker process died while running this episode (twice, the second time alone)")
+
+
+def _pool_run(jobs: list[Job], workers: int, suspects: list[Job]) -> Iterator[EpisodeResult]:
+    """Run jobs in a pool, keeping 2 per worker in flight (in order, so each worker stays on one
+    task); jobs in flight when the pool breaks are appended to ``suspects``."""
     ctx = mp.get_context("spawn")  # no GL context or MuJoCo state is ever forked
-    pool = ctx.Pool(processes=min(workers, len(jobs)), initializer=_init_worker)
+    pending = list(reversed(jobs))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+    in_flight: dict[Future[EpisodeResult], Job] = {}
     try:
-        yield from pool.imap_unordered(_run_job, jobs, chunksize=1)
-        pool.close()
+        while pending or in_flight:
+            while pending and len(in_flight) < 2 * workers:
+                job = pending.pop()
+                in_flight[pool.submit(_run_job, job)] = job
+            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            for fut in done:
+                job = in_flight.pop(fut)
+                try:
+                    yield fut.result()
+                except BrokenProcessPool:
+                    suspects.append(job)
+            if any(isinstance(f.exception(), BrokenProcessPool) for f in done if f.done()):
+                suspects.extend(in_flight.values())
+                in_flight.clear()
+                pool.shutdown(wait=False, cancel_futures=True)
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
     except BaseException:
-        pool.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in getattr(pool, "_processes", {}).values():
+            p.terminate()
         raise
-    finally:
-        pool.join()
+    pool.shutdown(wait=True)
