@@ -16,36 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from gdbench.geometry import mat_to_axis_angle, quat_to_mat, rot_z
 from gdbench.policies.base import Requirements, TaskInfo
 
 POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
 OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-
-
-def _quat_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _axis_angle(r: np.ndarray) -> np.ndarray:
-    angle = math.acos(max(-1.0, min(1.0, (np.trace(r) - 1) / 2)))
-    if angle < 1e-6:
-        return np.zeros(3)
-    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2 * math.sin(angle))
-    return axis * angle
 
 
 def _wrap_half_pi(a: float) -> float:
@@ -90,7 +67,7 @@ class ScriptedExpert:
         assert self.task is not None, "reset(task) must be called before act()"
         priv = obs["privileged"]
         eef = np.asarray(priv["eef"], dtype=np.float64)
-        pos, rot = eef[:3], _quat_mat(eef[3:])
+        pos, rot = eef[:3], quat_to_mat(eef[3:])
         if self.r0 is None:
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.r0 = TOP_DOWN.copy()
@@ -112,13 +89,13 @@ class ScriptedExpert:
         n = np.linalg.norm(dp)
         if n > speed:
             dp *= speed / n
-        r_des = _rot_z(yaw) @ self.r0
-        dr = _axis_angle(r_des @ rot.T) / ROT_SCALE
+        r_des = rot_z(yaw) @ self.r0
+        dr = mat_to_axis_angle(r_des @ rot.T) / ROT_SCALE
         return np.concatenate([dp, np.clip(dr, -1, 1), [grip]])
 
     def _obj(self, priv: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(priv[name], dtype=np.float64)
-        return p[:3], _quat_mat(p[3:])
+        return p[:3], quat_to_mat(p[3:])
 
     def _enter(self, phase: str) -> None:
         self.phase = phase

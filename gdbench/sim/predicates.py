@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gdbench.geometry import quat_to_mat
+
 PREDICATES = {"On": "top", "In": "inside"}
 _PATTERN = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w.]+)\s*,\s*([\w.]+)\s*\)\s*$")
 
@@ -51,18 +53,6 @@ def parse_predicate(text: str) -> Predicate:
     if "." in target:
         target, region = target.split(".", 1)
     return Predicate(name, subject, target, region)
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a (w, x, y, z) quaternion."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 @dataclass(frozen=True)

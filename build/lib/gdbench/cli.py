@@ -1,0 +1,297 @@
+"""The ``gdbench`` command: run, report, list, plan, doctor.
+
+User mistakes (unknown names, bad values, malformed files, unwritable folders) print one
+paragraph naming the problem and the valid choices and exit with code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from gdbench.paths import results_dir
+
+EXIT_USAGE = 2
+
+
+class _Group(click.Group):
+    def invoke(self, ctx: click.Context):
+        from gdbench.protocol.store import StoreError
+        from gdbench.report.tables import ReportError
+        from gdbench.suites.errors import GdbenchError
+
+        try:
+            return super().invoke(ctx)
+        except (GdbenchError, StoreError, ReportError) as e:
+            click.echo(f"gdbench: error: {e}", err=True)
+            ctx.exit(EXIT_USAGE)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--suites-dir", type=click.Path(file_okay=False), envvar="GDBENCH_SUITES_DIR",
+              help="Folder of suite files (default: the checkout's suites/).")
+@click.option("--policies-dir", type=click.Path(file_okay=False), envvar="GDBENCH_POLICIES_DIR",
+              help="Folder of policy cards (default: the checkout's policies/).")
+def cli(suites_dir: str | None, policies_dir: str | None) -> None:
+    """gdbench: seeded, resumable evaluation of manipulation policies on LIBERO-style suites."""
+    for option, value, env in (("--suites-dir", suites_dir, "GDBENCH_SUITES_DIR"),
+                               ("--policies-dir", policies_dir, "GDBENCH_POLICIES_DIR")):
+        if value:
+            if not Path(value).is_dir():
+                raise click.BadParameter(f"{value!r} is not a folder", param_hint=option)
+            os.environ[env] = value
+
+
+# ---------------------------------------------------------------------------- run
+
+
+def _positive(ctx: click.Context, param: click.Parameter, value: int | None) -> int | None:
+    if value is not None and value <= 0:
+        raise click.BadParameter(f"must be a positive integer, got {value}")
+    return value
+
+
+@cli.command()
+@click.option("--suite", "suite_name", help="Suite to evaluate (see `gdbench list suites`).")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
+@click.option("--trials", type=int, callback=_positive, help="Trials per task (default: the suite's, 50).")
+@click.option("--policy", "policy_name", default="scripted", show_default=True,
+              help="Policy card name or path to a card .toml (see `gdbench list policies`).")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE", help="Override a card parameter.")
+@click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed for stochastic policies.")
+@click.option("--workers", type=int, callback=_positive, help="Worker processes (default: all cores).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
+@click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/).")
+def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
+        policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
+        resume: str | None) -> None:
+    """Evaluate a policy on a suite: every task x trial, results appended as they finish."""
+    from tqdm import tqdm
+
+    from gdbench.policies.registry import load_card, make_policy, parse_policy_args
+    from gdbench.protocol.executor import Job, run_jobs
+    from gdbench.protocol.store import RunStore, StoreError, new_run_id
+    from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
+    from gdbench.suites.errors import GdbenchError
+    from gdbench.suites.init_states import load_task_states
+    from gdbench.suites.spec import load_suite
+
+    root = Path(out) if out else results_dir()
+    if resume:
+        rdir = Path(resume)
+        if not (rdir / "run.json").is_file():
+            rdir = root / "runs" / resume
+        store = RunStore.open(rdir)
+        cfg = store.config
+        suite_name, tasks, trials = cfg["suite"], tuple(cfg["tasks"]), cfg["trials"]
+        card_name, overrides, policy_seed = cfg["policy_card"], cfg["policy_params"], cfg["policy_seed"]
+        card = load_card(card_name).with_overrides({})
+        card = type(card)(card.name, card.adapter, overrides, card.description, card.path)
+        click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done)")
+    else:
+        if not suite_name:
+            raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
+        card = load_card(policy_name)
+        card = card.with_overrides(parse_policy_args(policy_args))
+        store = None
+    suite = load_suite(suite_name)
+    task_specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
+    n_trials = trials or suite.trials
+    for t in task_specs:
+        if n_trials > t.trials:
+            raise click.BadParameter(f"--trials {n_trials}: {suite.name} has {t.trials} frozen trials per task",
+                                     param_hint="--trials")
+        load_task_states(t)  # fail now, not in a worker
+    make_policy(card).close()  # validates the card's parameters before anything runs
+    if store is None:
+        config = {
+            "suite": suite.name, "suite_version": suite.version, "tasks": [t.name for t in task_specs],
+            "trials": n_trials, "policy": card.name, "policy_card": card.path or policy_name,
+            "policy_adapter": card.adapter, "policy_params": card.params, "policy_seed": policy_seed,
+            "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
+            "max_steps": {t.name: t.max_steps for t in task_specs},
+        }
+        try:
+            store = RunStore.create(root, new_run_id(f"{suite.name}-{card.name}"), config)
+        except StoreError as e:  # carries the path and the reason
+            raise GdbenchError(str(e)) from None
+    done = store.done_keys()
+    jobs = [
+        Job(suite.name, suite.version, os.environ.get("GDBENCH_SUITES_DIR"), t.name, i, card.name, card.adapter,
+            tuple(sorted(card.params.items())), policy_seed)
+        for t in task_specs for i in range(n_trials) if (suite.name, t.name, i) not in done
+    ]
+    n_workers = workers or os.cpu_count() or 1
+    click.echo(f"run {store.run_id}: {suite.name}, {len(task_specs)} tasks x {n_trials} trials, policy "
+               f"{card.name}, {n_workers} workers -> {store.run_dir}")
+    successes = errors = 0
+    t0 = time.time()
+    bar = tqdm(total=len(jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
+    try:
+        for result in run_jobs(jobs, n_workers):
+            store.append(result)
+            successes += result.success
+            errors += result.error is not None
+            bar.update(1)
+            bar.set_postfix(success=f"{successes}/{bar.n}", errors=errors)
+    except KeyboardInterrupt:
+        bar.close()
+        click.echo(f"\ninterrupted; every finished episode is saved. Resume with: gdbench run --resume {store.run_dir}",
+                   err=True)
+        sys.exit(130)
+    bar.close()
+    click.echo(f"done in {time.time() - t0:.1f} s")
+    agg = aggregate(load_episodes([store.run_dir]))
+    click.echo(format_suite_table_text(agg))
+    if errors:
+        click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}", err=True)
+
+
+# ---------------------------------------------------------------------------- report
+
+
+@cli.group()
+def report() -> None:
+    """Tables (and later plots) from stored runs."""
+
+
+@report.command("tables")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--out", type=click.Path(), help="Output folder (default: results/tables).")
+def report_tables(runs: tuple[str, ...], out: str | None) -> None:
+    """Per-task and per-suite success tables (CSV + Markdown), each rate with its trial count."""
+    from gdbench.report.tables import (
+        aggregate,
+        find_runs,
+        format_suite_table_text,
+        load_episodes,
+        write_tables,
+    )
+
+    paths = [Path(r) for r in runs] or [results_dir() / "runs"]
+    agg = aggregate(load_episodes(find_runs(paths)))
+    written = write_tables(agg, Path(out) if out else results_dir() / "tables")
+    click.echo(format_suite_table_text(agg))
+    for p in written:
+        click.echo(f"wrote {p}")
+
+
+# ---------------------------------------------------------------------------- list
+
+
+@cli.group("list")
+def list_() -> None:
+    """What exists: suites, tasks, policies."""
+
+
+@list_.command("suites")
+def list_suites() -> None:
+    from gdbench.suites.spec import available_suites, load_suite
+
+    for name in available_suites():
+        s = load_suite(name)
+        click.echo(f"{name:18s} {len(s.tasks):3d} tasks  budget {s.max_steps:4d} steps  {s.description}")
+
+
+@list_.command("tasks")
+@click.option("--suite", "suite_name", required=True, help="Suite name.")
+def list_tasks(suite_name: str) -> None:
+    from gdbench.suites.spec import load_suite
+
+    s = load_suite(suite_name)
+    for t in s.tasks:
+        click.echo(f"{t.name:24s} {t.instruction}")
+
+
+@list_.command("policies")
+def list_policies() -> None:
+    from gdbench.policies.registry import available_policies, load_card
+
+    for name in available_policies():
+        c = load_card(name)
+        click.echo(f"{name:14s} adapter={c.adapter:10s} {c.description}")
+
+
+# ---------------------------------------------------------------------------- plan
+
+
+@cli.command()
+@click.option("--suite", "suites", multiple=True, help="Suite(s) (default: all).")
+@click.option("--verify", "mode", flag_value="verify", default=True, help="Regenerate and compare (default).")
+@click.option("--write", "mode", flag_value="write", help="Regenerate and overwrite the frozen init states.")
+def plan(suites: tuple[str, ...], mode: str) -> None:
+    """Frozen init states: verify (regenerate and compare) or write them."""
+    from gdbench.suites.init_states import verify_suite_states, write_suite_states
+    from gdbench.suites.spec import available_suites, load_suite
+
+    names = list(suites) or available_suites()
+    bad = 0
+    for name in names:
+        s = load_suite(name)
+        if mode == "write":
+            path = write_suite_states(s, progress=lambda t, n=name: click.echo(f"  {n}/{t}"))
+            click.echo(f"wrote {len(s.tasks)} x {s.trials} init states of {name}; manifest {path}")
+            continue
+        diffs = verify_suite_states(s, progress=lambda t: None)
+        if diffs:
+            bad += len(diffs)
+            for d in diffs:
+                where = f"{name}/{d.task}" + (f" trial {d.trial}" if d.trial is not None else "")
+                click.echo(f"DIFFERENT {where}: {d.message}")
+        else:
+            click.echo(f"ok {name}: {len(s.tasks)} tasks x {s.trials} trials identical to the committed states")
+    if bad:
+        sys.exit(1)
+
+
+# ---------------------------------------------------------------------------- doctor
+
+
+@cli.command()
+def doctor() -> None:
+    """Report the GL backend, versions, and a test render."""
+    from gdbench.sim.gl import select_backend
+
+    choice = select_backend()
+    click.echo(f"GL backend: {choice.backend} ({choice.reason})")
+    from gdbench.protocol.store import collect_versions
+
+    for k, v in collect_versions().items():
+        click.echo(f"  {k:10s} {v}")
+    import mujoco
+    import numpy as np
+
+    t0 = time.perf_counter()
+    try:
+        m = mujoco.MjModel.from_xml_string(
+            '<mujoco><worldbody><light pos="0 0 2"/><geom type="box" size=".2 .2 .2" rgba="1 0 0 1"/>'
+            '<camera name="c" pos="0 -1 0.3" xyaxes="1 0 0 0 0.3 1"/></worldbody></mujoco>')
+        r = mujoco.Renderer(m, 64, 64)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        r.update_scene(d, camera="c")
+        img = r.render()
+        r.close()
+    except Exception as e:  # noqa: BLE001 - doctor reports, it does not crash
+        click.echo(f"test render: FAILED ({type(e).__name__}: {e})")
+        click.echo("hint: on a machine without a GPU install Debian's libosmesa6 (make setup) and use MUJOCO_GL=osmesa")
+        sys.exit(1)
+    red = float(np.mean(img[..., 0] > 128))
+    click.echo(f"test render: ok, 64x64 in {1000 * (time.perf_counter() - t0):.0f} ms, red box covers {red:.0%}")
+    click.echo(json.dumps({"backend": choice.backend, "render_ok": True}))
+
+
+def main() -> None:
+    import gdbench.sim  # noqa: F401 - select the GL backend before anything imports MuJoCo
+
+    cli(prog_name="gdbench")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""Where gdbench finds its data folders (suites, policy cards, reference numbers)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+REPO_DIR = PACKAGE_DIR.parent
+
+
+def _data_dir(name: str, env: str) -> Path:
+    if os.environ.get(env):
+        return Path(os.environ[env])
+    for candidate in (REPO_DIR / name, PACKAGE_DIR / "data" / name):
+        if candidate.is_dir():
+            return candidate
+    return REPO_DIR / name
+
+
+def suites_dir() -> Path:
+    """``$GDBENCH_SUITES_DIR``, else the checkout's ``suites/``, else the installed package data."""
+    return _data_dir("suites", "GDBENCH_SUITES_DIR")
+
+
+def policies_dir() -> Path:
+    """``$GDBENCH_POLICIES_DIR``, else the checkout's ``policies/``, else the installed package data."""
+    return _data_dir("policies", "GDBENCH_POLICIES_DIR")
+
+
+def results_dir() -> Path:
+    """Default results root: ``$GDBENCH_RESULTS_DIR`` or ``./results``."""
+    return Path(os.environ.get("GDBENCH_RESULTS_DIR", "results"))

@@ -1,0 +1,77 @@
+"""The ``Policy`` protocol every adapter follows, and what a policy is told about a task.
+
+A policy declares its :class:`Requirements` (cameras, image size, depth, frame-history offsets,
+state convention, privileged state), is reset with a :class:`TaskInfo` at the start of each
+episode, and maps an observation to an action chunk ``(chunk, action_dim)``. Policies never see
+the simulator: scripted experts read privileged object poses from the observation and object
+geometry from ``TaskInfo.objects``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What a policy needs in its observations."""
+
+    cameras: tuple[str, ...] = ()
+    image_size: int = 256
+    depth: bool = False
+    history: tuple[int, ...] = (0,)  # frame offsets in control steps (e.g. (10, 5, 0))
+    state: str = "libero"  # state convention name
+    privileged: bool = False
+    replan_every: int = 5  # steps of a chunk executed before the next query
+
+    def __post_init__(self) -> None:
+        if self.image_size <= 0:
+            raise ValueError(f"image_size must be positive, got {self.image_size}")
+        if any(o < 0 for o in self.history):
+            raise ValueError(f"history offsets must be >= 0, got {self.history}")
+        if self.replan_every <= 0:
+            raise ValueError(f"replan_every must be positive, got {self.replan_every}")
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    """What a policy is told at reset: the task, its goal, and (privileged) object geometry."""
+
+    suite: str
+    task: str
+    instruction: str
+    goal: tuple[tuple[str, str, str, str], ...]  # (predicate, subject, target, region)
+    objects: dict[str, dict[str, Any]] = field(default_factory=dict)
+    seed: int = 0  # per-episode policy seed, derived from (policy seed, suite, task, trial)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A policy: ``requirements``, ``reset(task)``, ``act(obs) -> actions[chunk, action_dim]``, ``close()``."""
+
+    requirements: Requirements
+
+    def reset(self, task: TaskInfo) -> None: ...
+
+    def act(self, obs: dict[str, Any]) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+class PolicyError(RuntimeError):
+    """A policy returned something unusable (wrong shape, NaN, ...)."""
+
+
+def check_actions(actions: Any, action_dim: int) -> np.ndarray:
+    """Validate a policy's reply as a finite ``(chunk, action_dim)`` array (a 1-D action is one step)."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != action_dim or a.shape[0] == 0:
+        raise PolicyError(f"policy returned actions of shape {a.shape}; expected (chunk >= 1, {action_dim})")
+    if not np.all(np.isfinite(a)):
+        raise PolicyError("policy returned NaN or inf actions")
+    return a

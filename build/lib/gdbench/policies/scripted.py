@@ -1,0 +1,255 @@
+"""Scripted expert: privileged-state pick-and-place for ``On`` / ``In`` goals.
+
+It reads object poses from ``obs["privileged"]`` and object geometry from ``TaskInfo.objects``
+and drives the OSC_POSE controller with a closed-loop state machine per goal predicate:
+approach above the grasp, descend, close, lift to a carry height that clears everything on the
+way, carry the object (servoing the *object's* position, not the hand's, onto the target region),
+lower, release, retreat. A failed grasp (the object did not come up) is retried. Bowls are
+pinched by the rim on the side facing the robot (or the freest side); boxes, cans and bottles
+across their narrow axis.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from gdbench.geometry import mat_to_axis_angle, quat_to_mat, rot_z
+from gdbench.policies.base import Requirements, TaskInfo
+
+POS_SCALE = 0.05  # metres per unit of OSC position action
+ROT_SCALE = 0.5  # radians per unit of OSC rotation action
+OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
+TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def _wrap_half_pi(a: float) -> float:
+    """Wrap an angle to (-pi/2, pi/2]: a parallel gripper is symmetric under a half turn."""
+    while a > math.pi / 2:
+        a -= math.pi
+    while a <= -math.pi / 2:
+        a += math.pi
+    return a
+
+
+class ScriptedExpert:
+    """Privileged scripted expert for pick-and-place goals (see module docstring)."""
+
+    requirements = Requirements(cameras=(), privileged=True, replan_every=1)
+
+    def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0) -> None:
+        self.carry_clearance = float(carry_clearance)
+        self.noise = float(noise)
+        self.base_seed = int(seed)
+        self.task: TaskInfo | None = None
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, task: TaskInfo) -> None:
+        for g in task.goal:
+            if g[0] not in ("On", "In"):
+                raise ValueError(f"the scripted expert has no skill for predicate {g[0]!r} (task {task.task})")
+        self.task = task
+        self.rng = np.random.default_rng(task.seed)
+        self.goal_index = 0
+        self.phase = "approach"
+        self.phase_steps = 0
+        self.r0: np.ndarray | None = None
+        self.grasp: dict[str, Any] = {}
+        self.start_bottom = 0.0
+        self.attempts = 0
+
+    def close(self) -> None:
+        pass
+
+    def act(self, obs: dict[str, Any]) -> np.ndarray:
+        assert self.task is not None, "reset(task) must be called before act()"
+        priv = obs["privileged"]
+        eef = np.asarray(priv["eef"], dtype=np.float64)
+        pos, rot = eef[:3], quat_to_mat(eef[3:])
+        if self.r0 is None:
+            # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
+            self.r0 = TOP_DOWN.copy()
+            self.axis0 = math.atan2(TOP_DOWN[1, 0], TOP_DOWN[0, 0])
+        if self.goal_index >= len(self.task.goal):
+            target, yaw, grip = pos + np.array([0, 0, 0.0]), self.grasp.get("yaw", 0.0), OPEN
+        else:
+            target, yaw, grip = self._step_goal(priv, pos)
+        action = self._servo(pos, rot, target, yaw, grip)
+        if self.noise > 0:
+            action[:6] += self.rng.normal(0.0, self.noise, 6)
+        return np.clip(action, -1.0, 1.0)[None]
+
+    # ------------------------------------------------------------------ control
+    def _servo(self, pos: np.ndarray, rot: np.ndarray, target: np.ndarray, yaw: float, grip: float) -> np.ndarray:
+        assert self.r0 is not None
+        speed = self.grasp.get("speed", 1.0)
+        dp = (target - pos) / POS_SCALE
+        n = np.linalg.norm(dp)
+        if n > speed:
+            dp *= speed / n
+        r_des = rot_z(yaw) @ self.r0
+        dr = mat_to_axis_angle(r_des @ rot.T) / ROT_SCALE
+        return np.concatenate([dp, np.clip(dr, -1, 1), [grip]])
+
+    def _obj(self, priv: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(priv[name], dtype=np.float64)
+        return p[:3], quat_to_mat(p[3:])
+
+    def _enter(self, phase: str) -> None:
+        self.phase = phase
+        self.phase_steps = 0
+
+    def _plan_grasp(self, priv: dict[str, Any], subject: str) -> None:
+        info = self.task.objects[subject]  # type: ignore[union-attr]
+        c, r = self._obj(priv, subject)
+        g = info["grasp"]
+        bottom = c[2] + info["bottom"]
+        if g["kind"] == "rim":
+            u_angle = self._free_rim_direction(priv, subject, c[:2], g["radius"])
+            u = np.array([math.cos(u_angle), math.sin(u_angle)])
+            point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
+            closing = u_angle
+        else:
+            local = r[:, g["axis"]]
+            closing = math.atan2(local[1], local[0])
+            point = np.array([c[0], c[1], bottom + g["z"]])
+        yaw = _wrap_half_pi(closing - self.axis0)
+        self.grasp = {"point": point, "yaw": yaw, "offset": point - c, "kind": g["kind"], "speed": 1.0}
+        self.start_bottom = bottom
+
+    def _free_rim_direction(self, priv: dict[str, Any], subject: str, c: np.ndarray, radius: float) -> float:
+        """Side of the rim to pinch: facing the robot unless a neighbour sits there."""
+        best, best_score = math.pi, -1e9
+        for k in range(16):
+            a = math.pi + 2 * math.pi * k / 16
+            finger = c + (radius + 0.03) * np.array([math.cos(a), math.sin(a)])
+            clearance = 1.0
+            for name, info in self.task.objects.items():  # type: ignore[union-attr]
+                if name == subject or info["fixture"]:
+                    continue
+                p = np.asarray(priv[name][:2])
+                clearance = min(clearance, float(np.linalg.norm(finger - p)) - info["radius"])
+            score = min(clearance, 0.04) - 0.01 * abs(math.remainder(a - math.pi, 2 * math.pi))
+            if score > best_score:
+                best, best_score = a, score
+        return best
+
+    def _target_center(self, priv: dict[str, Any], target: str, region: str) -> tuple[np.ndarray, float]:
+        """World centre of the target region and the height of its floor/surface."""
+        c, r = self._obj(priv, target)
+        reg = self.task.objects[target]["regions"][region]  # type: ignore[union-attr]
+        center = c + r @ np.asarray(reg["center"])
+        floor = center[2] - reg["half"][2]
+        return center, floor
+
+    def _carry_height(self, priv: dict[str, Any], subject: str, goal_xy: np.ndarray) -> float:
+        """Height for the object's bottom while carried: above everything near the straight path."""
+        start = np.asarray(priv[subject][:2], dtype=np.float64)
+        seg = goal_xy - start
+        length2 = float(seg @ seg) or 1e-9
+        reach = self.task.objects[subject]["radius"]  # type: ignore[index]
+        top = float(priv[subject][2]) + self.task.objects[subject]["bottom"]  # type: ignore[index]
+        for name, info in self.task.objects.items():  # type: ignore[union-attr]
+            if name == subject:
+                continue
+            p = np.asarray(priv[name][:2], dtype=np.float64)
+            s = min(1.0, max(0.0, float((p - start) @ seg) / length2))
+            if np.linalg.norm(start + s * seg - p) < info["radius"] + reach + 0.02:
+                top = max(top, float(priv[name][2]) + info["top"])
+        return top + self.carry_clearance
+
+    def _step_goal(self, priv: dict[str, Any], pos: np.ndarray) -> tuple[np.ndarray, float, float]:
+        pred, subject, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
+        info = self.task.objects[subject]  # type: ignore[union-attr]
+        c, _ = self._obj(priv, subject)
+        bottom = c[2] + info["bottom"]
+        self.phase_steps += 1
+        if self.phase == "approach" and self.phase_steps == 1:
+            self._plan_grasp(priv, subject)
+        g = self.grasp
+        point, yaw = g["point"], g["yaw"]
+        hover = point + np.array([0, 0, 0.09])
+        # rims are pinched with a half-open hand (close for 3 steps, then hold) so the outer finger
+        # fits between a bowl and the wall of a drawer; bodies are approached fully open
+        open_grip = (CLOSE if self.phase_steps <= 3 else HOLD) if g["kind"] == "rim" else OPEN
+        if self.phase == "approach":
+            g["speed"] = 1.0
+            if np.linalg.norm(hover - pos) < 0.012 or self.phase_steps > 60:
+                self._enter("descend")
+            if np.linalg.norm(hover[:2] - pos[:2]) > 0.03:
+                # travel at (at least) the current height; drop only once above the grasp, so the
+                # fingers never sweep through tall neighbours on the way
+                hover = np.array([hover[0], hover[1], max(hover[2], pos[2])])
+            return hover, yaw, open_grip
+        if self.phase == "descend":
+            g["speed"] = 0.5
+            if np.linalg.norm(point - pos) < 0.006 or self.phase_steps > 40:
+                self._enter("close")
+            return point, yaw, HOLD if g["kind"] == "rim" else OPEN  # keep the half-open hand
+        if self.phase == "close":
+            if self.phase_steps >= 8:
+                self._enter("lift")
+                center, _ = self._target_center(priv, target, region)
+                self.carry_z = self._carry_height(priv, subject, center[:2])
+            return point, yaw, CLOSE
+        if self.phase == "lift":
+            g["speed"] = 1.0
+            lift_target = np.array([pos[0], pos[1], pos[2] + (self.carry_z - bottom)])
+            if self.phase_steps > 6 and bottom < self.start_bottom + 0.015:
+                self.attempts += 1  # the object did not come up: open and try again
+                self._enter("regrasp")
+            elif bottom > self.carry_z - 0.02 or self.phase_steps > 40:
+                self._enter("carry")
+            return lift_target, yaw, CLOSE
+        if self.phase == "regrasp":
+            if self.phase_steps > 8:
+                self._enter("approach")
+            return pos + np.array([0, 0, 0.03]), yaw, OPEN
+        center, floor = self._target_center(priv, target, region)
+        if self.phase == "carry":
+            g["speed"] = 1.0
+            err = center[:2] - c[:2]
+            goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
+            if np.linalg.norm(err) < 0.012 or self.phase_steps > 60:
+                self._enter("lower")
+            return goal, yaw, CLOSE
+        if self.phase == "lower":
+            g["speed"] = 0.5
+            err = center[:2] - c[:2]
+            release_bottom = floor + (0.012 if pred == "On" else 0.02)
+            goal = pos + np.array([err[0], err[1], release_bottom - bottom])
+            if bottom < release_bottom + 0.006 or self.phase_steps > 50:
+                self._enter("release")
+            return goal, yaw, CLOSE
+        if self.phase == "release":
+            if self.phase_steps >= 6:
+                self._enter("retreat")
+            return pos, yaw, OPEN
+        if self.phase == "retreat":
+            g["speed"] = 1.0
+            if self.phase_steps >= 10:
+                self.goal_index += 1
+                self._enter("approach")
+            return pos + np.array([0, 0, 0.05]), yaw, OPEN
+        raise AssertionError(f"unknown phase {self.phase}")
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1], seeded per episode (a lower bound for every suite)."""
+
+    requirements = Requirements(cameras=(), privileged=False, replan_every=5)
+
+    def __init__(self, chunk: int = 5, seed: int = 0) -> None:
+        self.chunk = int(chunk)
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, task: TaskInfo) -> None:
+        self.rng = np.random.default_rng(task.seed)
+
+    def act(self, obs: dict[str, Any]) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, (self.chunk, 7))
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,179 @@
+"""The episode runner: reset to a trial, settle, query the policy when its chunk is used up, stop.
+
+Cameras are rendered only at the steps whose frames a policy will read: the query steps, and
+the steps ``offset`` before the next query for each frame-history offset. An exception in the
+policy or the simulator ends the episode as an *error* (type and message recorded), never as a
+plain failure.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from gdbench.policies.base import Policy, TaskInfo, check_actions
+from gdbench.protocol.results import EpisodeError, EpisodeResult
+from gdbench.seeding import policy_episode_seed
+from gdbench.sim.env import GdbenchEnv
+from gdbench.suites.spec import TaskSpec
+
+NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])
+
+
+def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
+    """The :class:`TaskInfo` of a task (goal and object geometry, for policies)."""
+    objects: dict[str, dict[str, Any]] = {}
+    for o in task.objects:
+        m = o.model()
+        xmin, xmax, ymin, ymax = m.xy_bounds
+        objects[o.name] = {
+            "kind": o.kind,
+            "fixture": o.fixture,
+            "half_size": list(m.half_size),
+            "bottom": m.bottom,
+            "top": m.top,
+            "radius": max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)),
+            "grasp": None if m.grasp is None else {
+                "kind": m.grasp.kind, "z": m.grasp.z, "axis": m.grasp.axis, "radius": m.grasp.radius},
+            "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in m.regions.items()},
+        }
+    goal = tuple((p.name, p.subject, p.target, p.region) for p in task.goal)
+    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed)
+
+
+class _Frames:
+    """Frames of the current episode, rendered only at the steps that will be read."""
+
+    def __init__(self, env: GdbenchEnv, cameras: tuple[str, ...], offsets: tuple[int, ...]) -> None:
+        self.env, self.cameras, self.offsets = env, cameras, tuple(sorted(set(offsets), reverse=True))
+        self.frames: dict[int, dict[str, np.ndarray]] = {}
+        self.needed: set[int] = set()
+
+    def maybe_capture(self, step: int) -> None:
+        if self.cameras and step in self.needed and step not in self.frames:
+            self.capture(step)
+
+    def capture(self, step: int) -> dict[str, np.ndarray]:
+        obs = self.env.observe(self.cameras)
+        self.frames[step] = {k: v for k, v in obs.items() if k.endswith(("_image", "_depth"))}
+        return obs
+
+    def plan(self, query_step: int, executed: int) -> None:
+        nxt = query_step + executed
+        self.needed.update(nxt - o for o in self.offsets if nxt - o >= 0)
+        for s in [s for s in self.frames if s < nxt - max(self.offsets)]:
+            del self.frames[s]  # never read again
+
+    def stacked(self, step: int) -> dict[str, np.ndarray]:
+        if len(self.offsets) == 1 and self.offsets[0] == 0:
+            return self.frames[step]
+        avail = sorted(self.frames)
+        out: dict[str, list[np.ndarray]] = {}
+        for o in self.offsets:  # oldest first
+            want = step - o
+            earlier = [s for s in avail if s <= want]
+            s = earlier[-1] if earlier else avail[0]  # pad with the earliest available frame
+            for k, v in self.frames[s].items():
+                out.setdefault(k, []).append(v)
+        return {k: np.stack(v) for k, v in out.items()}
+
+
+def run_episode(
+    env: GdbenchEnv,
+    policy: Policy,
+    task: TaskSpec,
+    trial: int,
+    policy_name: str,
+    policy_seed: int = 0,
+    scene_seed: int = 0,
+    on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+) -> EpisodeResult:
+    """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result."""
+    t_start = time.perf_counter()
+    req = policy.requirements
+    seed = policy_episode_seed(policy_seed, task.suite, task.name, trial)
+    policy_time = 0.0
+    calls = 0
+    steps = 0
+    error: EpisodeError | None = None
+    success = False
+    truth: dict[str, bool] = {}
+    ever: dict[str, bool] = {}
+    init_hash = ""
+    try:
+        env.reset(options={"trial": trial})
+        init_hash = env.init_state_hash
+        truth = env._info(env._evaluate())["subgoals"]
+        ever = dict(truth)
+    except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
+        error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
+    if error is None:
+        try:
+            t0 = time.perf_counter()
+            policy.reset(task_info(task, seed))
+            policy_time += time.perf_counter() - t0
+        except Exception as e:  # noqa: BLE001
+            error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
+    if error is None:
+        frames = _Frames(env, tuple(req.cameras), tuple(req.history))
+        chunk: list[np.ndarray] = []
+        done = False
+        where = "simulator"
+        try:
+            for _ in range(task.settle_steps):
+                _, done, _, info = env.advance(NOOP)
+            t = 0  # policy step counter (after settling)
+            while not done:
+                if not chunk:
+                    where = "policy"
+                    obs = env.observe(cameras=())
+                    if req.cameras:
+                        if t not in frames.frames:
+                            frames.capture(t)
+                        obs.update(frames.stacked(t))
+                    if not req.privileged:
+                        obs.pop("privileged", None)
+                    t0 = time.perf_counter()
+                    actions = check_actions(policy.act(obs), env.action_space.shape[0])
+                    policy_time += time.perf_counter() - t0
+                    calls += 1
+                    chunk = list(actions[: req.replan_every])
+                    frames.plan(t, len(chunk))
+                    where = "simulator"
+                _, term, trunc, info = env.advance(chunk.pop(0))
+                t += 1
+                truth = info["subgoals"]
+                for k, v in truth.items():
+                    ever[k] = ever.get(k, False) or v
+                if on_step is not None:
+                    on_step(env, info)
+                done = term or trunc
+                if not done:
+                    frames.maybe_capture(t)
+            success = bool(info["success"])
+        except Exception as e:  # noqa: BLE001
+            error = EpisodeError(type(e).__name__, str(e), where, traceback.format_exc(limit=8))
+        steps = env.steps
+    return EpisodeResult(
+        suite=task.suite,
+        suite_version=task.suite_version,
+        task=task.name,
+        trial=trial,
+        seed=scene_seed,
+        init_state_hash=init_hash,
+        policy=policy_name,
+        policy_seed=policy_seed,
+        success=success and error is None,
+        steps=steps,
+        subgoals=truth,
+        subgoals_ever=ever,
+        wall_time_s=time.perf_counter() - t_start,
+        policy_time_s=policy_time,
+        policy_calls=calls,
+        final_state_hash=env.state_hash() if error is None else "",
+        error=error,
+    )

@@ -1,0 +1,62 @@
+"""Typed records of one evaluation: the per-episode result and its JSON form."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class EpisodeError:
+    """An exception raised by the policy or the simulator during an episode (never a plain failure)."""
+
+    type: str
+    message: str
+    where: str  # "policy" | "simulator" | "harness"
+    traceback: str = ""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Everything recorded about one episode; one JSON line in ``episodes.jsonl``."""
+
+    suite: str
+    suite_version: str
+    task: str
+    trial: int
+    seed: int
+    init_state_hash: str
+    policy: str
+    policy_seed: int
+    success: bool
+    steps: int
+    subgoals: dict[str, bool] = field(default_factory=dict)  # truth of each predicate at the end
+    subgoals_ever: dict[str, bool] = field(default_factory=dict)  # did it hold at any step
+    wall_time_s: float = 0.0
+    policy_time_s: float = 0.0
+    policy_calls: int = 0
+    final_state_hash: str = ""
+    error: EpisodeError | None = None
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        """Identity of the episode inside a run: (suite, task, trial)."""
+        return (self.suite, self.task, self.trial)
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["schema"] = SCHEMA_VERSION
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> EpisodeResult:
+        d = dict(d)
+        d.pop("schema", None)
+        err = d.get("error")
+        if err is not None:
+            d["error"] = EpisodeError(**err)
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})

@@ -1,0 +1,421 @@
+"""The results store of one evaluation run.
+
+A run lives in ``<root>/runs/<run_id>/`` and holds two files:
+
+``run.json``
+    Written once, atomically (temp file + ``os.replace``) when the run is created::
+
+        {"schema": 1, "run_id": ..., "created": "<ISO 8601 UTC>", "config": {...},
+         "versions": {...}, "git_revision": "<sha>" | null, "machine": {...}}
+
+``episodes.jsonl``
+    One :meth:`EpisodeResult.to_json` object per line, appended, flushed and fsynced per episode,
+    so a killed run loses at most the episode being written.
+
+A run killed in the middle of a write can leave a partial last line. :meth:`RunStore.open` repairs it
+(for ``--resume``): the unparsable tail is copied to ``episodes.jsonl.corrupt-<timestamp>`` and then
+cut off. If an episode key appears twice, :meth:`RunStore.load` keeps the first and warns.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import secrets
+import socket
+import subprocess
+import sys
+import tempfile
+import warnings
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from gdbench.protocol.results import EpisodeResult
+
+RUN_SCHEMA_VERSION = 1
+RUN_FILE = "run.json"
+EPISODES_FILE = "episodes.jsonl"
+DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
+
+EpisodeKey = tuple[str, str, int]
+
+
+class StoreError(Exception):
+    """A run directory cannot be created, opened, read or written; the message names the path."""
+
+
+class _Collect:
+    """Sentinel type: "collect this value from the environment"."""
+
+
+_COLLECT = _Collect()
+
+
+# ----------------------------------------------------------------------------- metadata helpers
+
+
+def new_run_id(prefix: str = "") -> str:
+    """Return a sortable, unique run id such as ``20261214-124501-libero_spatial-scripted-ab12``.
+
+    The timestamp is UTC; characters of ``prefix`` outside ``[A-Za-z0-9_.-]`` become ``_``.
+    """
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    clean = re.sub(r"[^A-Za-z0-9_.-]+", "_", prefix).strip("_.-")
+    suffix = secrets.token_hex(2)
+    return f"{stamp}-{clean}-{suffix}" if clean else f"{stamp}-{suffix}"
+
+
+def collect_versions(packages: list[str] | tuple[str, ...] = DEFAULT_PACKAGES) -> dict[str, str]:
+    """Map each distribution name to its installed version, or ``"not installed"``."""
+    out: dict[str, str] = {}
+    for name in packages:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def git_revision(path: str | os.PathLike[str]) -> str | None:
+    """Return the commit of the git work tree containing ``path`` (``+dirty`` if it has changes).
+
+    Returns None if ``path`` is not in a git repository, the repository has no commit yet, or git
+    is not available.
+    """
+    def run(*args: str) -> str | None:
+        try:
+            proc = subprocess.run(
+                ["git", "-C", os.fspath(path), *args],
+                capture_output=True, text=True, timeout=10, check=False,
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return proc.stdout.strip() if proc.returncode == 0 else None
+
+    rev = run("rev-parse", "--verify", "HEAD")
+    if not rev:
+        return None
+    status = run("status", "--porcelain", "--untracked-files=no")
+    return f"{rev}+dirty" if status else rev
+
+
+def machine_info() -> dict[str, Any]:
+    """Describe the host: hostname, platform, cpu count and Python version."""
+    return {
+        "hostname": socket.gethostname(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "python_implementation": platform.python_implementation(),
+        "executable": sys.executable,
+    }
+
+
+def _utc_stamp() -> str:
+    return datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
+
+
+def _fsync_dir(path: Path) -> None:
+    """Make a rename/creation inside ``path`` durable (best effort; not supported everywhere)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a fsynced temp file in the same directory and ``os.replace``."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+
+
+# ----------------------------------------------------------------------------- episodes file
+
+
+def _parse_line(line: bytes) -> EpisodeResult:
+    """Decode one JSONL line; raise ValueError if it is not a valid episode record."""
+    try:
+        obj = json.loads(line)
+        if not isinstance(obj, dict):
+            raise TypeError("not a JSON object")
+        return EpisodeResult.from_json(obj)
+    except (ValueError, TypeError, KeyError) as exc:  # JSONDecodeError/UnicodeDecodeError are ValueErrors
+        raise ValueError(str(exc)) from exc
+
+
+@dataclass
+class _Scan:
+    results: list[EpisodeResult]
+    tail: bytes  # bytes after the last newline that do not parse ("" if none)
+    tail_offset: int  # file offset where ``tail`` starts
+    needs_newline: bool  # last record parses but was written without its newline
+
+
+def _scan(path: Path) -> _Scan:
+    """Read every record of ``path``; only the unterminated last line may be unparsable."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return _Scan([], b"", 0, False)
+    except OSError as exc:
+        raise StoreError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    results: list[EpisodeResult] = []
+    lines = data.split(b"\n")
+    last = lines.pop()  # b"" when the file ends with a newline
+    offset = 0
+    for lineno, line in enumerate(lines, start=1):
+        if line.strip():
+            try:
+                results.append(_parse_line(line))
+            except ValueError as exc:
+                raise StoreError(
+                    f"{path}: line {lineno} is not a valid episode record ({exc}); only a partial "
+                    "last line is repaired automatically, fix or remove this line by hand"
+                ) from exc
+        offset += len(line) + 1
+    if not last.strip():  # complete file (a blank unterminated tail is harmless JSONL whitespace)
+        return _Scan(results, b"", offset, False)
+    try:
+        results.append(_parse_line(last))
+    except ValueError:
+        return _Scan(results, last, offset, False)
+    return _Scan(results, b"", offset + len(last), True)
+
+
+# ----------------------------------------------------------------------------- the store
+
+
+class RunStore:
+    """One run directory: its ``run.json`` metadata and its append-only ``episodes.jsonl``."""
+
+    def __init__(self, run_dir: Path, meta: dict[str, Any]) -> None:
+        """Wrap an existing run directory; use :meth:`create` or :meth:`open` instead."""
+        self.run_dir = run_dir
+        self.meta = meta
+        self._keys: set[EpisodeKey] | None = None
+
+    # --- construction
+
+    @classmethod
+    def create(
+        cls,
+        root: str | os.PathLike[str],
+        run_id: str,
+        config: dict[str, Any],
+        *,
+        versions: dict[str, str] | None = None,
+        git_rev: str | None | _Collect = _COLLECT,
+        machine: dict[str, Any] | None = None,
+    ) -> RunStore:
+        """Create ``<root>/runs/<run_id>/`` with its ``run.json`` and an empty ``episodes.jsonl``.
+
+        ``versions``, ``git_rev`` and ``machine`` are collected from the environment when not given
+        (``git_rev`` from the checkout holding the gdbench package). Raises :class:`StoreError` if
+        the run directory already exists, cannot be created or is not writable, or if ``config`` is
+        not JSON-serializable.
+        """
+        if not run_id or "/" in run_id or os.sep in run_id or run_id in (".", ".."):
+            raise StoreError(f"invalid run id {run_id!r}")
+        run_dir = Path(root) / "runs" / run_id
+        meta: dict[str, Any] = {
+            "schema": RUN_SCHEMA_VERSION,
+            "run_id": run_id,
+            "created": datetime.now(UTC).isoformat(timespec="microseconds"),
+            "config": config,
+            "versions": collect_versions() if versions is None else versions,
+            "git_revision": git_revision(Path(__file__).parent) if isinstance(git_rev, _Collect)
+            else git_rev,
+            "machine": machine_info() if machine is None else machine,
+        }
+        try:
+            text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
+        except (TypeError, ValueError) as exc:
+            raise StoreError(f"run config for {run_dir} is not JSON-serializable: {exc}") from exc
+
+        try:
+            run_dir.parent.mkdir(parents=True, exist_ok=True)
+            run_dir.mkdir()
+        except FileExistsError as exc:
+            raise StoreError(f"cannot create run directory {run_dir}: it already exists "
+                             "(use a new run id, or resume it)") from exc
+        except OSError as exc:
+            raise StoreError(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from exc
+        try:
+            atomic_write_text(run_dir / RUN_FILE, text)
+            with open(run_dir / EPISODES_FILE, "xb") as f:
+                os.fsync(f.fileno())
+        except OSError as exc:
+            for name in (RUN_FILE, EPISODES_FILE):
+                try:
+                    (run_dir / name).unlink()
+                except OSError:
+                    pass
+            try:
+                run_dir.rmdir()
+            except OSError:
+                pass
+            raise StoreError(f"cannot write to run directory {run_dir}: {exc.strerror or exc}") from exc
+        _fsync_dir(run_dir.parent)
+        store = cls(run_dir, meta)
+        store._keys = set()
+        return store
+
+    @classmethod
+    def open(cls, run_dir: str | os.PathLike[str], *, repair: bool = True) -> RunStore:
+        """Open an existing run directory, e.g. for ``--resume``.
+
+        With ``repair`` (the default) an unparsable partial last line of ``episodes.jsonl`` is
+        copied to ``episodes.jsonl.corrupt-<timestamp>`` and cut off, and a missing final newline is
+        added, so that appending can continue. With ``repair=False`` nothing is modified (for
+        read-only use such as reports); :meth:`load` then skips such a line with a warning.
+        """
+        path = Path(run_dir)
+        run_file = path / RUN_FILE
+        if not run_file.is_file():
+            raise StoreError(f"not a run directory: {path} (no {RUN_FILE})")
+        try:
+            meta = json.loads(run_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"cannot read {run_file}: {exc}") from exc
+        if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+            raise StoreError(f"{run_file} is not a run description (no 'config' object)")
+        store = cls(path, meta)
+        if repair:
+            store._repair()
+        return store
+
+    # --- metadata
+
+    @property
+    def run_id(self) -> str:
+        """The run id (the directory name if ``run.json`` lacks it)."""
+        return str(self.meta.get("run_id") or self.run_dir.name)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The caller's run configuration as stored in ``run.json``."""
+        config: dict[str, Any] = self.meta["config"]
+        return config
+
+    @property
+    def created(self) -> str | None:
+        """ISO 8601 UTC creation time from ``run.json``, if recorded."""
+        value = self.meta.get("created")
+        return value if isinstance(value, str) else None
+
+    @property
+    def episodes_path(self) -> Path:
+        """Path of ``episodes.jsonl``."""
+        return self.run_dir / EPISODES_FILE
+
+    # --- episodes
+
+    def _repair(self) -> None:
+        """Cut off (and keep a copy of) an unparsable partial last line; add a missing newline."""
+        path = self.episodes_path
+        scan = _scan(path)
+        try:
+            if scan.tail:
+                corrupt = path.with_name(f"{EPISODES_FILE}.corrupt-{_utc_stamp()}")
+                with open(corrupt, "xb") as f:
+                    f.write(scan.tail)
+                    f.flush()
+                    os.fsync(f.fileno())
+                with open(path, "r+b") as f:
+                    f.truncate(scan.tail_offset)
+                    f.flush()
+                    os.fsync(f.fileno())
+                warnings.warn(
+                    f"{path}: dropped a partial last line ({len(scan.tail)} bytes, kept in {corrupt})",
+                    RuntimeWarning, stacklevel=3,
+                )
+            elif scan.needs_newline:
+                with open(path, "ab") as f:
+                    f.write(b"\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+            elif not path.exists():
+                path.touch()
+        except OSError as exc:
+            raise StoreError(f"cannot repair {path}: {exc.strerror or exc}") from exc
+
+    def load(self) -> list[EpisodeResult]:
+        """Return the run's episodes in file order, each key once (the first occurrence wins).
+
+        Warns (``RuntimeWarning``) about duplicate keys and about a partial last line (only seen when
+        the store was opened with ``repair=False`` or another process is writing).
+        """
+        scan = _scan(self.episodes_path)
+        if scan.tail:
+            warnings.warn(f"{self.episodes_path}: ignoring a partial last line ({len(scan.tail)} bytes)",
+                          RuntimeWarning, stacklevel=2)
+        seen: set[EpisodeKey] = set()
+        out: list[EpisodeResult] = []
+        dupes: list[EpisodeKey] = []
+        for result in scan.results:
+            if result.key in seen:
+                dupes.append(result.key)
+                continue
+            seen.add(result.key)
+            out.append(result)
+        if dupes:
+            shown = ", ".join(map(str, dupes[:5])) + (" ..." if len(dupes) > 5 else "")
+            warnings.warn(f"{self.episodes_path}: {len(dupes)} duplicate episode key(s), kept the first "
+                          f"occurrence of each: {shown}", RuntimeWarning, stacklevel=2)
+        self._keys = seen
+        return out
+
+    def done_keys(self) -> set[EpisodeKey]:
+        """The (suite, task, trial) keys already recorded, e.g. to skip them on resume."""
+        if self._keys is None:
+            self.load()
+        assert self._keys is not None
+        return set(self._keys)
+
+    def append(self, result: EpisodeResult) -> None:
+        """Append one episode as a JSON line, flushed and fsynced before returning.
+
+        Raises :class:`StoreError` if the key is already recorded or the file cannot be written.
+        """
+        if self._keys is None:
+            self.load()
+        keys = self._keys
+        assert keys is not None
+        if result.key in keys:
+            raise StoreError(f"{self.episodes_path}: episode {result.key} is already recorded")
+        line = (json.dumps(result.to_json(), separators=(",", ":")) + "\n").encode("utf-8")
+        try:
+            with open(self.episodes_path, "ab") as f:
+                f.write(line)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as exc:
+            raise StoreError(f"cannot append to {self.episodes_path}: {exc.strerror or exc}") from exc
+        keys.add(result.key)
+
+    def __repr__(self) -> str:
+        """Short description with the run directory."""
+        return f"RunStore({str(self.run_dir)!r})"

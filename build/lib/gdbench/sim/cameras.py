@@ -1,0 +1,62 @@
+"""Camera rendering, the one place that fixes image orientation and render quality.
+
+Images are returned in **robosuite's raw orientation**: the rows exactly as robosuite's
+``sim.render`` / OpenGL ``readPixels`` produce them (bottom row first, so the picture looks upside
+down). This is what LIBERO-trained policies were trained on after their clients' 180-degree
+rotation; policy observation conventions (``gdbench.policies``) apply that rotation, never the env.
+
+Rendering is lazy and cheap: a renderer per resolution is created on first use; shadows,
+reflections, skybox and multisampling are switched off (they dominate render time with OSMesa),
+and collision geoms (group 0) are hidden so only visual geoms show.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+IMAGE_ORIENTATION = "robosuite-raw"  # bottom row first (OpenGL readPixels order)
+
+
+class CameraRenderer:
+    """Renders named cameras of one model at a fixed resolution (RGB uint8, depth in metres)."""
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        model.vis.quality.offsamples = 0
+        self.model = model
+        self.height, self.width = height, width
+        self._rgb: mujoco.Renderer | None = None
+        self._depth: mujoco.Renderer | None = None
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[0] = 0
+
+    def _prepare(self, r: mujoco.Renderer) -> None:
+        flags = r.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+
+    def rgb(self, data: mujoco.MjData, camera: str) -> np.ndarray:
+        if self._rgb is None:
+            self._rgb = mujoco.Renderer(self.model, self.height, self.width)
+        r = self._rgb
+        r.update_scene(data, camera=camera, scene_option=self.option)
+        self._prepare(r)
+        return np.ascontiguousarray(r.render()[::-1])
+
+    def depth(self, data: mujoco.MjData, camera: str) -> np.ndarray:
+        if self._depth is None:
+            self._depth = mujoco.Renderer(self.model, self.height, self.width)
+            self._depth.enable_depth_rendering()
+        r = self._depth
+        r.update_scene(data, camera=camera, scene_option=self.option)
+        self._prepare(r)
+        return np.ascontiguousarray(r.render()[::-1, :, None].astype(np.float32))
+
+    def close(self) -> None:
+        for r in (self._rgb, self._depth):
+            if r is not None:
+                r.close()
+        self._rgb = self._depth = None

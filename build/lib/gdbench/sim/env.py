@@ -1,0 +1,248 @@
+"""``GdbenchEnv``: one Gymnasium environment per task, built once, reset to frozen trials.
+
+Observation (``spaces.Dict``):
+
+* ``state`` (8,) float64: end-effector position (3, world frame), end-effector orientation as an
+  axis-angle vector (3), gripper finger joint positions (2) — the LIBERO 8-D state;
+* ``instruction``: the task's language instruction (``spaces.Text``);
+* ``privileged`` (when enabled): ``{name: (7,) pos + wxyz quat}`` for every object and fixture,
+  plus ``eef`` (pos + wxyz quat) — what scripted experts read; learned policies should not;
+* ``<camera>_image`` (H, W, 3) uint8 and optionally ``<camera>_depth`` (H, W, 1) float32 metres,
+  for each configured camera, in robosuite's raw orientation (see :mod:`gdbench.sim.cameras`).
+
+Actions: ``Box(-1, 1, (7,))`` OSC_POSE deltas (position, axis-angle rotation) and the gripper
+(-1 open, +1 close), at 20 Hz. ``info["success"]`` is true when every goal predicate holds;
+``info["subgoals"]`` maps each predicate to its truth. ``terminated`` on success, ``truncated``
+after ``settle_steps + max_steps`` steps.
+
+For speed the protocol runner uses :meth:`GdbenchEnv.advance` (physics + goal check, no
+observation) and :meth:`GdbenchEnv.observe` (only the cameras a policy will read).
+"""
+
+from __future__ import annotations
+
+import string
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from gdbench.sim.cameras import CameraRenderer
+from gdbench.sim.placement import sample_poses
+from gdbench.sim.predicates import BoundPredicate
+from gdbench.sim.scene import SceneObject, TableScene, state_hash
+
+if TYPE_CHECKING:
+    from gdbench.suites.spec import TaskSpec
+
+CAMERAS = ("agentview", "robot0_eye_in_hand")
+INSTRUCTION_CHARSET = string.ascii_letters + string.digits + " ,.;:'-_()&/"
+
+
+def mat_to_axis_angle(mat: np.ndarray) -> np.ndarray:
+    """Axis-angle vector (axis * angle, angle in [0, pi]) of a rotation matrix."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
+    if q[0] < 0:
+        q = -q
+    s = np.linalg.norm(q[1:])
+    if s < 1e-12:
+        return np.zeros(3)
+    angle = 2.0 * np.arctan2(s, q[0])
+    return q[1:] / s * angle
+
+
+def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
+    return q
+
+
+class GdbenchEnv(gym.Env):
+    """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        task: TaskSpec,
+        init_states: np.ndarray | None = None,
+        cameras: tuple[str, ...] | list[str] = CAMERAS,
+        image_size: int | tuple[int, int] = 256,
+        depth: bool = False,
+        privileged: bool = True,
+        render_mode: str | None = None,
+    ) -> None:
+        unknown = [c for c in cameras if c not in CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; valid: rgb_array or None")
+        self.task = task
+        self.cameras = tuple(cameras)
+        h, w = (image_size, image_size) if isinstance(image_size, int) else image_size
+        self.image_hw = (int(h), int(w))
+        self.depth = bool(depth)
+        self.privileged = bool(privileged)
+        self.render_mode = render_mode
+        objs = tuple(SceneObject(o.name, o.model(), o.fixed_pose) for o in task.objects)
+        self.scene = TableScene(objs)
+        self.object_names = [o.name for o in task.objects]
+        self.goal = [self._bind(p) for p in task.goal]
+        self.max_episode_steps = task.settle_steps + task.max_steps
+        self._renderers: dict[tuple[int, int], CameraRenderer] = {}
+        if init_states is not None:
+            init_states = np.asarray(init_states, dtype=np.float64)
+            if init_states.ndim != 2 or init_states.shape[1] != self.scene.state_size():
+                raise ValueError(
+                    f"init states of {task.suite}/{task.name} have shape {init_states.shape}; this scene's "
+                    f"state has {self.scene.state_size()} values (regenerate with `gdbench plan --write`)"
+                )
+        self.init_states = init_states
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), dtype=np.float32)
+        obs: dict[str, spaces.Space] = {
+            "state": spaces.Box(-np.inf, np.inf, (8,), dtype=np.float64),
+            "instruction": spaces.Text(max_length=512, min_length=1, charset=INSTRUCTION_CHARSET),
+        }
+        if self.privileged:
+            pose = spaces.Box(-np.inf, np.inf, (7,), dtype=np.float64)
+            obs["privileged"] = spaces.Dict({**{n: pose for n in self.object_names}, "eef": pose})
+        for cam in self.cameras:
+            obs[f"{cam}_image"] = spaces.Box(0, 255, (*self.image_hw, 3), dtype=np.uint8)
+            if self.depth:
+                obs[f"{cam}_depth"] = spaces.Box(0.0, np.inf, (*self.image_hw, 1), dtype=np.float32)
+        self.observation_space = spaces.Dict(obs)
+        self._steps = 0
+        self._trial: int | None = None
+        self._init_hash = ""
+        self._last_success = False
+
+    # ------------------------------------------------------------------ set-up
+    def _bind(self, p: Any) -> BoundPredicate:
+        idx = self.scene.object_index
+        target = self.task.object(p.target).model()
+        region = target.regions[p.region]
+        return BoundPredicate(p, idx[p.subject], idx[p.target], np.array(region.center), np.array(region.half))
+
+    @property
+    def num_trials(self) -> int:
+        return 0 if self.init_states is None else len(self.init_states)
+
+    def sample_state(self, rng: np.random.Generator) -> np.ndarray:
+        """A fresh collision-free scene drawn from ``rng`` (integration-state vector)."""
+        return self.scene.compose_state(sample_poses(self.task.objects, rng))
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        trial = options.pop("trial", None)
+        state = options.pop("state", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid options: trial, state")
+        if trial is not None:
+            if self.init_states is None:
+                raise ValueError(f"{self.task.env_id} has no frozen init states; reset without a trial")
+            if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or not (
+                0 <= trial < len(self.init_states)
+            ):
+                raise ValueError(f"trial must be an integer in [0, {len(self.init_states) - 1}], got {trial!r}")
+            state = self.init_states[int(trial)]
+            self._trial = int(trial)
+        elif state is None:
+            state = self.sample_state(self.np_random)
+            self._trial = None
+        else:
+            self._trial = None
+        self.scene.restore(np.asarray(state, dtype=np.float64))
+        self._init_hash = state_hash(state)
+        self._steps = 0
+        info = self._info(self._evaluate())
+        return self.observe(), info
+
+    def step(self, action: np.ndarray):
+        reward, terminated, truncated, info = self.advance(action)
+        return self.observe(), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return np.ascontiguousarray(self._renderer().rgb(self.scene.mj_data, "agentview")[::-1])
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+        scene = getattr(self, "scene", None)
+        if scene is not None:
+            scene.close()
+
+    # ------------------------------------------------------------------ fast path
+    def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
+        """One control step without building an observation: (reward, terminated, truncated, info)."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (7,):
+            raise ValueError(f"action must have 7 values (dx dy dz, rx ry rz, gripper), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        self.scene.control_step(np.clip(a, -1.0, 1.0))
+        self._steps += 1
+        truth = self._evaluate()
+        success = all(truth.values())
+        truncated = (not success) and self._steps >= self.max_episode_steps
+        return (1.0 if success else 0.0), success, truncated, self._info(truth)
+
+    def observe(self, cameras: tuple[str, ...] | None = None) -> dict[str, Any]:
+        """The observation; ``cameras`` limits which images are rendered (default: all configured)."""
+        scene = self.scene
+        pos, rot = scene.eef_pose()
+        obs: dict[str, Any] = {
+            "state": np.concatenate([pos, mat_to_axis_angle(rot), scene.gripper_qpos()]),
+            "instruction": self.task.instruction,
+        }
+        if self.privileged:
+            opos, oquat = scene.object_poses()
+            priv = {n: np.concatenate([opos[i], oquat[i]]) for i, n in enumerate(self.object_names)}
+            priv["eef"] = np.concatenate([pos, mat_to_quat(rot)])
+            obs["privileged"] = priv
+        for cam in self.cameras if cameras is None else cameras:
+            r = self._renderer()
+            obs[f"{cam}_image"] = r.rgb(scene.mj_data, cam)
+            if self.depth:
+                obs[f"{cam}_depth"] = r.depth(scene.mj_data, cam)
+        return obs
+
+    def state_hash(self) -> str:
+        """Hash of the current full integration state (for determinism checks)."""
+        return state_hash(self.scene.get_state())
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def init_state_hash(self) -> str:
+        return self._init_hash
+
+    # ------------------------------------------------------------------ internals
+    def _renderer(self) -> CameraRenderer:
+        r = self._renderers.get(self.image_hw)
+        if r is None:
+            r = self._renderers[self.image_hw] = CameraRenderer(self.scene.mj_model, *self.image_hw)
+        return r
+
+    def _evaluate(self) -> dict[str, bool]:
+        pos, quat = self.scene.object_poses()
+        contacts = self.scene.contact_pairs()
+        return {b.predicate.text: b.holds(pos, quat, contacts) for b in self.goal}
+
+    def _info(self, truth: dict[str, bool]) -> dict[str, Any]:
+        return {
+            "success": all(truth.values()),
+            "subgoals": truth,
+            "trial": self._trial,
+            "step": self._steps,
+            "init_state_hash": self._init_hash,
+        }

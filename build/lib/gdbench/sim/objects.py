@@ -1,0 +1,393 @@
+"""Procedural objects and fixtures built from MJCF primitives (no downloaded assets).
+
+Every object is described by an :class:`ObjectModel`: a list of primitive geoms in the object's
+own frame (origin at the centre of its bounding box), its bounding half-size, and the geometry
+facts that predicates and scripted experts need (grasp, support surface, container interior).
+:func:`to_mujoco_object` turns a model into a robosuite ``CompositeObject``; objects get a free
+joint, fixtures are static.
+
+Catalogue names are stable identifiers used by suite files (``suites/*.toml``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+RGBA = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Geom:
+    """One primitive: ``type`` is a MuJoCo geom type, ``size`` its MuJoCo size, ``pos``/``yaw`` in the object frame."""
+
+    type: str
+    size: tuple[float, ...]
+    pos: tuple[float, float, float]
+    rgba: RGBA
+    yaw: float = 0.0
+    collide: bool = True
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """How a top-down parallel-jaw grasp takes the object.
+
+    ``kind="rim"``: pinch a vertical wall at ``radius`` from the centre (bowls, cups).
+    ``kind="body"``: close across the body; ``axis`` is the object-frame axis (0=x, 1=y) the
+    fingers close along; ``z`` is the grasp height above the object's bottom.
+    """
+
+    kind: str
+    z: float
+    axis: int = 1
+    radius: float = 0.0
+
+
+@dataclass(frozen=True)
+class Region:
+    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``."""
+
+    center: tuple[float, float, float]
+    half: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """Geometry and semantics of one catalogue entry."""
+
+    kind: str
+    geoms: tuple[Geom, ...]
+    half_size: tuple[float, float, float]
+    fixture: bool = False
+    density: float = 400.0
+    friction: float = 1.0
+    grasp: Grasp | None = None
+    # named regions (``top`` = support surface, ``inside`` = container interior, ...)
+    regions: dict[str, Region] = field(default_factory=dict)
+    description: str = ""
+
+    @property
+    def footprint_radius(self) -> float:
+        return float(math.hypot(self.half_size[0], self.half_size[1]))
+
+    @property
+    def bottom(self) -> float:
+        """Lowest point of the collision geometry, in the object frame (negative)."""
+        return min(g.pos[2] - _z_extent(g) for g in self.geoms if g.collide)
+
+    @property
+    def xy_bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the collision geometry in the object frame."""
+        xs: list[float] = []
+        ys: list[float] = []
+        for g in self.geoms:
+            if not g.collide:
+                continue
+            if g.type == "box":
+                c, s = abs(math.cos(g.yaw)), abs(math.sin(g.yaw))
+                ex, ey = c * g.size[0] + s * g.size[1], s * g.size[0] + c * g.size[1]
+            else:
+                ex = ey = g.size[0]
+            xs += [g.pos[0] - ex, g.pos[0] + ex]
+            ys += [g.pos[1] - ey, g.pos[1] + ey]
+        return min(xs), max(xs), min(ys), max(ys)
+
+    @property
+    def top(self) -> float:
+        """Highest point of the collision geometry, in the object frame."""
+        return max(g.pos[2] + _z_extent(g) for g in self.geoms if g.collide)
+
+
+def _z_extent(g: Geom) -> float:
+    if g.type == "box":
+        return g.size[2]
+    if g.type in ("cylinder", "capsule"):
+        return g.size[1] + (g.size[0] if g.type == "capsule" else 0.0)
+    return g.size[0]
+
+
+# ---------------------------------------------------------------- primitive builders
+
+
+def _ring(radius: float, thickness: float, height: float, z0: float, rgba: RGBA, n: int = 16) -> list[Geom]:
+    """A vertical cylindrical wall made of ``n`` boxes; ``z0`` is the wall's bottom."""
+    half_tan = radius * math.tan(math.pi / n) * 1.08
+    out = []
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        out.append(
+            Geom(
+                "box",
+                (thickness / 2, half_tan, height / 2),
+                (radius * math.cos(a), radius * math.sin(a), z0 + height / 2),
+                rgba,
+                yaw=a,
+            )
+        )
+    return out
+
+
+def _open_box(
+    inner: tuple[float, float], wall: float, height: float, floor: float, z0: float, rgba: RGBA
+) -> list[Geom]:
+    """A tray: floor plus four walls; ``inner`` are interior half-sizes, ``z0`` the floor's bottom."""
+    ix, iy = inner
+    wz = z0 + floor + height / 2
+    return [
+        Geom("box", (ix + wall, iy + wall, floor / 2), (0, 0, z0 + floor / 2), rgba),
+        Geom("box", (wall / 2, iy + wall, height / 2), (ix + wall / 2, 0, wz), rgba),
+        Geom("box", (wall / 2, iy + wall, height / 2), (-ix - wall / 2, 0, wz), rgba),
+        Geom("box", (ix, wall / 2, height / 2), (0, iy + wall / 2, wz), rgba),
+        Geom("box", (ix, wall / 2, height / 2), (0, -iy - wall / 2, wz), rgba),
+    ]
+
+
+def _shift(geoms: list[Geom], dz: float) -> tuple[Geom, ...]:
+    return tuple(Geom(g.type, g.size, (g.pos[0], g.pos[1], g.pos[2] + dz), g.rgba, g.yaw, g.collide) for g in geoms)
+
+
+# ---------------------------------------------------------------- catalogue
+
+BLACK: RGBA = (0.06, 0.06, 0.07, 1.0)
+WHITE: RGBA = (0.93, 0.93, 0.90, 1.0)
+WOOD: RGBA = (0.55, 0.36, 0.20, 1.0)
+WOOD_DARK: RGBA = (0.40, 0.25, 0.13, 1.0)
+
+
+def black_bowl() -> ObjectModel:
+    r, h, t = 0.055, 0.045, 0.008
+    geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), BLACK)]
+    geoms += _ring(r - t / 2, t, h - t, t, BLACK)
+    return ObjectModel(
+        "black_bowl",
+        _shift(geoms, -h / 2),
+        (r, r, h / 2),
+        density=500.0,
+        grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
+        regions={"top": Region((0, 0, -h / 2 + t), (r - t, r - t, 0))},
+        description="black bowl, 11 cm across, grasped by its rim",
+    )
+
+
+def plate() -> ObjectModel:
+    r, h = 0.085, 0.016
+    geoms = [
+        Geom("cylinder", (r, h / 2), (0, 0, 0), WHITE),
+        Geom("cylinder", (r * 0.62, 0.0008), (0, 0, h / 2), (0.80, 0.82, 0.86, 1.0), collide=False),
+    ]
+    return ObjectModel(
+        "plate",
+        tuple(geoms),
+        (r, r, h / 2),
+        density=2500.0,
+        regions={"top": Region((0, 0, h / 2), (r, r, 0))},
+        description="white plate, 17 cm across",
+    )
+
+
+def ramekin() -> ObjectModel:
+    r, h, t = 0.035, 0.04, 0.006
+    rgba: RGBA = (0.90, 0.85, 0.70, 1.0)
+    geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), rgba)] + _ring(r - t / 2, t, h - t, t, rgba, n=12)
+    return ObjectModel(
+        "ramekin",
+        _shift(geoms, -h / 2),
+        (r, r, h / 2),
+        density=1500.0,
+        regions={"top": Region((0, 0, h / 2), (r, r, 0))},
+        description="cream ramekin, 7 cm across",
+    )
+
+
+def cookie_box() -> ObjectModel:
+    hx, hy, hz = 0.075, 0.045, 0.025
+    geoms = [
+        Geom("box", (hx, hy, hz), (0, 0, 0), (0.80, 0.12, 0.10, 1.0)),
+        Geom("box", (hx * 0.6, hy * 0.6, 0.0008), (0, 0, hz), (0.95, 0.80, 0.35, 1.0), collide=False),
+    ]
+    return ObjectModel(
+        "cookie_box",
+        tuple(geoms),
+        (hx, hy, hz),
+        density=600.0,
+        regions={"top": Region((0, 0, hz), (hx, hy, 0))},
+        description="red cookie box lying flat, 15 x 9 x 5 cm",
+    )
+
+
+def basket() -> ObjectModel:
+    inner, wall, height, floor = (0.10, 0.08), 0.01, 0.07, 0.01
+    hz = (floor + height) / 2
+    rgba: RGBA = (0.72, 0.55, 0.32, 1.0)
+    geoms = _open_box(inner, wall, height, floor, -hz, rgba)
+    return ObjectModel(
+        "basket",
+        tuple(geoms),
+        (inner[0] + wall, inner[1] + wall, hz),
+        density=900.0,
+        regions={"inside": Region((0, 0, -hz + floor + height / 2), (inner[0], inner[1], height / 2 + 0.06))},
+        description="woven basket, 22 x 18 cm, 8 cm deep",
+    )
+
+
+def flat_stove() -> ObjectModel:
+    hx, hy, hz = 0.10, 0.10, 0.012
+    geoms = [
+        Geom("box", (hx, hy, hz), (0, 0, 0), (0.12, 0.12, 0.13, 1.0)),
+        Geom("cylinder", (0.055, 0.001), (0, 0, hz), (0.55, 0.12, 0.08, 1.0), collide=False),
+        Geom("cylinder", (0.035, 0.0015), (0, 0, hz), (0.20, 0.20, 0.22, 1.0), collide=False),
+        Geom("box", (0.012, 0.012, 0.008), (-hx + 0.015, hy - 0.02, hz + 0.008), (0.75, 0.75, 0.75, 1.0)),
+    ]
+    return ObjectModel(
+        "flat_stove",
+        tuple(geoms),
+        (hx, hy, hz + 0.016),
+        fixture=True,
+        regions={"top": Region((0, 0, hz), (0.06, 0.06, 0)), "cook": Region((0, 0, hz), (0.06, 0.06, 0))},
+        description="flat stove top with one burner",
+    )
+
+
+def wooden_cabinet() -> ObjectModel:
+    """A small cabinet whose top drawer is pulled out towards the robot (-x)."""
+    hx, hy, hz = 0.07, 0.11, 0.10
+    drawer_floor_z = 0.135 - hz  # drawer floor, relative to the cabinet centre
+    tray_inner = (0.105, 0.10)
+    tray_x = -hx - tray_inner[0] - 0.01 + 0.02  # tray centre (overlaps the carcass front by 2 cm)
+    geoms = [Geom("box", (hx, hy, hz), (0, 0, 0), WOOD)]
+    # decorative lower drawer fronts
+    for z in (-0.055, 0.01):
+        geoms.append(Geom("box", (0.002, hy * 0.9, 0.028), (-hx - 0.002, 0, z), WOOD_DARK, collide=False))
+    tray = _open_box(tray_inner, 0.01, 0.04, 0.01, drawer_floor_z, WOOD_DARK)
+    geoms += [Geom(g.type, g.size, (g.pos[0] + tray_x, g.pos[1], g.pos[2]), g.rgba) for g in tray]
+    geoms.append(Geom("box", (0.006, 0.02, 0.008), (tray_x - tray_inner[0] - 0.016, 0, drawer_floor_z + 0.03), (0.8, 0.8, 0.8, 1.0)))
+    return ObjectModel(
+        "wooden_cabinet",
+        tuple(geoms),
+        (hx, hy, hz),
+        fixture=True,
+        regions={
+            "top": Region((0, 0, hz), (hx, hy, 0)),
+            "top_drawer": Region((tray_x, 0, drawer_floor_z + 0.01 + 0.02), (tray_inner[0], tray_inner[1], 0.02)),
+        },
+        description="wooden cabinet, its top drawer open towards the robot",
+    )
+
+
+# groceries: (kind, shape, dims, body colour, accent colour, description)
+def _can(kind: str, r: float, h: float, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
+    geoms = (
+        Geom("cylinder", (r, h / 2), (0, 0, 0), body),
+        Geom("cylinder", (r + 0.0015, h * 0.22), (0, 0, 0.0), band, collide=False),
+        Geom("cylinder", (r * 0.92, 0.002), (0, 0, h / 2), (0.78, 0.78, 0.80, 1.0), collide=False),
+    )
+    return ObjectModel(kind, geoms, (r, r, h / 2), density=500.0, grasp=Grasp("body", z=h * 0.6, axis=1),
+                       regions={"top": Region((0, 0, h / 2), (r, r, 0))}, description=desc)
+
+
+def _bottle(kind: str, r: float, h: float, body: RGBA, cap: RGBA, desc: str, square: bool = False) -> ObjectModel:
+    body_h = h * 0.72
+    neck_h = h - body_h
+    z0 = -h / 2
+    if square:
+        main = Geom("box", (r, r * 0.8, body_h / 2), (0, 0, z0 + body_h / 2), body)
+    else:
+        main = Geom("cylinder", (r, body_h / 2), (0, 0, z0 + body_h / 2), body)
+    geoms = (
+        main,
+        Geom("cylinder", (r * 0.55, neck_h * 0.3), (0, 0, z0 + body_h + neck_h * 0.3), body),
+        Geom("cylinder", (r * 0.5, neck_h * 0.2), (0, 0, z0 + body_h + neck_h * 0.8), cap),
+    )
+    return ObjectModel(kind, geoms, (r, r, h / 2), density=450.0, grasp=Grasp("body", z=body_h * 0.7, axis=1),
+                       description=desc)
+
+
+def _box(kind: str, hx: float, hy: float, hz: float, body: RGBA, accent: RGBA, desc: str) -> ObjectModel:
+    geoms = (
+        Geom("box", (hx, hy, hz), (0, 0, 0), body),
+        Geom("box", (hx * 0.7, hy + 0.0008, hz * 0.45), (0, 0, 0), accent, collide=False),
+    )
+    return ObjectModel(kind, geoms, (hx, hy, hz), density=450.0, grasp=Grasp("body", z=hz * 1.3, axis=1),
+                       regions={"top": Region((0, 0, hz), (hx, hy, 0))}, description=desc)
+
+
+def _carton(kind: str, hw: float, hz: float, body: RGBA, top: RGBA, desc: str) -> ObjectModel:
+    geoms = (
+        Geom("box", (hw, hw, hz), (0, 0, 0), body),
+        Geom("box", (hw, hw * 0.15, 0.012), (0, 0, hz + 0.012), top),
+        Geom("box", (hw + 0.0008, hw * 0.6, hz * 0.3), (0, 0, hz * 0.2), top, collide=False),
+    )
+    return ObjectModel(kind, geoms, (hw, hw, hz + 0.012), density=350.0,
+                       grasp=Grasp("body", z=2 * hz * 0.8, axis=1), description=desc)
+
+
+_GROCERIES: dict[str, Callable[[], ObjectModel]] = {
+    "alphabet_soup": lambda: _can("alphabet_soup", 0.033, 0.085, (0.85, 0.15, 0.12, 1.0), (0.95, 0.95, 0.92, 1.0),
+                                  "red and white soup can"),
+    "tomato_sauce": lambda: _can("tomato_sauce", 0.028, 0.065, (0.70, 0.05, 0.05, 1.0), (0.20, 0.60, 0.20, 1.0),
+                                 "short dark-red can with a green band"),
+    "bbq_sauce": lambda: _bottle("bbq_sauce", 0.027, 0.12, (0.35, 0.16, 0.06, 1.0), (0.10, 0.10, 0.10, 1.0),
+                                 "square brown sauce bottle", square=True),
+    "ketchup": lambda: _bottle("ketchup", 0.026, 0.13, (0.90, 0.10, 0.08, 1.0), (0.95, 0.95, 0.95, 1.0),
+                               "round red bottle, white cap"),
+    "salad_dressing": lambda: _bottle("salad_dressing", 0.022, 0.14, (0.85, 0.85, 0.55, 1.0), (0.15, 0.50, 0.15, 1.0),
+                                      "slim pale-yellow bottle, green cap"),
+    "butter": lambda: _box("butter", 0.05, 0.024, 0.018, (0.98, 0.90, 0.35, 1.0), (0.95, 0.95, 0.95, 1.0),
+                           "long flat yellow butter pack"),
+    "cream_cheese": lambda: _box("cream_cheese", 0.045, 0.03, 0.02, (0.75, 0.80, 0.88, 1.0), (0.10, 0.25, 0.60, 1.0),
+                                 "flat silver-blue cream cheese box"),
+    "chocolate_pudding": lambda: _box("chocolate_pudding", 0.035, 0.028, 0.03, (0.38, 0.20, 0.10, 1.0),
+                                      (0.95, 0.55, 0.10, 1.0), "small brown box with an orange band"),
+    "milk": lambda: _carton("milk", 0.03, 0.06, (0.97, 0.97, 0.97, 1.0), (0.15, 0.35, 0.85, 1.0),
+                            "white milk carton, blue top"),
+    "orange_juice": lambda: _carton("orange_juice", 0.03, 0.06, (0.98, 0.55, 0.05, 1.0), (0.20, 0.65, 0.15, 1.0),
+                                    "orange juice carton, green top"),
+}
+
+CATALOGUE: dict[str, Callable[[], ObjectModel]] = {
+    "black_bowl": black_bowl,
+    "plate": plate,
+    "ramekin": ramekin,
+    "cookie_box": cookie_box,
+    "basket": basket,
+    "flat_stove": flat_stove,
+    "wooden_cabinet": wooden_cabinet,
+    **_GROCERIES,
+}
+
+
+def build_model(kind: str) -> ObjectModel:
+    """Return the :class:`ObjectModel` of a catalogue entry (KeyError if unknown)."""
+    return CATALOGUE[kind]()
+
+
+def to_mujoco_object(name: str, model: ObjectModel):  # -> robosuite CompositeObject
+    """Build the robosuite object for ``model`` under instance ``name``."""
+    from robosuite.models.objects import CompositeObject
+
+    geoms = list(model.geoms)
+    quats = [np.array([math.cos(g.yaw / 2), 0, 0, math.sin(g.yaw / 2)]) for g in geoms]
+    joints = None if model.fixture else [{"type": "free", "damping": "0.0005"}]
+    return CompositeObject(
+        name=name,
+        total_size=list(model.half_size),
+        geom_types=[g.type for g in geoms],
+        geom_sizes=[list(g.size) for g in geoms],
+        geom_locations=[list(g.pos) for g in geoms],
+        geom_quats=quats,
+        geom_names=[f"g{i}" for i in range(len(geoms))],
+        geom_rgbas=[list(g.rgba) for g in geoms],
+        geom_frictions=[[model.friction, 0.005, 0.0001]] * len(geoms),
+        geom_condims=[4] * len(geoms),
+        density=[model.density if g.collide else 0.0 for g in geoms],
+        solref=(0.01, 1.0),
+        solimp=(0.95, 0.99, 0.001),
+        locations_relative_to_center=True,
+        joints=joints,
+        obj_types=["all" if g.collide else "visual" for g in geoms],
+        duplicate_collision_geoms=True,
+    )

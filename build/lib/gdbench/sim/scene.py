@@ -1,0 +1,266 @@
+"""The robosuite scene of one task: a table, a Panda with OSC_POSE, procedural objects and fixtures.
+
+:class:`TableScene` is the only class in gdbench that inherits from robosuite. It is built once
+per task; trials are restored with :meth:`TableScene.restore`, which writes MuJoCo's full
+integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, actuator state, warm-start
+accelerations, controls, applied forces, mocap) after ``mj_resetData`` and re-seeds the
+controllers' goals from it, so that the same actions reproduce the same rollout bit for bit in
+any process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import array_to_string
+
+from gdbench.sim.objects import ObjectModel, to_mujoco_object
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+TABLE_TOP_Z = 0.8
+TABLE_FULL_SIZE = (0.8, 1.0, 0.05)
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One object instance of a scene. Fixtures carry their fixed pose (table frame x, y, yaw)."""
+
+    name: str
+    model: ObjectModel
+    fixed_pose: tuple[float, float, float] | None = None
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """MuJoCo (w, x, y, z) quaternion of a rotation about +z."""
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+# robosuite's agentview crops the table's sides (a cabinet at the edge falls out of view); gdbench's
+# looks at the whole table top from the same side, a little higher and wider.
+AGENTVIEW_POS = (0.58, 0.0, 1.45)
+AGENTVIEW_TARGET = (-0.04, 0.0, 0.82)
+AGENTVIEW_FOVY = 60.0
+
+
+def _aim_camera(arena: TableArena, name: str, pos: tuple[float, float, float],
+                target: tuple[float, float, float], fovy: float) -> None:
+    cam = arena.worldbody.find(f"./camera[@name='{name}']")
+    if cam is None:
+        raise RuntimeError(f"the table arena has no camera {name!r}")
+    p, t = np.asarray(pos), np.asarray(target)
+    z = (p - t) / np.linalg.norm(p - t)  # MuJoCo cameras look along their -z axis
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    for attr in ("quat", "euler", "axisangle", "zaxis"):
+        cam.attrib.pop(attr, None)
+    cam.set("pos", array_to_string(p))
+    cam.set("xyaxes", array_to_string(np.concatenate([x, y])))
+    cam.set("fovy", str(fovy))
+
+
+class TableScene(ManipulationEnv):
+    """A Panda at a table with the given objects; physics only (gdbench renders and observes itself)."""
+
+    def __init__(self, objects: tuple[SceneObject, ...], control_freq: int = 20) -> None:
+        self.scene_objects = objects
+        self.object_index = {o.name: i for i, o in enumerate(objects)}
+        super().__init__(
+            robots="Panda",
+            gripper_types="default",
+            initialization_noise={"magnitude": 0.0, "type": "gaussian"},
+            use_camera_obs=False,
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            control_freq=control_freq,
+            lite_physics=True,
+            horizon=10_000_000,
+            ignore_done=True,
+            hard_reset=False,
+            renderer="mujoco",
+        )
+
+    # ------------------------------------------------------------------ robosuite hooks
+    def _load_model(self) -> None:
+        super()._load_model()
+        robot = self.robots[0]
+        robot.robot_model.set_base_xpos(robot.robot_model.base_xpos_offset["table"](TABLE_FULL_SIZE[0]))
+        arena = TableArena(table_full_size=TABLE_FULL_SIZE, table_friction=(1.0, 0.005, 0.0001),
+                           table_offset=(0, 0, TABLE_TOP_Z))
+        arena.set_origin([0, 0, 0])
+        _aim_camera(arena, "agentview", AGENTVIEW_POS, AGENTVIEW_TARGET, AGENTVIEW_FOVY)
+        self._mj_objects = []
+        for so in self.scene_objects:
+            obj = to_mujoco_object(so.name, so.model)
+            if so.fixed_pose is not None:
+                x, y, yaw = so.fixed_pose
+                body = obj.get_obj()
+                body.set("pos", array_to_string([x, y, TABLE_TOP_Z - so.model.bottom]))
+                body.set("quat", array_to_string(yaw_quat(yaw)))
+            self._mj_objects.append(obj)
+        self.model = ManipulationTask(
+            mujoco_arena=arena,
+            mujoco_robots=[robot.robot_model],
+            mujoco_objects=self._mj_objects,
+        )
+
+    def _setup_references(self) -> None:
+        super()._setup_references()
+        m = self.sim.model._model
+        # several contact points for cylinder/box pairs (without it a plate sinks 7 mm into the table)
+        m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
+        self.body_ids = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.root_body) for o in self._mj_objects]
+        )
+        self.free_qpos_adr: dict[str, int] = {}
+        self.free_qvel_adr: dict[str, int] = {}
+        for so, obj in zip(self.scene_objects, self._mj_objects):
+            if so.fixed_pose is None:
+                jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, obj.joints[0])
+                self.free_qpos_adr[so.name] = int(m.jnt_qposadr[jid])
+                self.free_qvel_adr[so.name] = int(m.jnt_dofadr[jid])
+        # geom -> owning object index (-1: robot, table, world)
+        owner = np.full(m.ngeom, -1, dtype=np.int64)
+        root = m.body_rootid
+        for i, bid in enumerate(self.body_ids):
+            owner[np.isin(root[m.geom_bodyid], [bid])] = i
+        self.geom_owner = owner
+        robot = self.robots[0]
+        self.eef_site_id = int(robot.eef_site_id["right"])
+        self.gripper_qpos_adr = np.array(robot._ref_gripper_joint_pos_indexes["right"])
+        gripper_geoms = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+            for g in robot.gripper["right"].contact_geoms
+        ]
+        self.gripper_geom_mask = np.zeros(m.ngeom, dtype=bool)
+        self.gripper_geom_mask[[g for g in gripper_geoms if g >= 0]] = True
+
+    def _setup_observables(self) -> OrderedDict:
+        return OrderedDict()  # gdbench builds observations itself (see gdbench.sim.env)
+
+    def reward(self, action=None) -> float:
+        return 0.0
+
+    # ------------------------------------------------------------------ physics
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        return self.sim.model._model
+
+    @property
+    def mj_data(self) -> mujoco.MjData:
+        return self.sim.data._data
+
+    def control_step(self, action: np.ndarray) -> None:
+        """Advance one control step (``control_timestep`` of physics) with the OSC/gripper controllers."""
+        substeps = round(self.control_timestep / self.model_timestep)
+        policy_step = True
+        for _ in range(substeps):
+            self.sim.step1()
+            self._pre_action(action, policy_step)
+            self.sim.step2()
+            policy_step = False
+        self.timestep += 1
+        self.cur_time += self.control_timestep
+
+    def get_state(self) -> np.ndarray:
+        """MuJoCo's full integration state (float64 vector)."""
+        m, d = self.mj_model, self.mj_data
+        out = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+        mujoco.mj_getState(m, d, out, STATE_SPEC)
+        return out
+
+    def state_size(self) -> int:
+        return int(mujoco.mj_stateSize(self.mj_model, STATE_SPEC))
+
+    def restore(self, state: np.ndarray) -> None:
+        """Reset to ``state`` (from :meth:`get_state`) and re-seed the controllers from it.
+
+        This is robosuite's soft reset without its costly parts (reloading the controller
+        configuration, rebuilding observables): ``mj_resetData`` + ``mj_setState`` restore every
+        integration quantity, and the controllers' goals are re-seeded from the restored pose,
+        which is all the state they carry from one control step to the next (each part
+        controller's cached reference data is recomputed first, or the goals would be re-seeded from
+        the previous episode's last pose).
+        """
+        if state.shape != (self.state_size(),):
+            raise ValueError(f"state has shape {state.shape}, this scene needs ({self.state_size()},)")
+        m, d = self.mj_model, self.mj_data
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_setState(m, d, np.ascontiguousarray(state, dtype=np.float64), STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        robot = self.robots[0]
+        robot.composite_controller.update_state()
+        for controller in robot.composite_controller.part_controllers.values():
+            controller.update(force=True)  # reference pose, Jacobians, mass matrix of the restored state
+        robot.composite_controller.reset()  # goals := the restored pose
+        for arm in robot.arms:
+            robot.gripper[arm].current_action = np.zeros(robot.gripper[arm].dof)
+        self.timestep = 0
+        self.cur_time = 0.0
+        self.done = False
+
+    def compose_state(self, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        """The integration state with the robot at its home pose and free objects at ``poses`` (pos, wxyz)."""
+        self.reset()
+        m, d = self.mj_model, self.mj_data
+        qpos = d.qpos.copy()
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = qpos
+        for name, (pos, quat) in poses.items():
+            a = self.free_qpos_adr[name]
+            d.qpos[a : a + 3] = pos
+            d.qpos[a + 3 : a + 7] = quat
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        return self.get_state()
+
+    # ------------------------------------------------------------------ reading the state
+    def contact_pairs(self) -> set[tuple[int, int]]:
+        """Pairs (i, j), i < j, of object indices in contact; index -1 is robot/table/world."""
+        d = self.mj_data
+        n = d.ncon
+        if n == 0:
+            return set()
+        g = d.contact.geom[:n]
+        a = self.geom_owner[g[:, 0]]
+        b = self.geom_owner[g[:, 1]]
+        lo = np.minimum(a, b)
+        hi = np.maximum(a, b)
+        return set(zip(lo.tolist(), hi.tolist()))
+
+    def gripper_contacts(self) -> set[int]:
+        """Object indices touched by the gripper's fingers."""
+        d = self.mj_data
+        n = d.ncon
+        if n == 0:
+            return set()
+        g = d.contact.geom[:n]
+        out = set(self.geom_owner[g[self.gripper_geom_mask[g[:, 0]], 1]].tolist())
+        out |= set(self.geom_owner[g[self.gripper_geom_mask[g[:, 1]], 0]].tolist())
+        out.discard(-1)
+        return out
+
+    def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (n, 3) and (w, x, y, z) quaternions (n, 4) of all scene objects."""
+        d = self.mj_data
+        return d.xpos[self.body_ids].copy(), d.xquat[self.body_ids].copy()
+
+    def eef_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Grip-site position and rotation matrix."""
+        d = self.mj_data
+        return d.site_xpos[self.eef_site_id].copy(), d.site_xmat[self.eef_site_id].reshape(3, 3).copy()
+
+    def gripper_qpos(self) -> np.ndarray:
+        return self.mj_data.qpos[self.gripper_qpos_adr].copy()
+
+
+def state_hash(state: np.ndarray) -> str:
+    """Content hash of a state vector (sha256 of its float64 little-endian bytes, 16 hex digits)."""
+    return hashlib.sha256(np.ascontiguousarray(state, dtype="<f8").tobytes()).hexdigest()[:16]

@@ -1,0 +1,120 @@
+"""Frozen initial states: 50 per task, drawn from seeds of (suite, task, trial), committed to git.
+
+Trial ``i`` of ``suite/task`` starts from the scene sampled (collision-free) with the seed
+:func:`gdbench.seeding.trial_seed` ``(suite, task, i)``, stored as MuJoCo's full integration
+state. Files: ``suites/init_states/<suite>/<task>.npz`` (``states``, ``seeds``) and a manifest
+``suites/init_states/<suite>.json`` with each state's content hash. ``gdbench plan --verify``
+regenerates every state and reports any difference; loading checks the hashes.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gdbench.paths import suites_dir
+from gdbench.seeding import trial_seed
+from gdbench.sim.scene import state_hash
+from gdbench.suites.errors import GdbenchError
+from gdbench.suites.spec import SuiteSpec, TaskSpec
+
+
+class InitStateError(GdbenchError):
+    """Frozen init states are missing, corrupt or do not match the scene."""
+
+
+def states_dir(suite: str, root: Path | None = None) -> Path:
+    return (root or suites_dir()) / "init_states" / suite
+
+
+def manifest_path(suite: str, root: Path | None = None) -> Path:
+    return (root or suites_dir()) / "init_states" / f"{suite}.json"
+
+
+def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarray]:
+    """Sample the ``task.trials`` frozen states of a task (builds the scene unless ``env`` is given)."""
+    from gdbench.sim.env import GdbenchEnv
+
+    own = env is None
+    env = env or GdbenchEnv(task, cameras=())
+    try:
+        seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
+        states = np.stack([env.sample_state(np.random.default_rng(int(s))) for s in seeds])
+    finally:
+        if own:
+            env.close()
+    return states, seeds
+
+
+def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> Path:
+    """Generate and write the frozen states of every task of ``suite``; returns the manifest path."""
+    d = states_dir(suite.name, root)
+    d.mkdir(parents=True, exist_ok=True)
+    manifest: dict = {"suite": suite.name, "version": suite.version, "tasks": {}}
+    for task in suite.tasks:
+        states, seeds = generate_task_states(task)
+        np.savez_compressed(d / f"{task.name}.npz", states=states, seeds=seeds)
+        manifest["tasks"][task.name] = {
+            "trials": len(states),
+            "state_size": int(states.shape[1]),
+            "hashes": [state_hash(s) for s in states],
+        }
+        if progress is not None:
+            progress(task.name)
+    path = manifest_path(suite.name, root)
+    path.write_text(json.dumps(manifest, indent=1) + "\n")
+    return path
+
+
+@dataclass(frozen=True)
+class Difference:
+    task: str
+    trial: int | None
+    message: str
+
+
+def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> list[Difference]:
+    """Regenerate every frozen state and compare with the committed files; [] when identical."""
+    diffs: list[Difference] = []
+    for task in suite.tasks:
+        try:
+            stored = load_task_states(task, root)
+        except InitStateError as e:
+            diffs.append(Difference(task.name, None, str(e)))
+            continue
+        fresh, _ = generate_task_states(task)
+        if fresh.shape != stored.shape:
+            diffs.append(Difference(task.name, None, f"shape {stored.shape} stored, {fresh.shape} regenerated"))
+        else:
+            for i in range(len(fresh)):
+                if state_hash(fresh[i]) != state_hash(stored[i]):
+                    err = float(np.max(np.abs(fresh[i] - stored[i])))
+                    diffs.append(Difference(task.name, i, f"state differs (max abs difference {err:.3g})"))
+        if progress is not None:
+            progress(task.name)
+    return diffs
+
+
+def load_task_states(task: TaskSpec, root: Path | None = None) -> np.ndarray:
+    """The frozen states of ``task`` (checked against the manifest's hashes)."""
+    path = states_dir(task.suite, root) / f"{task.name}.npz"
+    mpath = manifest_path(task.suite, root)
+    hint = f"generate them with `gdbench plan --suite {task.suite} --write`"
+    if not path.is_file() or not mpath.is_file():
+        raise InitStateError(f"no frozen init states for {task.suite}/{task.name} at {path}; {hint}")
+    try:
+        with np.load(path) as f:
+            states = np.array(f["states"], dtype=np.float64)
+        manifest = json.loads(mpath.read_text())
+        hashes = manifest["tasks"][task.name]["hashes"]
+    except (OSError, KeyError, ValueError) as e:
+        raise InitStateError(f"cannot read frozen init states {path}: {e}; {hint}") from None
+    if len(hashes) != len(states):
+        raise InitStateError(f"{path}: {len(states)} states but the manifest lists {len(hashes)}; {hint}")
+    for i, (s, h) in enumerate(zip(states, hashes)):
+        if state_hash(s) != h:
+            raise InitStateError(f"{path}: trial {i} does not match its hash in {mpath} (file corrupt?); {hint}")
+    return states

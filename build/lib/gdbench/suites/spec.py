@@ -1,0 +1,319 @@
+"""Suite and task specifications loaded from declarative TOML files, validated on load.
+
+A suite file holds a ``[suite]`` table (name, version, step budget, settle steps, trials), the
+suite's ``[fixtures]`` (static furniture with a fixed table-frame pose ``[x, y, yaw]``) and a list
+of ``[[tasks]]``, each with an instruction, a goal (a list of predicates, all of which must hold)
+and its ``objects``: movable instances with a catalogue ``kind`` and a placement, either a
+table region (``x = [lo, hi]``, ``y = [lo, hi]``, optional ``yaw = [lo, hi]``) or ``on = "other"``
+/ ``on = "fixture.region"``. Every mistake is reported with the file, the task and the field.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gdbench.paths import suites_dir
+from gdbench.sim.objects import CATALOGUE, ObjectModel, build_model
+from gdbench.sim.predicates import Predicate, parse_predicate
+from gdbench.suites.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
+
+_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where an object starts: a table region or on top of / inside another object's region."""
+
+    x: tuple[float, float] = (0.0, 0.0)
+    y: tuple[float, float] = (0.0, 0.0)
+    yaw: tuple[float, float] = (0.0, 0.0)
+    on: str | None = None  # "object" or "object.region"
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One object instance of a task (``fixed_pose`` for fixtures, ``placement`` for movable objects)."""
+
+    name: str
+    kind: str
+    placement: Placement | None = None
+    fixed_pose: tuple[float, float, float] | None = None
+
+    @property
+    def fixture(self) -> bool:
+        return self.fixed_pose is not None
+
+    def model(self) -> ObjectModel:
+        return build_model(self.kind)
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task: its objects, instruction, goal and budgets."""
+
+    suite: str
+    suite_version: str
+    index: int
+    name: str
+    instruction: str
+    objects: tuple[ObjectSpec, ...]
+    goal: tuple[Predicate, ...]
+    max_steps: int
+    settle_steps: int
+    trials: int
+
+    @property
+    def env_id(self) -> str:
+        return f"gdbench/{self.suite}-{self.name}-v0"
+
+    def object(self, name: str) -> ObjectSpec:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise UnknownNameError("object", name, [o.name for o in self.objects])
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    """A suite of tasks sharing a step budget and protocol."""
+
+    name: str
+    version: str
+    description: str
+    path: Path
+    max_steps: int
+    settle_steps: int
+    trials: int
+    tasks: tuple[TaskSpec, ...]
+
+    def task(self, name: str) -> TaskSpec:
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise UnknownNameError(f"task of suite {self.name!r}", name, self.task_names)
+
+    @property
+    def task_names(self) -> list[str]:
+        return [t.name for t in self.tasks]
+
+
+# ---------------------------------------------------------------- loading
+
+
+def available_suites(directory: Path | None = None) -> list[str]:
+    d = directory or suites_dir()
+    return sorted(p.stem for p in d.glob("*.toml"))
+
+
+def load_suite(name_or_path: str | Path, directory: Path | None = None) -> SuiteSpec:
+    """Load a suite by name (``libero_spatial``) from the suites folder, or from a ``.toml`` path."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml":
+        path = p
+        if not path.is_file():
+            raise SuiteFileError(str(path), "no such suite file")
+    else:
+        d = directory or suites_dir()
+        path = d / f"{name_or_path}.toml"
+        if not path.is_file():
+            raise UnknownNameError("suite", str(name_or_path), available_suites(d))
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SuiteFileError(str(path), f"not valid TOML: {e}") from None
+    return parse_suite(data, path)
+
+
+class _Ctx:
+    def __init__(self, path: Path) -> None:
+        self.path = str(path)
+
+    def err(self, message: str, task: str | None = None, field: str | None = None) -> SuiteFileError:
+        return SuiteFileError(self.path, message, task, field)
+
+
+def _get(ctx: _Ctx, table: dict[str, Any], key: str, typ: type | tuple[type, ...], where: str,
+         task: str | None = None, default: Any = ...) -> Any:
+    if key not in table:
+        if default is ...:
+            raise ctx.err("missing (required)", task, f"{where}{key}")
+        return default
+    value = table[key]
+    if isinstance(value, bool) and typ in (int, float, (int, float)):
+        raise ctx.err(f"expected a number, got {value!r}", task, f"{where}{key}")
+    if not isinstance(value, typ):
+        tname = typ.__name__ if isinstance(typ, type) else " or ".join(t.__name__ for t in typ)
+        raise ctx.err(f"expected {tname}, got {value!r}", task, f"{where}{key}")
+    return value
+
+
+def _range(ctx: _Ctx, table: dict[str, Any], key: str, where: str, task: str,
+           default: tuple[float, float] | None = None) -> tuple[float, float]:
+    if key not in table:
+        if default is None:
+            raise ctx.err("missing (required for a table placement)", task, f"{where}{key}")
+        return default
+    v = table[key]
+    if (not isinstance(v, list) or len(v) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                          for x in v)):
+        raise ctx.err(f"expected [low, high], got {v!r}", task, f"{where}{key}")
+    lo, hi = float(v[0]), float(v[1])
+    if lo > hi:
+        raise ctx.err(f"empty region: low {lo} is above high {hi}", task, f"{where}{key}")
+    return lo, hi
+
+
+def _check_keys(ctx: _Ctx, table: dict[str, Any], allowed: set[str], where: str, task: str | None) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ctx.err(f"unknown key{did_you_mean(k, allowed)}; valid keys: {choices_text(allowed)}",
+                          task, f"{where}{k}")
+
+
+def _kind(ctx: _Ctx, value: Any, task: str | None, field: str) -> str:
+    if not isinstance(value, str) or value not in CATALOGUE:
+        raise ctx.err(
+            f"unknown object kind {value!r}{did_you_mean(str(value), CATALOGUE)}; "
+            f"valid kinds: {choices_text(CATALOGUE)}",
+            task,
+            field,
+        )
+    return value
+
+
+def _fixtures(ctx: _Ctx, table: dict[str, Any], task: str | None, where: str) -> list[ObjectSpec]:
+    out = []
+    for name, spec in table.items():
+        f = f"{where}{name}"
+        if not isinstance(spec, dict):
+            raise ctx.err("expected a table {kind = ..., pose = [x, y, yaw]}", task, f)
+        _check_keys(ctx, spec, {"kind", "pose"}, f + ".", task)
+        kind = _kind(ctx, spec.get("kind"), task, f + ".kind")
+        if not build_model(kind).fixture:
+            raise ctx.err(f"{kind!r} is a movable object, not a fixture; put it under objects", task, f + ".kind")
+        pose = spec.get("pose")
+        if not isinstance(pose, list) or len(pose) != 3 or not all(isinstance(x, (int, float)) for x in pose):
+            raise ctx.err(f"expected pose = [x, y, yaw], got {pose!r}", task, f + ".pose")
+        out.append(ObjectSpec(name, kind, fixed_pose=(float(pose[0]), float(pose[1]), float(pose[2]))))
+    return out
+
+
+def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
+    """Validate a parsed suite file and build its :class:`SuiteSpec`."""
+    ctx = _Ctx(path)
+    _check_keys(ctx, data, {"suite", "fixtures", "tasks"}, "", None)
+    suite = _get(ctx, data, "suite", dict, "")
+    _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials"}, "suite.", None)
+    name = _get(ctx, suite, "name", str, "suite.")
+    if not _NAME.match(name):
+        raise ctx.err(f"suite name {name!r} must be lower_snake_case", None, "suite.name")
+    version = str(_get(ctx, suite, "version", (str, int), "suite."))
+    description = _get(ctx, suite, "description", str, "suite.", default="")
+    max_steps = _get(ctx, suite, "max_steps", int, "suite.")
+    settle = _get(ctx, suite, "settle_steps", int, "suite.", default=10)
+    trials = _get(ctx, suite, "trials", int, "suite.", default=50)
+    for key, v in (("max_steps", max_steps), ("trials", trials)):
+        if v <= 0:
+            raise ctx.err(f"must be positive, got {v}", None, f"suite.{key}")
+    if settle < 0:
+        raise ctx.err(f"must be zero or positive, got {settle}", None, "suite.settle_steps")
+    fixtures = _fixtures(ctx, _get(ctx, data, "fixtures", dict, "", default={}), None, "fixtures.")
+    raw_tasks = _get(ctx, data, "tasks", list, "")
+    if not raw_tasks:
+        raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
+    tasks: list[TaskSpec] = []
+    seen: set[str] = set()
+    for i, t in enumerate(raw_tasks):
+        label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
+        if not isinstance(t, dict):
+            raise ctx.err("expected a table", label, "tasks")
+        _check_keys(ctx, t, {"name", "instruction", "goal", "objects", "fixtures", "max_steps"}, "", label)
+        tname = _get(ctx, t, "name", str, "", label)
+        if not _NAME.match(tname):
+            raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
+        if tname in seen:
+            raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")
+        seen.add(tname)
+        instruction = _get(ctx, t, "instruction", str, "", tname)
+        if not instruction.strip():
+            raise ctx.err("empty instruction", tname, "instruction")
+        task_fixtures = {f.name: f for f in fixtures}
+        for f in _fixtures(ctx, _get(ctx, t, "fixtures", dict, "", tname, default={}), tname, "fixtures."):
+            task_fixtures[f.name] = f
+        objects = _objects(ctx, _get(ctx, t, "objects", dict, "", tname), tname, task_fixtures)
+        everything = {o.name: o for o in [*task_fixtures.values(), *objects]}
+        goal_raw = _get(ctx, t, "goal", list, "", tname)
+        if not goal_raw:
+            raise ctx.err("a goal needs at least one predicate", tname, "goal")
+        goal = []
+        for j, g in enumerate(goal_raw):
+            field = f"goal[{j}]"
+            if not isinstance(g, str):
+                raise ctx.err(f"expected a predicate string like 'On(a, b)', got {g!r}", tname, field)
+            try:
+                p = parse_predicate(g)
+            except ValueError as e:
+                raise ctx.err(str(e), tname, field) from None
+            for obj in (p.subject, p.target):
+                if obj not in everything:
+                    raise ctx.err(f"unknown object {obj!r}{did_you_mean(obj, everything)} in goal {g!r}; "
+                                  f"objects of this task: {choices_text(everything)}", tname, field)
+            regions = everything[p.target].model().regions
+            if p.region not in regions:
+                raise ctx.err(f"{p.target!r} ({everything[p.target].kind}) has no region {p.region!r}; "
+                              f"its regions: {choices_text(regions) or 'none'}", tname, field)
+            if everything[p.subject].fixture:
+                raise ctx.err(f"the subject {p.subject!r} of {g!r} is a fixture; it cannot move", tname, field)
+            goal.append(p)
+        tmax = _get(ctx, t, "max_steps", int, "", tname, default=max_steps)
+        tasks.append(TaskSpec(name, version, i, tname, instruction, (*task_fixtures.values(), *objects),
+                              tuple(goal), tmax, settle, trials))
+    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks))
+
+
+def _objects(ctx: _Ctx, table: dict[str, Any], task: str, fixtures: dict[str, ObjectSpec]) -> list[ObjectSpec]:
+    if not table:
+        raise ctx.err("a task needs at least one object", task, "objects")
+    out: list[ObjectSpec] = []
+    known = dict(fixtures)
+    for name, spec in table.items():
+        f = f"objects.{name}"
+        if not _NAME.match(name):
+            raise ctx.err(f"object name {name!r} must be lower_snake_case", task, f)
+        if name in known:
+            raise ctx.err("duplicate object name (already a fixture or object of this task)", task, f)
+        if not isinstance(spec, dict):
+            raise ctx.err("expected a table {kind = ..., x = [..], y = [..]} or {kind = ..., on = ...}", task, f)
+        _check_keys(ctx, spec, {"kind", "x", "y", "yaw", "on"}, f + ".", task)
+        kind = _kind(ctx, spec.get("kind"), task, f + ".kind")
+        if build_model(kind).fixture:
+            raise ctx.err(f"{kind!r} is a fixture; declare it under fixtures with a pose", task, f + ".kind")
+        yaw = _range(ctx, spec, "yaw", f + ".", task, default=(0.0, 0.0))
+        if "on" in spec:
+            on = spec["on"]
+            if not isinstance(on, str):
+                raise ctx.err(f"expected 'object' or 'object.region', got {on!r}", task, f + ".on")
+            base, _, region = on.partition(".")
+            region = region or "top"
+            if base not in known:
+                raise ctx.err(f"unknown object {base!r}{did_you_mean(base, known)}: 'on' must name a fixture or an "
+                              f"object declared before this one ({choices_text(known) or 'none yet'})", task, f + ".on")
+            regions = known[base].model().regions
+            if region not in regions:
+                raise ctx.err(f"{base!r} has no region {region!r}; its regions: {choices_text(regions) or 'none'}",
+                              task, f + ".on")
+            for k in ("x", "y"):
+                if k in spec:
+                    raise ctx.err("give either 'on' or x/y ranges, not both", task, f + "." + k)
+            placement = Placement(yaw=yaw, on=f"{base}.{region}")
+        else:
+            placement = Placement(x=_range(ctx, spec, "x", f + ".", task), y=_range(ctx, spec, "y", f + ".", task),
+                                  yaw=yaw)
+        o = ObjectSpec(name, kind, placement=placement)
+        out.append(o)
+        known[name] = o
+    return out
