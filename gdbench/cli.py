@@ -6,6 +6,7 @@ paragraph naming the problem and the valid choices and exit with code 2, never a
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -90,8 +91,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         cfg = store.config
         suite_name, tasks, trials = cfg["suite"], tuple(cfg["tasks"]), cfg["trials"]
         card_name, overrides, policy_seed = cfg["policy_card"], cfg["policy_params"], cfg["policy_seed"]
-        card = load_card(card_name).with_overrides({})
-        card = type(card)(card.name, card.adapter, overrides, card.description, card.path)
+        card = dataclasses.replace(load_card(card_name), params=overrides)  # the run's exact parameters
         click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done)")
     else:
         if not suite_name:
