@@ -280,7 +280,7 @@ def doctor() -> None:
         r.close()
     except Exception as e:  # noqa: BLE001 - doctor reports, it does not crash
         click.echo(f"test render: FAILED ({type(e).__name__}: {e})")
-        click.echo("hint: on a machine without a GPU install Debian's libosmesa6 (make setup) and use MUJOCO_GL=osmesa")
+        click.echo(f"hint: {choice.hint()}")
         sys.exit(1)
     red = float(np.mean(img[..., 0] > 128))
     click.echo(f"test render: ok, 64x64 in {1000 * (time.perf_counter() - t0):.0f} ms, red box covers {red:.0%}")

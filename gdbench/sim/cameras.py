@@ -12,10 +12,16 @@ and collision geoms (group 0) are hidden so only visual geoms show.
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 
 IMAGE_ORIENTATION = "robosuite-raw"  # bottom row first (OpenGL readPixels order)
+
+
+class RenderError(RuntimeError):
+    """No OpenGL context could be created (wrong or missing backend)."""
 
 
 class CameraRenderer:
@@ -38,9 +44,21 @@ class CameraRenderer:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
 
+    def _new_renderer(self) -> mujoco.Renderer:
+        try:
+            return mujoco.Renderer(self.model, self.height, self.width)
+        except Exception as e:
+            from gdbench.sim.gl import select_backend
+
+            choice = select_backend()
+            raise RenderError(
+                f"cannot create an OpenGL context for rendering ({type(e).__name__}: {e}); "
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; {choice.hint()}"
+            ) from e
+
     def rgb(self, data: mujoco.MjData, camera: str) -> np.ndarray:
         if self._rgb is None:
-            self._rgb = mujoco.Renderer(self.model, self.height, self.width)
+            self._rgb = self._new_renderer()
         r = self._rgb
         r.update_scene(data, camera=camera, scene_option=self.option)
         self._prepare(r)
@@ -48,7 +66,7 @@ class CameraRenderer:
 
     def depth(self, data: mujoco.MjData, camera: str) -> np.ndarray:
         if self._depth is None:
-            self._depth = mujoco.Renderer(self.model, self.height, self.width)
+            self._depth = self._new_renderer()
             self._depth.enable_depth_rendering()
         r = self._depth
         r.update_scene(data, camera=camera, scene_option=self.option)

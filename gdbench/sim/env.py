@@ -6,7 +6,8 @@ Observation (``spaces.Dict``):
   axis-angle vector (3), gripper finger joint positions (2) — the LIBERO 8-D state;
 * ``instruction``: the task's language instruction (``spaces.Text``);
 * ``privileged`` (when enabled): ``{name: (7,) pos + wxyz quat}`` for every object and fixture,
-  plus ``eef`` (pos + wxyz quat) — what scripted experts read; learned policies should not;
+  ``{"fixture.part": (8,) pos + quat + joint position}`` for every moving part, plus ``eef``
+  (pos + wxyz quat) — what scripted experts read; learned policies should not;
 * ``<camera>_image`` (H, W, 3) uint8 and optionally ``<camera>_depth`` (H, W, 1) float32 metres,
   for each configured camera, in robosuite's raw orientation (see :mod:`gdbench.sim.cameras`).
 
@@ -31,7 +32,7 @@ from gymnasium import spaces
 
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.placement import sample_poses
-from gdbench.sim.predicates import BoundPredicate
+from gdbench.sim.predicates import BoundJointState, BoundRelation, Snapshot
 from gdbench.sim.scene import SceneObject, TableScene, state_hash
 
 if TYPE_CHECKING:
@@ -108,7 +109,10 @@ class GdbenchEnv(gym.Env):
         }
         if self.privileged:
             pose = spaces.Box(-np.inf, np.inf, (7,), dtype=np.float64)
-            obs["privileged"] = spaces.Dict({**{n: pose for n in self.object_names}, "eef": pose})
+            part = spaces.Box(-np.inf, np.inf, (8,), dtype=np.float64)  # pose + joint position
+            obs["privileged"] = spaces.Dict(
+                {**{n: pose for n in self.object_names}, **{k: part for k in self.scene.part_keys}, "eef": pose}
+            )
         for cam in self.cameras:
             obs[f"{cam}_image"] = spaces.Box(0, 255, (*self.image_hw, 3), dtype=np.uint8)
             if self.depth:
@@ -120,11 +124,22 @@ class GdbenchEnv(gym.Env):
         self._last_success = False
 
     # ------------------------------------------------------------------ set-up
-    def _bind(self, p: Any) -> BoundPredicate:
-        idx = self.scene.object_index
+    def _bind(self, p: Any) -> BoundRelation | BoundJointState:
+        scene = self.scene
+        if p.is_joint:
+            part = self.task.object(p.subject).model().part(p.region)
+            adr = scene.part_qpos_adr[f"{p.subject}.{p.region}"]
+            return BoundJointState(p, adr, part.closed, part.opened)
         target = self.task.object(p.target).model()
-        region = target.regions[p.region]
-        return BoundPredicate(p, idx[p.subject], idx[p.target], np.array(region.center), np.array(region.half))
+        part_names = {q.name for q in target.parts}
+        if p.region in part_names:  # a region of a moving part, e.g. a drawer's inside
+            frame = scene.frame_index[f"{p.target}.{p.region}"]
+            region = target.part(p.region).regions["inside" if p.name == "In" else "top"]
+        else:
+            frame = scene.object_index[p.target]
+            region = target.regions[p.region]
+        idx = scene.object_index
+        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half))
 
     @property
     def num_trials(self) -> int:
@@ -203,8 +218,12 @@ class GdbenchEnv(gym.Env):
             "instruction": self.task.instruction,
         }
         if self.privileged:
-            opos, oquat = scene.object_poses()
+            opos, oquat = scene.frame_poses()
             priv = {n: np.concatenate([opos[i], oquat[i]]) for i, n in enumerate(self.object_names)}
+            qpos = scene.mj_data.qpos
+            for k in scene.part_keys:
+                i = scene.frame_index[k]
+                priv[k] = np.concatenate([opos[i], oquat[i], [qpos[scene.part_qpos_adr[k]]]])
             priv["eef"] = np.concatenate([pos, mat_to_quat(rot)])
             obs["privileged"] = priv
         for cam in self.cameras if cameras is None else cameras:
@@ -234,9 +253,9 @@ class GdbenchEnv(gym.Env):
         return r
 
     def _evaluate(self) -> dict[str, bool]:
-        pos, quat = self.scene.object_poses()
-        contacts = self.scene.contact_pairs()
-        return {b.predicate.text: b.holds(pos, quat, contacts) for b in self.goal}
+        pos, quat = self.scene.frame_poses()
+        snap = Snapshot(pos, quat, self.scene.contact_pairs(), self.scene.mj_data.qpos)
+        return {b.predicate.text: b.holds(snap) for b in self.goal}
 
     def _info(self, truth: dict[str, bool]) -> dict[str, Any]:
         return {

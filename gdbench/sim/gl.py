@@ -35,10 +35,18 @@ print("ok")
 
 @dataclass(frozen=True)
 class BackendChoice:
-    """Which GL backend is in use and why."""
+    """Which GL backend is in use and why; ``late`` when MuJoCo was imported before the choice."""
 
     backend: str
     reason: str
+    late: bool = False
+
+    def hint(self) -> str:
+        """Advice for a failed GL context."""
+        if self.late:
+            return (f"mujoco was imported before gdbench could select the {self.backend} backend, so MuJoCo kept "
+                    f"its own default; import gdbench.sim before mujoco/robosuite, or export MUJOCO_GL={self.backend}")
+        return "on a machine without a GPU install Debian's libosmesa6 (make setup) and use MUJOCO_GL=osmesa"
 
 
 _choice: BackendChoice | None = None
@@ -61,6 +69,7 @@ def select_backend() -> BackendChoice:
     global _choice
     if _choice is not None:
         return _choice
+    late = "mujoco" in sys.modules
     user = os.environ.get("MUJOCO_GL")
     if user:
         if user not in VALID_BACKENDS:
@@ -69,7 +78,7 @@ def select_backend() -> BackendChoice:
             reason = f"MUJOCO_GL={user} set by the user"
         if user in ("egl", "osmesa"):
             os.environ.setdefault("PYOPENGL_PLATFORM", user)
-        _choice = BackendChoice(user, reason)
+        _choice = BackendChoice(user, reason)  # the user's choice was in place before any import
         return _choice
     if _egl_works():
         backend, reason = "egl", "a GPU render device initialised an EGL context"
@@ -77,5 +86,5 @@ def select_backend() -> BackendChoice:
         backend, reason = "osmesa", "no working EGL device (no GPU); software rendering via OSMesa"
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
-    _choice = BackendChoice(backend, reason)
+    _choice = BackendChoice(backend, reason, late)
     return _choice

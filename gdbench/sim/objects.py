@@ -15,8 +15,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 RGBA = tuple[float, float, float, float]
 
 
@@ -56,6 +54,35 @@ class Region:
 
 
 @dataclass(frozen=True)
+class Part:
+    """A moving part of a fixture: a child body on one slide or hinge joint.
+
+    ``pos`` is the part's origin in the object frame, ``geoms`` and ``regions`` are in the part's
+    frame, ``axis`` is the joint axis (object frame), ``limits`` the joint range; the part is
+    *closed* at ``closed`` and fully *open* at ``opened`` (either end of the range). ``handle`` is
+    where a hand takes it (part frame); ``handle_axis`` (0=x, 1=y) is the handle's long axis.
+    """
+
+    name: str
+    joint: str  # "slide" | "hinge"
+    pos: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    limits: tuple[float, float]
+    closed: float
+    opened: float
+    geoms: tuple[Geom, ...]
+    handle: tuple[float, float, float]
+    handle_axis: int = 1
+    damping: float = 2.0
+    frictionloss: float = 0.5
+    regions: dict[str, Region] = field(default_factory=dict)
+
+    def openness(self, q: float) -> float:
+        """Joint value mapped to 0 (closed) .. 1 (open)."""
+        return (q - self.closed) / (self.opened - self.closed)
+
+
+@dataclass(frozen=True)
 class ObjectModel:
     """Geometry and semantics of one catalogue entry."""
 
@@ -69,6 +96,13 @@ class ObjectModel:
     # named regions (``top`` = support surface, ``inside`` = container interior, ...)
     regions: dict[str, Region] = field(default_factory=dict)
     description: str = ""
+    parts: tuple[Part, ...] = ()
+
+    def part(self, name: str) -> Part:
+        for p in self.parts:
+            if p.name == name:
+                return p
+        raise KeyError(name)
 
     @property
     def footprint_radius(self) -> float:
@@ -365,29 +399,92 @@ def build_model(kind: str) -> ObjectModel:
     return CATALOGUE[kind]()
 
 
-def to_mujoco_object(name: str, model: ObjectModel):  # -> robosuite CompositeObject
-    """Build the robosuite object for ``model`` under instance ``name``."""
-    from robosuite.models.objects import CompositeObject
+# ---------------------------------------------------------------- articulated fixtures (Goal / Long suites)
 
-    geoms = list(model.geoms)
-    quats = [np.array([math.cos(g.yaw / 2), 0, 0, math.sin(g.yaw / 2)]) for g in geoms]
-    joints = None if model.fixture else [{"type": "free", "damping": "0.0005"}]
-    return CompositeObject(
-        name=name,
-        total_size=list(model.half_size),
-        geom_types=[g.type for g in geoms],
-        geom_sizes=[list(g.size) for g in geoms],
-        geom_locations=[list(g.pos) for g in geoms],
-        geom_quats=quats,
-        geom_names=[f"g{i}" for i in range(len(geoms))],
-        geom_rgbas=[list(g.rgba) for g in geoms],
-        geom_frictions=[[model.friction, 0.005, 0.0001]] * len(geoms),
-        geom_condims=[4] * len(geoms),
-        density=[model.density if g.collide else 0.0 for g in geoms],
-        solref=(0.01, 1.0),
-        solimp=(0.95, 0.99, 0.001),
-        locations_relative_to_center=True,
-        joints=joints,
-        obj_types=["all" if g.collide else "visual" for g in geoms],
-        duplicate_collision_geoms=True,
+
+def _drawer(name: str, z: float, inner: tuple[float, float], depth_front: float, travel: float,
+            rgba: RGBA, handle_rgba: RGBA) -> Part:
+    """A drawer sliding out along -x: tray, front panel and a bar handle, origin at the tray centre."""
+    ix, iy = inner
+    wall, height, floor = 0.008, 0.05, 0.008
+    tray = _open_box((ix, iy), wall, height, floor, -height / 2 - floor, rgba)
+    front_x = -ix - wall - 0.006
+    front = Geom("box", (0.006, iy + wall + 0.012, (height + floor) / 2 + 0.014), (front_x, 0, -floor / 2 + 0.008),
+                 rgba)
+    handle_x = front_x - 0.006 - 0.022
+    handle = [
+        Geom("box", (0.008, 0.05, 0.008), (handle_x, 0, 0.0), handle_rgba),
+        Geom("box", (0.012, 0.006, 0.006), (handle_x + 0.016, 0.042, 0.0), handle_rgba),
+        Geom("box", (0.012, 0.006, 0.006), (handle_x + 0.016, -0.042, 0.0), handle_rgba),
+    ]
+    return Part(
+        name=name, joint="slide", pos=(0.0, 0.0, z), axis=(-1.0, 0.0, 0.0), limits=(0.0, travel),
+        closed=0.0, opened=travel, geoms=(*tray, front, *handle), handle=(handle_x, 0.0, 0.0), handle_axis=1,
+        regions={"inside": Region((0, 0, -height / 2 + 0.002 + height / 2), (ix, iy, height / 2 + 0.02))},
     )
+
+
+def drawer_cabinet() -> ObjectModel:
+    """A wooden cabinet with top, middle and bottom drawers on slide joints, opening towards -x."""
+    hx, hy, hz = 0.11, 0.14, 0.16
+    t = 0.01
+    inner = (hx - 0.02, hy - 0.035)
+    geoms = [
+        Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), WOOD),  # back
+        Geom("box", (hx, t / 2, hz), (0, hy - t / 2, 0), WOOD),  # sides
+        Geom("box", (hx, t / 2, hz), (0, -hy + t / 2, 0), WOOD),
+        Geom("box", (hx, hy, t / 2), (0, 0, hz - t / 2), WOOD),  # top
+        Geom("box", (hx, hy, t / 2), (0, 0, -hz + t / 2), WOOD),  # bottom
+    ]
+    slot = (2 * hz - t) / 3
+    zs = [-hz + t + slot * (k + 0.5) - 0.01 for k in range(3)][::-1]  # top, middle, bottom tray centres
+    for k in range(1, 3):  # shelves between the drawers
+        geoms.append(Geom("box", (hx - t, hy - t, 0.004), (0, 0, -hz + t / 2 + slot * k + 0.002), WOOD))
+    parts = tuple(
+        _drawer(name, z, inner, 0.0, 0.16, WOOD_DARK, (0.78, 0.78, 0.80, 1.0))
+        for name, z in zip(("top_drawer", "middle_drawer", "bottom_drawer"), zs)
+    )
+    parts = tuple(Part(p.name, p.joint, (-0.012, 0.0, p.pos[2]), p.axis, p.limits, p.closed, p.opened, p.geoms,
+                       p.handle, p.handle_axis, p.damping, p.frictionloss, p.regions) for p in parts)
+    return ObjectModel(
+        "drawer_cabinet",
+        tuple(geoms),
+        (hx, hy, hz),
+        fixture=True,
+        regions={"top": Region((0, 0, hz), (hx, hy, 0))},
+        description="wooden cabinet with three drawers (top, middle, bottom) that open towards the robot",
+        parts=parts,
+    )
+
+
+def knob_stove() -> ObjectModel:
+    """A flat stove with a burner (``cook``/``top``), a ``front`` region and a knob on a hinge joint."""
+    hx, hy, hz = 0.10, 0.10, 0.012
+    geoms = [
+        Geom("box", (hx, hy, hz), (0, 0, 0), (0.12, 0.12, 0.13, 1.0)),
+        Geom("cylinder", (0.055, 0.001), (0.01, 0.0, hz), (0.55, 0.12, 0.08, 1.0), collide=False),
+        Geom("cylinder", (0.035, 0.0015), (0.01, 0.0, hz), (0.20, 0.20, 0.22, 1.0), collide=False),
+    ]
+    knob = Part(
+        name="knob", joint="hinge", pos=(-hx + 0.025, hy - 0.025, hz), axis=(0.0, 0.0, 1.0),
+        limits=(0.0, math.pi / 2), closed=0.0, opened=math.pi / 2,
+        geoms=(Geom("cylinder", (0.016, 0.006), (0, 0, 0.006), (0.75, 0.75, 0.75, 1.0)),
+               Geom("box", (0.022, 0.006, 0.012), (0, 0, 0.024), (0.85, 0.10, 0.10, 1.0))),
+        handle=(0.0, 0.0, 0.028), handle_axis=0, damping=0.05, frictionloss=0.02,
+    )
+    return ObjectModel(
+        "knob_stove",
+        tuple(geoms),
+        (hx, hy, hz + 0.036),
+        fixture=True,
+        regions={
+            "top": Region((0.01, 0, hz), (0.06, 0.06, 0)),
+            "cook": Region((0.01, 0, hz), (0.06, 0.06, 0)),
+        },
+        description="flat stove with one burner and a knob (turn it a quarter turn to switch on)",
+        parts=(knob,),
+    )
+
+
+CATALOGUE["drawer_cabinet"] = drawer_cabinet
+CATALOGUE["knob_stove"] = knob_stove

@@ -1,9 +1,20 @@
-"""Goal predicates: parsing ``On(a, b)`` / ``In(a, b.region)`` and evaluating them on a scene.
+"""Goal predicates: parsing and evaluating them on simulator state.
 
-``On(a, b[.region])``: ``a`` touches ``b`` and ``a``'s centre lies above ``b``'s support region
-(default region ``top``) within its horizontal extent. ``In(a, b[.region])``: ``a``'s centre lies
-inside ``b``'s container region (default ``inside``) and ``a`` touches ``b``. Both read only
-simulator state (contacts and body poses).
+Relations between an object and a region:
+
+* ``On(a, b[.region])``: ``a`` touches ``b`` and ``a``'s centre lies above ``b``'s support
+  region (default ``top``) within its horizontal extent;
+* ``In(a, b[.region])``: ``a``'s centre lies inside ``b``'s container region (default
+  ``inside``) and ``a`` touches ``b``.
+
+The region may belong to a moving part (``In(bowl, drawer_cabinet.top_drawer)``: the drawer's
+``inside``), evaluated in the part's current frame. Joint states of a fixture's part:
+
+* ``Open(x.part)`` / ``Close(x.part)``: the joint is within 10% of its open end / 5% of its closed end;
+* ``TurnOn(x.part)`` / ``TurnOff(x.part)``: a knob or switch past half its travel / within 10%
+  of off.
+
+Everything reads only simulator state: contacts, body poses and joint positions.
 """
 
 from __future__ import annotations
@@ -16,13 +27,17 @@ import numpy as np
 
 from gdbench.geometry import quat_to_mat
 
-PREDICATES = {"On": "top", "In": "inside"}
-_PATTERN = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w.]+)\s*,\s*([\w.]+)\s*\)\s*$")
+RELATIONS = {"On": "top", "In": "inside"}
+# joint predicate -> (compare "ge"/"le", threshold on openness 0 = closed .. 1 = open)
+JOINT_STATES = {"Open": ("ge", 0.9), "Close": ("le", 0.05), "TurnOn": ("ge", 0.5), "TurnOff": ("le", 0.1)}
+PREDICATES = (*RELATIONS, *JOINT_STATES)
+_BINARY = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w.]+)\s*,\s*([\w.]+)\s*\)\s*$")
+_UNARY = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w]+)\.([\w]+)\s*\)\s*$")
 
 
 @dataclass(frozen=True)
 class Predicate:
-    """A parsed goal predicate."""
+    """A parsed goal predicate; joint predicates have ``target == ""`` and the part in ``region``."""
 
     name: str
     subject: str
@@ -30,50 +45,98 @@ class Predicate:
     region: str
 
     @property
+    def is_joint(self) -> bool:
+        return self.name in JOINT_STATES
+
+    @property
     def text(self) -> str:
+        if self.is_joint:
+            return f"{self.name}({self.subject}.{self.region})"
         return f"{self.name}({self.subject}, {self.target}.{self.region})"
 
 
+def _unknown(name: str, text: str) -> ValueError:
+    close = difflib.get_close_matches(name, list(PREDICATES), n=1, cutoff=0.5)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ValueError(f"unknown predicate {name!r}{hint} in goal {text!r}; valid predicates: {', '.join(PREDICATES)}")
+
+
 def parse_predicate(text: str) -> Predicate:
-    """Parse ``Name(subject, target[.region])``; ValueError with the reason otherwise."""
-    m = _PATTERN.match(text)
-    if not m:
-        raise ValueError(f"cannot parse goal {text!r}: expected the form On(a, b) or In(a, b.region)")
-    name, subject, target = m.groups()
-    if name not in PREDICATES:
-        close = difflib.get_close_matches(name, list(PREDICATES), n=1, cutoff=0.5)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(
-            f"unknown predicate {name!r}{hint} in goal {text!r}; "
-            f"valid predicates: {', '.join(PREDICATES)}"
-        )
-    if "." in subject:
-        raise ValueError(f"goal {text!r}: the subject {subject!r} must be an object, not a region")
-    region = PREDICATES[name]
-    if "." in target:
-        target, region = target.split(".", 1)
-    return Predicate(name, subject, target, region)
+    """Parse ``On(a, b[.region])``, ``In(...)`` or ``Open(fixture.part)`` etc.; ValueError with the reason."""
+    m = _BINARY.match(text)
+    if m:
+        name, subject, target = m.groups()
+        if name in JOINT_STATES:
+            raise ValueError(f"goal {text!r}: {name} takes one argument, a fixture's part (e.g. {name}(cabinet.top_drawer))")
+        if name not in RELATIONS:
+            raise _unknown(name, text)
+        if "." in subject:
+            raise ValueError(f"goal {text!r}: the subject {subject!r} must be an object, not a region")
+        region = RELATIONS[name]
+        if "." in target:
+            target, region = target.split(".", 1)
+        return Predicate(name, subject, target, region)
+    m = _UNARY.match(text)
+    if m:
+        name, subject, part = m.groups()
+        if name in RELATIONS:
+            raise ValueError(f"goal {text!r}: {name} takes two arguments, e.g. {name}(bowl, plate)")
+        if name not in JOINT_STATES:
+            raise _unknown(name, text)
+        return Predicate(name, subject, "", part)
+    raise ValueError(
+        f"cannot parse goal {text!r}: expected On(a, b), In(a, b.region) or a joint state such as Open(cabinet.top_drawer)"
+    )
 
 
 @dataclass(frozen=True)
-class BoundPredicate:
-    """A predicate resolved against a scene's object indices and region geometry."""
+class Snapshot:
+    """What predicates read: frame poses (objects, then parts), contacts between objects, joint positions."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+    contacts: set[tuple[int, int]]
+    qpos: np.ndarray
+
+
+@dataclass(frozen=True)
+class BoundRelation:
+    """``On``/``In`` resolved against object indices (for contact) and a frame index (for the region)."""
 
     predicate: Predicate
     subject: int
     target: int
-    center: np.ndarray  # region centre in the target's frame
+    frame: int
+    center: np.ndarray  # region centre in the frame
     half: np.ndarray  # region half-size
     tol: float = 0.01
 
-    def holds(self, pos: np.ndarray, quat: np.ndarray, contacts: set[tuple[int, int]]) -> bool:
+    def holds(self, s: Snapshot) -> bool:
         a, b = self.subject, self.target
-        pair = (a, b) if a < b else (b, a)
-        if pair not in contacts:
+        if ((a, b) if a < b else (b, a)) not in s.contacts:
             return False
-        rel = quat_to_mat(quat[b]).T @ (pos[a] - pos[b]) - self.center
+        f = self.frame
+        rel = quat_to_mat(s.quat[f]).T @ (s.pos[a] - s.pos[f]) - self.center
         if abs(rel[0]) > self.half[0] + self.tol or abs(rel[1]) > self.half[1] + self.tol:
             return False
         if self.predicate.name == "On":
             return bool(rel[2] > 0.0)
         return bool(abs(rel[2]) <= self.half[2] + self.tol)
+
+
+@dataclass(frozen=True)
+class BoundJointState:
+    """``Open``/``Close``/``TurnOn``/``TurnOff`` resolved to a joint's qpos address and range."""
+
+    predicate: Predicate
+    qpos_adr: int
+    closed: float
+    opened: float
+
+    def openness(self, s: Snapshot) -> float:
+        return float((s.qpos[self.qpos_adr] - self.closed) / (self.opened - self.closed))
+
+    def holds(self, s: Snapshot) -> bool:
+        op, threshold = JOINT_STATES[self.predicate.name]
+        x = self.openness(s)
+        return x >= threshold if op == "ge" else x <= threshold

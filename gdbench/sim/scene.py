@@ -21,7 +21,8 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import array_to_string
 
-from gdbench.sim.objects import ObjectModel, to_mujoco_object
+from gdbench.sim.builder import to_mujoco_object
+from gdbench.sim.objects import ObjectModel
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 TABLE_TOP_Z = 0.8
@@ -126,6 +127,21 @@ class TableScene(ManipulationEnv):
                 jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, obj.joints[0])
                 self.free_qpos_adr[so.name] = int(m.jnt_qposadr[jid])
                 self.free_qvel_adr[so.name] = int(m.jnt_dofadr[jid])
+        # moving parts of fixtures: frames after the objects', joint qpos addresses
+        self.part_keys: list[str] = []
+        part_bodies: list[int] = []
+        self.part_qpos_adr: dict[str, int] = {}
+        for so, obj in zip(self.scene_objects, self._mj_objects):
+            for part in so.model.parts:
+                key = f"{so.name}.{part.name}"
+                self.part_keys.append(key)
+                part_bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{obj.naming_prefix}{part.name}"))
+                jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{obj.naming_prefix}{part.name}_joint")
+                self.part_qpos_adr[key] = int(m.jnt_qposadr[jid])
+        if any(b < 0 for b in part_bodies):
+            raise RuntimeError(f"part bodies missing from the compiled model: {self.part_keys}")
+        self.frame_ids = np.concatenate([self.body_ids, np.array(part_bodies, dtype=self.body_ids.dtype)])
+        self.frame_index = {**self.object_index, **{k: len(self.body_ids) + i for i, k in enumerate(self.part_keys)}}
         # geom -> owning object index (-1: robot, table, world)
         owner = np.full(m.ngeom, -1, dtype=np.int64)
         root = m.body_rootid
@@ -251,6 +267,11 @@ class TableScene(ManipulationEnv):
         """World positions (n, 3) and (w, x, y, z) quaternions (n, 4) of all scene objects."""
         d = self.mj_data
         return d.xpos[self.body_ids].copy(), d.xquat[self.body_ids].copy()
+
+    def frame_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and quaternions of every frame: the objects, then the fixtures' moving parts."""
+        d = self.mj_data
+        return d.xpos[self.frame_ids].copy(), d.xquat[self.frame_ids].copy()
 
     def eef_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Grip-site position and rotation matrix."""

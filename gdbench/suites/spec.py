@@ -258,14 +258,27 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
                 p = parse_predicate(g)
             except ValueError as e:
                 raise ctx.err(str(e), tname, field) from None
-            for obj in (p.subject, p.target):
+            for obj in (p.subject,) if p.is_joint else (p.subject, p.target):
                 if obj not in everything:
                     raise ctx.err(f"unknown object {obj!r}{did_you_mean(obj, everything)} in goal {g!r}; "
                                   f"objects of this task: {choices_text(everything)}", tname, field)
-            regions = everything[p.target].model().regions
+            if p.is_joint:
+                model = everything[p.subject].model()
+                parts = [q.name for q in model.parts]
+                if p.region not in parts:
+                    raise ctx.err(f"{p.subject!r} ({everything[p.subject].kind}) has no moving part {p.region!r}"
+                                  f"{did_you_mean(p.region, parts)}; its parts: {choices_text(parts) or 'none'}",
+                                  tname, field)
+                goal.append(p)
+                continue
+            target = everything[p.target].model()
+            regions = dict(target.regions)
+            wanted = "inside" if p.name == "In" else "top"
+            regions.update({q.name: None for q in target.parts if wanted in q.regions})
             if p.region not in regions:
-                raise ctx.err(f"{p.target!r} ({everything[p.target].kind}) has no region {p.region!r}; "
-                              f"its regions: {choices_text(regions) or 'none'}", tname, field)
+                raise ctx.err(f"{p.target!r} ({everything[p.target].kind}) has no region {p.region!r}"
+                              f"{did_you_mean(p.region, regions)}; its regions: {choices_text(regions) or 'none'}",
+                              tname, field)
             if everything[p.subject].fixture:
                 raise ctx.err(f"the subject {p.subject!r} of {g!r} is a fixture; it cannot move", tname, field)
             goal.append(p)
