@@ -23,6 +23,8 @@ POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
 OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+# joint goal -> (direction, openness at which the skill stops: a margin past the predicate's threshold)
+JOINT_SKILLS = {"Open": (1.0, 0.93), "Close": (-1.0, 0.03), "TurnOn": (1.0, 0.62), "TurnOff": (-1.0, 0.05)}
 
 
 def _wrap_half_pi(a: float) -> float:
@@ -48,7 +50,7 @@ class ScriptedExpert:
     # ------------------------------------------------------------------ protocol
     def reset(self, task: TaskInfo) -> None:
         for g in task.goal:
-            if g[0] not in ("On", "In"):
+            if g[0] not in ("On", "In", *JOINT_SKILLS):
                 raise ValueError(f"the scripted expert has no skill for predicate {g[0]!r} (task {task.task})")
         self.task = task
         self.rng = np.random.default_rng(task.seed)
@@ -73,23 +75,25 @@ class ScriptedExpert:
             self.r0 = TOP_DOWN.copy()
             self.axis0 = math.atan2(TOP_DOWN[1, 0], TOP_DOWN[0, 0])
         if self.goal_index >= len(self.task.goal):
-            target, yaw, grip = pos + np.array([0, 0, 0.0]), self.grasp.get("yaw", 0.0), OPEN
+            target, r_des, grip = pos, rot, OPEN
+        elif self.task.goal[self.goal_index][0] in JOINT_SKILLS:
+            target, r_des, grip = self._step_joint(priv, pos, rot)
         else:
             target, yaw, grip = self._step_goal(priv, pos)
-        action = self._servo(pos, rot, target, yaw, grip)
+            r_des = rot_z(yaw) @ self.r0
+        action = self._servo(pos, rot, target, r_des, grip)
         if self.noise > 0:
             action[:6] += self.rng.normal(0.0, self.noise, 6)
         return np.clip(action, -1.0, 1.0)[None]
 
     # ------------------------------------------------------------------ control
-    def _servo(self, pos: np.ndarray, rot: np.ndarray, target: np.ndarray, yaw: float, grip: float) -> np.ndarray:
-        assert self.r0 is not None
+    def _servo(self, pos: np.ndarray, rot: np.ndarray, target: np.ndarray, r_des: np.ndarray,
+               grip: float) -> np.ndarray:
         speed = self.grasp.get("speed", 1.0)
         dp = (target - pos) / POS_SCALE
         n = np.linalg.norm(dp)
         if n > speed:
             dp *= speed / n
-        r_des = rot_z(yaw) @ self.r0
         dr = mat_to_axis_angle(r_des @ rot.T) / ROT_SCALE
         return np.concatenate([dp, np.clip(dr, -1, 1), [grip]])
 
@@ -233,6 +237,77 @@ class ScriptedExpert:
                 self.goal_index += 1
                 self._enter("approach")
             return pos + np.array([0, 0, 0.05]), yaw, OPEN
+        raise AssertionError(f"unknown phase {self.phase}")
+
+
+    # ------------------------------------------------------------------ joint skills
+    def _part_frame(self, priv: dict[str, Any], fixture: str, part: str) -> tuple[np.ndarray, np.ndarray, float]:
+        p = np.asarray(priv[f"{fixture}.{part}"], dtype=np.float64)
+        return p[:3], quat_to_mat(p[3:7]), float(p[7])
+
+    def _step_joint(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Drawers: take the handle from the front and pull/push along the slide. Knobs: take the
+        knob's bar from above and turn the wrist about the hinge."""
+        pred, fixture, _, part = self.task.goal[self.goal_index]  # type: ignore[union-attr]
+        spec = self.task.objects[fixture]["parts"][part]  # type: ignore[index]
+        ppos, prot, q = self._part_frame(priv, fixture, part)
+        opened, closed = spec["opened"], spec["closed"]
+        openness = (q - closed) / (opened - closed)
+        sign, stop = JOINT_SKILLS[pred]
+        handle = ppos + prot @ np.asarray(spec["handle"])
+        fixture_rot = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        self.phase_steps += 1
+        done = openness >= stop if sign > 0 else openness <= stop
+        if spec["joint"] == "slide":
+            u = fixture_rot @ np.asarray(spec["axis"])  # the direction the part opens
+            # hand pointing into the fixture (-u), fingers closing vertically across the bar
+            z_h = -u / np.linalg.norm(u)
+            x_h = np.array([0.0, 0.0, 1.0])
+            r_des = np.column_stack([x_h, np.cross(z_h, x_h), z_h])
+            pre = handle + 0.10 * u
+        else:
+            axis = fixture_rot @ np.asarray(spec["axis"])
+            bar = prot[:, spec["handle_axis"]]
+            closing = math.atan2(bar[1], bar[0]) + math.pi / 2  # fingers close across the bar
+            if self.phase in ("approach", "reach", "grip"):
+                self.knob_yaw = _wrap_half_pi(closing - self.axis0)
+            r_des = rot_z(self.knob_yaw) @ self.r0
+            pre = handle + np.array([0.0, 0.0, 0.08])
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if done:
+                self._enter("retreat_joint")
+            elif np.linalg.norm(pre - pos) < 0.012 or self.phase_steps > 80:
+                self._enter("reach")
+            return pre, r_des, OPEN
+        if self.phase == "reach":
+            self.grasp["speed"] = 0.4
+            if np.linalg.norm(handle - pos) < 0.006 or self.phase_steps > 40:
+                self._enter("grip")
+            return handle, r_des, OPEN
+        if self.phase == "grip":
+            if self.phase_steps >= 8:
+                self._enter("move")
+            return handle, r_des, CLOSE
+        if self.phase == "move":
+            self.grasp["speed"] = 0.5
+            if done or self.phase_steps > 120:
+                self._enter("release_joint")
+            if spec["joint"] == "slide":
+                return handle + sign * 0.04 * u, r_des, CLOSE
+            self.knob_yaw += sign * 0.08 * (1 if axis[2] > 0 else -1)
+            return handle, rot_z(self.knob_yaw) @ self.r0, CLOSE
+        if self.phase == "release_joint":
+            if self.phase_steps >= 6:
+                self._enter("retreat_joint")
+            return pos, rot, OPEN
+        if self.phase == "retreat_joint":
+            if self.phase_steps >= 10:
+                self.goal_index += 1
+                self._enter("approach")
+            away = (0.06 * u) if spec["joint"] == "slide" else np.array([0.0, 0.0, 0.06])
+            return handle + away, rot, OPEN
         raise AssertionError(f"unknown phase {self.phase}")
 
 

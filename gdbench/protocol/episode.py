@@ -40,6 +40,11 @@ def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
             "grasp": None if m.grasp is None else {
                 "kind": m.grasp.kind, "z": m.grasp.z, "axis": m.grasp.axis, "radius": m.grasp.radius},
             "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in m.regions.items()},
+            "parts": {
+                p.name: {"joint": p.joint, "axis": list(p.axis), "handle": list(p.handle), "handle_axis": p.handle_axis,
+                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos)}
+                for p in m.parts
+            },
         }
     goal = tuple((p.name, p.subject, p.target, p.region) for p in task.goal)
     return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed)

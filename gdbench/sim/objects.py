@@ -441,7 +441,7 @@ def drawer_cabinet() -> ObjectModel:
     for k in range(1, 3):  # shelves between the drawers
         geoms.append(Geom("box", (hx - t, hy - t, 0.004), (0, 0, -hz + t / 2 + slot * k + 0.002), WOOD))
     parts = tuple(
-        _drawer(name, z, inner, 0.0, 0.16, WOOD_DARK, (0.78, 0.78, 0.80, 1.0))
+        _drawer(name, z, inner, 0.0, 0.14, WOOD_DARK, (0.78, 0.78, 0.80, 1.0))
         for name, z in zip(("top_drawer", "middle_drawer", "bottom_drawer"), zs)
     )
     parts = tuple(Part(p.name, p.joint, (-0.012, 0.0, p.pos[2]), p.axis, p.limits, p.closed, p.opened, p.geoms,
