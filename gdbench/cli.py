@@ -84,6 +84,10 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
 
     root = Path(out) if out else results_dir()
     if resume:
+        given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
+                                          ("--policy-arg", policy_args)) if value]
+        if given:
+            raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
         rdir = Path(resume)
         if not (rdir / "run.json").is_file():
             rdir = root / "runs" / resume

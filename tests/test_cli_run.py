@@ -315,6 +315,11 @@ def test_suite_without_init_states_exits_2(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------------- regressions
 
 
+def test_resume_with_other_settings_exits_2(tmp_path: Path) -> None:
+    p = gdbench("run", "--resume", str(tmp_path), "--suite", SUITE, "--trials", "3")
+    assert p.returncode == 2 and "drop --suite, --trials" in p.stderr and "Traceback" not in p.stderr
+
+
 def test_missing_suites_dir_exits_2(tmp_path: Path) -> None:
     p = gdbench("--suites-dir", str(tmp_path / "nope"), "list", "suites")
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
