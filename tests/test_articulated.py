@@ -128,8 +128,9 @@ FRONT = (SUITE.replace("pose = [0.12, 0.26, 0.0]", "pose = [0.16, 0.0, 0.0]")
          .replace("max_steps = 100", "max_steps = 400"))
 
 
-def _front_env(goals: str) -> GdbenchEnv:
+def _front_env(goals: str, budget: int = 400) -> GdbenchEnv:
     text = re.sub(r"goal = \[.*?\]\n", f"goal = [{goals}]\n", FRONT, count=1, flags=re.DOTALL)
+    text = text.replace("max_steps = 400", f"max_steps = {budget}")
     return GdbenchEnv(_suite(text).tasks[0], cameras=())
 
 
@@ -169,5 +170,21 @@ def test_expert_pushes_a_drawer_shut_and_turns_a_knob_off() -> None:
         assert res.error is None, res.error
         assert res.success, (res.steps, res.subgoals)
         assert scene.mj_data.qpos[scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] < 0.05 * 0.14
+    finally:
+        env.close()
+
+
+def test_expert_opens_a_drawer_and_puts_a_bowl_inside() -> None:
+    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.protocol.episode import run_episode
+
+    env = _front_env('"Open(drawer_cabinet.top_drawer)", "In(black_bowl, drawer_cabinet.top_drawer)"', budget=520)
+    try:
+        env.init_states = env.sample_state(np.random.default_rng(1))[None]
+        res = run_episode(env, ScriptedExpert(), env.task, 0, "scripted")
+        assert res.error is None, res.error
+        assert res.success, (res.steps, res.subgoals)
+        bowl = env.scene.object_poses()[0][env.scene.object_index["black_bowl"]]
+        assert bowl[2] > 0.8 + 0.15  # up in the top drawer, not on the table
     finally:
         env.close()

@@ -141,12 +141,21 @@ class ScriptedExpert:
         return best
 
     def _target_center(self, priv: dict[str, Any], target: str, region: str) -> tuple[np.ndarray, float]:
-        """World centre of the target region and the height of its floor/surface."""
-        c, r = self._obj(priv, target)
-        reg = self.task.objects[target]["regions"][region]  # type: ignore[union-attr]
+        """World centre of the target region and the height of its floor/surface (regions of a
+        moving part, such as a drawer's inside, are read in the part's current frame)."""
+        parts = self.task.objects[target].get("parts", {})  # type: ignore[union-attr]
+        if region in parts:
+            c, r, _ = self._part_frame(priv, target, region)
+            reg = parts[region]["regions"]["inside" if self._predicate() == "In" else "top"]
+        else:
+            c, r = self._obj(priv, target)
+            reg = self.task.objects[target]["regions"][region]  # type: ignore[union-attr]
         center = c + r @ np.asarray(reg["center"])
         floor = center[2] - reg["half"][2]
         return center, floor
+
+    def _predicate(self) -> str:
+        return self.task.goal[self.goal_index][0]  # type: ignore[union-attr]
 
     def _carry_height(self, priv: dict[str, Any], subject: str, goal_xy: np.ndarray) -> float:
         """Height for the object's bottom while carried: above everything near the straight path."""

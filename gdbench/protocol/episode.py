@@ -42,7 +42,8 @@ def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
             "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in m.regions.items()},
             "parts": {
                 p.name: {"joint": p.joint, "axis": list(p.axis), "handle": list(p.handle), "handle_axis": p.handle_axis,
-                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos)}
+                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos),
+                         "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in p.regions.items()}}
                 for p in m.parts
             },
         }
