@@ -23,7 +23,7 @@ $(BIN)/gdbench: pyproject.toml
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $@
 
-test: venv
+test: setup
 	$(BIN)/python -m pytest -q -ra
 
 lint: venv
