@@ -19,6 +19,15 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
     )
 
 
+def quat_to_axis_angle(q: np.ndarray) -> np.ndarray:
+    """Axis-angle vector (axis * angle, angle in [0, pi]) of a (w, x, y, z) quaternion."""
+    q = -q if q[0] < 0 else q
+    s = float(np.linalg.norm(q[1:]))
+    if s < 1e-12:
+        return np.zeros(3)
+    return q[1:] / s * (2.0 * math.atan2(s, q[0]))
+
+
 def rot_z(a: float) -> np.ndarray:
     """Rotation matrix about +z by ``a`` radians."""
     c, s = math.cos(a), math.sin(a)

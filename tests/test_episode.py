@@ -78,8 +78,8 @@ def test_only_read_frames_are_rendered(env, task, monkeypatch) -> None:
     monkeypatch.setattr(type(env), "observe", counting)
     pol = RecordingPolicy(history=(10, 5, 0))
     run_episode(env, pol, task, 1, "recording")
-    rendered = [c for c in calls if c]
-    # 8 queries, offsets 10/5/0 fall on query steps: one render per query, none in between
+    rendered = [c for c in calls if c is None or c]  # None renders every configured camera
+    # 8 queries, offsets 10/5/0 fall on query steps: one render per query, none in between or at reset
     assert len(rendered) == 8, len(rendered)
 
 

@@ -60,7 +60,6 @@ class ScriptedExpert:
         self.r0: np.ndarray | None = None
         self.grasp: dict[str, Any] = {}
         self.start_bottom = 0.0
-        self.attempts = 0
 
     def close(self) -> None:
         pass
@@ -211,8 +210,7 @@ class ScriptedExpert:
             g["speed"] = 1.0
             lift_target = np.array([pos[0], pos[1], pos[2] + (self.carry_z - bottom)])
             if self.phase_steps > 6 and bottom < self.start_bottom + 0.015:
-                self.attempts += 1  # the object did not come up: open and try again
-                self._enter("regrasp")
+                self._enter("regrasp")  # the object did not come up: open and try again
             elif bottom > self.carry_z - 0.02 or self.phase_steps > 40:
                 self._enter("carry")
             return lift_target, yaw, CLOSE

@@ -111,9 +111,8 @@ def run_episode(
     ever: dict[str, bool] = {}
     init_hash = ""
     try:
-        env.reset(options={"trial": trial})
+        truth = env.restore_trial({"trial": trial})["subgoals"]  # no render: nothing reads this frame
         init_hash = env.init_state_hash
-        truth = env._info(env._evaluate())["subgoals"]
         ever = dict(truth)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))

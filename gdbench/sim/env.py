@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from gdbench.geometry import quat_to_axis_angle
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.placement import sample_poses
 from gdbench.sim.predicates import BoundJointState, BoundRelation, Snapshot
@@ -40,19 +41,6 @@ if TYPE_CHECKING:
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")
 INSTRUCTION_CHARSET = string.ascii_letters + string.digits + " ,.;:'-_()&/"
-
-
-def mat_to_axis_angle(mat: np.ndarray) -> np.ndarray:
-    """Axis-angle vector (axis * angle, angle in [0, pi]) of a rotation matrix."""
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
-    if q[0] < 0:
-        q = -q
-    s = np.linalg.norm(q[1:])
-    if s < 1e-12:
-        return np.zeros(3)
-    angle = 2.0 * np.arctan2(s, q[0])
-    return q[1:] / s * angle
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:
@@ -121,7 +109,6 @@ class GdbenchEnv(gym.Env):
         self._steps = 0
         self._trial: int | None = None
         self._init_hash = ""
-        self._last_success = False
 
     # ------------------------------------------------------------------ set-up
     def _bind(self, p: Any) -> BoundRelation | BoundJointState:
@@ -130,14 +117,8 @@ class GdbenchEnv(gym.Env):
             part = self.task.object(p.subject).model().part(p.region)
             adr = scene.part_qpos_adr[f"{p.subject}.{p.region}"]
             return BoundJointState(p, adr, part.closed, part.opened)
-        target = self.task.object(p.target).model()
-        part_names = {q.name for q in target.parts}
-        if p.region in part_names:  # a region of a moving part, e.g. a drawer's inside
-            frame = scene.frame_index[f"{p.target}.{p.region}"]
-            region = target.part(p.region).regions["inside" if p.name == "In" else "top"]
-        else:
-            frame = scene.object_index[p.target]
-            region = target.regions[p.region]
+        part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
+        frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
         idx = scene.object_index
         return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half))
 
@@ -152,6 +133,11 @@ class GdbenchEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        info = self.restore_trial(options)
+        return self.observe(), info
+
+    def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
+        """:meth:`reset` without building an observation (no camera is rendered); returns ``info``."""
         options = dict(options or {})
         trial = options.pop("trial", None)
         state = options.pop("state", None)
@@ -174,8 +160,7 @@ class GdbenchEnv(gym.Env):
         self.scene.restore(np.asarray(state, dtype=np.float64))
         self._init_hash = state_hash(state)
         self._steps = 0
-        info = self._info(self._evaluate())
-        return self.observe(), info
+        return self._info(self._evaluate())
 
     def step(self, action: np.ndarray):
         reward, terminated, truncated, info = self.advance(action)
@@ -213,8 +198,9 @@ class GdbenchEnv(gym.Env):
         """The observation; ``cameras`` limits which images are rendered (default: all configured)."""
         scene = self.scene
         pos, rot = scene.eef_pose()
+        quat = mat_to_quat(rot)
         obs: dict[str, Any] = {
-            "state": np.concatenate([pos, mat_to_axis_angle(rot), scene.gripper_qpos()]),
+            "state": np.concatenate([pos, quat_to_axis_angle(quat), scene.gripper_qpos()]),
             "instruction": self.task.instruction,
         }
         if self.privileged:
@@ -224,7 +210,7 @@ class GdbenchEnv(gym.Env):
             for k in scene.part_keys:
                 i = scene.frame_index[k]
                 priv[k] = np.concatenate([opos[i], oquat[i], [qpos[scene.part_qpos_adr[k]]]])
-            priv["eef"] = np.concatenate([pos, mat_to_quat(rot)])
+            priv["eef"] = np.concatenate([pos, quat])
             obs["privileged"] = priv
         for cam in self.cameras if cameras is None else cameras:
             r = self._renderer()

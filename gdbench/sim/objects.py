@@ -104,9 +104,21 @@ class ObjectModel:
                 return p
         raise KeyError(name)
 
-    @property
-    def footprint_radius(self) -> float:
-        return float(math.hypot(self.half_size[0], self.half_size[1]))
+    def goal_region(self, name: str, predicate: str) -> tuple[str | None, Region]:
+        """The region a goal names: an own region, or a moving part's ``inside`` (for ``In``) /
+        ``top`` (for ``On``); returns (part name or None, region). KeyError if there is none."""
+        if name in self.regions:
+            return None, self.regions[name]
+        wanted = "inside" if predicate == "In" else "top"
+        for p in self.parts:
+            if p.name == name and wanted in p.regions:
+                return p.name, p.regions[wanted]
+        raise KeyError(name)
+
+    def goal_region_names(self, predicate: str) -> list[str]:
+        """Every region name :meth:`goal_region` accepts for ``predicate``."""
+        wanted = "inside" if predicate == "In" else "top"
+        return [*self.regions, *(p.name for p in self.parts if wanted in p.regions)]
 
     @property
     def bottom(self) -> float:

@@ -121,12 +121,10 @@ class TableScene(ManipulationEnv):
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.root_body) for o in self._mj_objects]
         )
         self.free_qpos_adr: dict[str, int] = {}
-        self.free_qvel_adr: dict[str, int] = {}
         for so, obj in zip(self.scene_objects, self._mj_objects):
             if so.fixed_pose is None:
                 jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, obj.joints[0])
                 self.free_qpos_adr[so.name] = int(m.jnt_qposadr[jid])
-                self.free_qvel_adr[so.name] = int(m.jnt_dofadr[jid])
         # moving parts of fixtures: frames after the objects', joint qpos addresses
         self.part_keys: list[str] = []
         part_bodies: list[int] = []
@@ -151,12 +149,6 @@ class TableScene(ManipulationEnv):
         robot = self.robots[0]
         self.eef_site_id = int(robot.eef_site_id["right"])
         self.gripper_qpos_adr = np.array(robot._ref_gripper_joint_pos_indexes["right"])
-        gripper_geoms = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-            for g in robot.gripper["right"].contact_geoms
-        ]
-        self.gripper_geom_mask = np.zeros(m.ngeom, dtype=bool)
-        self.gripper_geom_mask[[g for g in gripper_geoms if g >= 0]] = True
 
     def _setup_observables(self) -> OrderedDict:
         return OrderedDict()  # gdbench builds observations itself (see gdbench.sim.env)
@@ -250,18 +242,6 @@ class TableScene(ManipulationEnv):
         lo = np.minimum(a, b)
         hi = np.maximum(a, b)
         return set(zip(lo.tolist(), hi.tolist()))
-
-    def gripper_contacts(self) -> set[int]:
-        """Object indices touched by the gripper's fingers."""
-        d = self.mj_data
-        n = d.ncon
-        if n == 0:
-            return set()
-        g = d.contact.geom[:n]
-        out = set(self.geom_owner[g[self.gripper_geom_mask[g[:, 0]], 1]].tolist())
-        out |= set(self.geom_owner[g[self.gripper_geom_mask[g[:, 1]], 0]].tolist())
-        out.discard(-1)
-        return out
 
     def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (n, 3) and (w, x, y, z) quaternions (n, 4) of all scene objects."""

@@ -271,10 +271,7 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
                                   tname, field)
                 goal.append(p)
                 continue
-            target = everything[p.target].model()
-            regions = dict(target.regions)
-            wanted = "inside" if p.name == "In" else "top"
-            regions.update({q.name: None for q in target.parts if wanted in q.regions})
+            regions = everything[p.target].model().goal_region_names(p.name)
             if p.region not in regions:
                 raise ctx.err(f"{p.target!r} ({everything[p.target].kind}) has no region {p.region!r}"
                               f"{did_you_mean(p.region, regions)}; its regions: {choices_text(regions) or 'none'}",
