@@ -165,13 +165,15 @@ def _pool_run(jobs: list[Job], workers: int, suspects: list[Job]) -> Iterator[Ep
                 job = pending.pop()
                 in_flight[pool.submit(_run_job, job)] = job
             done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            broken = False
             for fut in done:
                 job = in_flight.pop(fut)
                 try:
                     yield fut.result()
                 except BrokenProcessPool:
                     suspects.append(job)
-            if any(isinstance(f.exception(), BrokenProcessPool) for f in done if f.done()):
+                    broken = True
+            if broken:  # every job still in flight died with the pool
                 suspects.extend(in_flight.values())
                 in_flight.clear()
                 pool.shutdown(wait=False, cancel_futures=True)
