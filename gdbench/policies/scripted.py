@@ -203,8 +203,10 @@ class ScriptedExpert:
         if self.phase == "close":
             if self.phase_steps >= 8:
                 self._enter("lift")
-                center, _ = self._target_center(priv, target, region)
+                center, floor = self._target_center(priv, target, region)
                 self.carry_z = self._carry_height(priv, subject, center[:2])
+                if self._enclosed(target, region):  # enter from the front: carry just above the floor
+                    self.carry_z = max(floor + 0.02, self.start_bottom + 0.025)
             return point, yaw, CLOSE
         if self.phase == "lift":
             g["speed"] = 1.0
@@ -219,11 +221,15 @@ class ScriptedExpert:
                 self._enter("approach")
             return pos + np.array([0, 0, 0.03]), yaw, OPEN
         center, floor = self._target_center(priv, target, region)
+        center = self._goal_spot(priv, subject, target, region, center)
+        yaw = self._aligned_yaw(priv, subject, target, region, yaw)
+        if self._enclosed(target, region) and self.phase in ("carry", "insert", "withdraw"):
+            return self._step_front_entry(priv, pos, c, bottom, target, center, yaw)
         if self.phase == "carry":
             g["speed"] = 1.0
             err = center[:2] - c[:2]
             goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
-            if np.linalg.norm(err) < 0.012 or self.phase_steps > 60:
+            if (np.linalg.norm(err) < 0.012 and self._yaw_reached(priv, subject)) or self.phase_steps > 60:
                 self._enter("lower")
             return goal, yaw, CLOSE
         if self.phase == "lower":
@@ -236,7 +242,9 @@ class ScriptedExpert:
             return goal, yaw, CLOSE
         if self.phase == "release":
             if self.phase_steps >= 6:
-                self._enter("retreat")
+                self._enter("withdraw" if self._enclosed(target, region) else "retreat")
+                if self.phase == "withdraw":
+                    return self._step_front_entry(priv, pos, c, bottom, target, center, yaw)
             return pos, yaw, OPEN
         if self.phase == "retreat":
             g["speed"] = 1.0
@@ -264,6 +272,8 @@ class ScriptedExpert:
         sign, stop = JOINT_SKILLS[pred]
         handle = ppos + prot @ np.asarray(spec["handle"])
         fixture_rot = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        if spec["joint"] == "hinge" and math.hypot(spec["handle"][0], spec["handle"][1]) > 0.05:
+            return self._step_door(priv, pos, rot, fixture, part, openness)
         self.phase_steps += 1
         done = openness >= stop if sign > 0 else openness <= stop
         if spec["joint"] == "slide":
@@ -315,6 +325,177 @@ class ScriptedExpert:
                 self._enter("approach")
             away = (0.06 * u) if spec["joint"] == "slide" else np.array([0.0, 0.0, 0.06])
             return handle + away, rot, OPEN
+        raise AssertionError(f"unknown phase {self.phase}")
+
+    # ------------------------------------------------------------------ Long suite: shared regions, alignment,
+    # front entry into enclosed regions, doors
+    def _region_frame(self, priv: dict[str, Any], target: str, region: str) -> tuple[np.ndarray, dict[str, Any]]:
+        """Rotation of the frame a target region is expressed in, and the region's description."""
+        parts = self.task.objects[target].get("parts", {})  # type: ignore[union-attr]
+        if region in parts:
+            _, r, _ = self._part_frame(priv, target, region)
+            return r, parts[region]["regions"]["inside" if self._predicate() == "In" else "top"]
+        return self._obj(priv, target)[1], self.task.objects[target]["regions"][region]  # type: ignore[union-attr]
+
+    def _goal_spot(self, priv: dict[str, Any], subject: str, target: str, region: str,
+                   center: np.ndarray) -> np.ndarray:
+        """Where in the region the subject goes (world). A region named by several goals of the task
+        is cut into that many slots along its long side; the slot (or, for a region of one goal, the
+        spot near the centre) farthest from the objects already in the region is taken. Chosen once
+        per goal, in the region's frame, so it follows a moving part."""
+        r, reg = self._region_frame(priv, target, region)
+        key = f"spot{self.goal_index}"
+        if key not in self.grasp:
+            half = np.asarray(reg["half"][:2])
+            r_s = self.task.objects[subject]["radius"]  # type: ignore[index]
+            shared = sum(1 for g in self.task.goal if g[2] == target and g[3] == region)  # type: ignore[union-attr]
+            if shared > 1:
+                long = 0 if half[0] >= half[1] else 1
+                cands = []
+                for k in range(shared):
+                    v = np.zeros(2)
+                    v[long] = -half[long] + half[long] * (2 * k + 1) / shared
+                    cands.append(v)
+            else:
+                room = np.maximum(half - r_s, 0.0)
+                cands = [np.array([fx * room[0], fy * room[1]]) for fx in np.linspace(-1, 1, 5)
+                         for fy in np.linspace(-1, 1, 5)]
+            others = []
+            for name, info in self.task.objects.items():  # type: ignore[union-attr]
+                if name in (subject, target) or info["fixture"]:
+                    continue
+                rel = r.T @ (np.asarray(priv[name][:3]) - center)
+                if np.all(np.abs(rel[:2]) <= half + info["radius"]) and abs(rel[2]) < 0.15:
+                    others.append((rel[:2], info["radius"]))
+
+            def score(v: np.ndarray) -> float:
+                clear = min((float(np.linalg.norm(v - o)) - ro - r_s for o, ro in others), default=1.0)
+                return min(clear, 0.03) - 0.1 * float(np.linalg.norm(v))
+
+            if self._enclosed(target, region):  # just far enough in for the door to close in front of it
+                cands = [np.array([min(-half[0] + r_s + 0.03, 0.0), v[1]]) for v in cands]
+            best = max(cands, key=score)
+            self.grasp[key] = np.array([best[0], best[1], 0.0])
+        return center + r @ self.grasp[key]
+
+    def _aligned_yaw(self, priv: dict[str, Any], subject: str, target: str, region: str, yaw: float) -> float:
+        """Hand yaw for carrying: unchanged, unless the subject fits the region in one orientation only
+        (an upright book and a narrow caddy slot): then turned so the object lines up with the region."""
+        if "yaw_aligned" in self.grasp:
+            return self.grasp["yaw_aligned"]
+        r, reg = self._region_frame(priv, target, region)
+        info = self.task.objects[subject]  # type: ignore[index]
+        ox, oy = info["half_size"][0], info["half_size"][1]
+        hx, hy = reg["half"][0], reg["half"][1]
+        if min(hx, hy) >= max(ox, oy) or self.phase not in ("carry", "insert"):
+            return yaw
+        region_yaw = math.atan2(r[1, 0], r[0, 0])
+        want = region_yaw if (ox <= hx and oy <= hy) else region_yaw + math.pi / 2
+        _, ro = self._obj(priv, subject)
+        delta = _wrap_half_pi(want - math.atan2(ro[1, 0], ro[0, 0]))
+        self.grasp["yaw_aligned"] = yaw + delta
+        self.grasp["yaw_want"] = want
+        return yaw + delta
+
+    def _yaw_reached(self, priv: dict[str, Any], subject: str) -> bool:
+        """The carried object lines up with the region (when :meth:`_aligned_yaw` turned it)."""
+        if "yaw_want" not in self.grasp:
+            return True
+        _, ro = self._obj(priv, subject)
+        return abs(_wrap_half_pi(self.grasp["yaw_want"] - math.atan2(ro[1, 0], ro[0, 0]))) < 0.06
+
+    def _enclosed(self, target: str, region: str) -> bool:
+        """A fixture's own region with a roof above it (a microwave's cavity): entered from the front (-x)."""
+        info = self.task.objects[target]  # type: ignore[index]
+        reg = info["regions"].get(region)
+        if not info["fixture"] or reg is None or reg["half"][2] == 0:
+            return False
+        return reg["center"][2] + reg["half"][2] < info["top"] - 0.005
+
+    def _step_front_entry(self, priv: dict[str, Any], pos: np.ndarray, c: np.ndarray, bottom: float,
+                          target: str, center: np.ndarray, yaw: float) -> tuple[np.ndarray, float, float]:
+        """Carry the object low in front of the opening, slide it in along the fixture's +x, (lower and
+        release in the usual phases), then withdraw the open hand the same way before rising."""
+        tpos, tr = self._obj(priv, target)
+        reg = self.task.objects[target]["regions"][self.task.goal[self.goal_index][3]]  # type: ignore[index]
+        front = tpos + tr @ (np.asarray(reg["center"]) - np.array([reg["half"][0], 0.0, 0.0]))
+        ux = tr[:, 0]
+        r_s = self.task.objects[self.task.goal[self.goal_index][1]]["radius"]  # type: ignore[index]
+        if self.phase == "withdraw":
+            self.grasp["speed"] = 0.8
+            out = front - (0.12 + r_s) * ux
+            if float((pos - front) @ ux) < -0.1 or self.phase_steps > 60:
+                self._enter("retreat")
+            return np.array([out[0], out[1], pos[2]]), yaw, OPEN
+        spot = center
+        entry = front + float((spot - front) @ tr[:, 1]) * tr[:, 1] - (r_s + 0.06) * ux
+        self.grasp["speed"] = 1.0 if self.phase == "carry" else 0.5
+        aim = entry if self.phase == "carry" else spot
+        err = aim[:2] - c[:2]
+        goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
+        if self.phase == "carry" and (np.linalg.norm(err) < 0.015 or self.phase_steps > 80):
+            self._enter("insert")
+        elif self.phase == "insert" and (np.linalg.norm(err) < 0.012 or self.phase_steps > 60):
+            self._enter("lower")
+        return goal, yaw, CLOSE
+
+    def _step_door(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray, fixture: str, part: str,
+                   openness: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Close a door on a vertical hinge by pushing its outer face near the free edge along the closing
+        arc: rise above the door, come down beside its outer face, then keep the hand a little ahead of
+        the door on the arc (closed loop on the door angle) until it is shut; back away along the face normal."""
+        pred = self._predicate()
+        if pred != "Close":
+            raise ValueError(f"the scripted expert can only close doors, not {pred} ({fixture}.{part})")
+        spec = self.task.objects[fixture]["parts"][part]  # type: ignore[index]
+        hinge, _, q = self._part_frame(priv, fixture, part)
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        s = 1.0 if (fr @ np.asarray(spec["axis"]))[2] > 0 else -1.0
+        radius = 0.75 * abs(spec["handle"][1])
+        top = float(priv[fixture][2]) + self.task.objects[fixture]["top"]  # type: ignore[index]
+        push_z = float(hinge[2]) - 0.03
+
+        def door(angle: float) -> tuple[np.ndarray, np.ndarray]:
+            rr = fr @ rot_z(s * angle)
+            return rr[:, 1], -rr[:, 0]  # along the door from the hinge, outer normal
+
+        d, n = door(q - spec["closed"])
+        want = math.atan2(d[1], d[0]) - self.axis0
+        prev = want if self.phase == "approach" else self.door_yaw
+        self.door_yaw = prev + _wrap_half_pi(want - prev)
+        r_des = rot_z(self.door_yaw) @ self.r0
+        self.phase_steps += 1
+        beside = hinge + radius * d + 0.09 * n
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if pos[2] > top + 0.04 or self.phase_steps > 40:
+                self._enter("over")
+            return np.array([pos[0], pos[1], top + 0.07]), r_des, CLOSE
+        if self.phase == "over":
+            goal = np.array([beside[0], beside[1], top + 0.07])
+            if np.linalg.norm(goal[:2] - pos[:2]) < 0.02 or self.phase_steps > 80:
+                self._enter("down")
+            return goal, r_des, CLOSE
+        if self.phase == "down":
+            self.grasp["speed"] = 0.7
+            goal = np.array([beside[0], beside[1], push_z])
+            if abs(pos[2] - push_z) < 0.012 or self.phase_steps > 60:
+                self._enter("push")
+            return goal, r_des, CLOSE
+        if self.phase == "push":
+            self.grasp["speed"] = 0.5
+            ahead = max(q - spec["closed"] - 0.3, -0.15)
+            d2, n2 = door(ahead)
+            goal = hinge + radius * d2 + 0.005 * n2
+            goal[2] = push_z
+            if openness <= JOINT_SKILLS["Close"][1] or self.phase_steps > 160:
+                self._enter("retreat_door")
+            return goal, r_des, CLOSE
+        if self.phase == "retreat_door":
+            if self.phase_steps >= 10:
+                self.goal_index += 1
+                self._enter("approach")
+            return pos + 0.04 * n + np.array([0, 0, 0.02]), r_des, CLOSE
         raise AssertionError(f"unknown phase {self.phase}")
 
 

@@ -120,7 +120,8 @@ class GdbenchEnv(gym.Env):
         part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
         frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
         idx = scene.object_index
-        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half))
+        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half),
+                             beside=region.beside, subject_bottom=self.task.object(p.subject).model().bottom)
 
     @property
     def num_trials(self) -> int:
@@ -128,7 +129,8 @@ class GdbenchEnv(gym.Env):
 
     def sample_state(self, rng: np.random.Generator) -> np.ndarray:
         """A fresh collision-free scene drawn from ``rng`` (integration-state vector)."""
-        return self.scene.compose_state(sample_poses(self.task.objects, rng))
+        joints = {f"{o.name}.{part}": q for o in self.task.objects for part, q in o.joints}
+        return self.scene.compose_state(sample_poses(self.task.objects, rng), joints)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

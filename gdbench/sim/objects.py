@@ -47,10 +47,15 @@ class Grasp:
 
 @dataclass(frozen=True)
 class Region:
-    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``."""
+    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``.
+
+    ``beside``: a table-level surface next to the object (e.g. "right of the plate"); ``On`` it means
+    resting on the table there, not touching the object (see :mod:`gdbench.sim.predicates`).
+    """
 
     center: tuple[float, float, float]
     half: tuple[float, float, float]
+    beside: bool = False
 
 
 @dataclass(frozen=True)
@@ -500,3 +505,202 @@ def knob_stove() -> ObjectModel:
 
 CATALOGUE["drawer_cabinet"] = drawer_cabinet
 CATALOGUE["knob_stove"] = knob_stove
+
+
+# ---------------------------------------------------------------- Long suite: pots, mugs, book, microwave, caddy
+
+
+def moka_pot() -> ObjectModel:
+    """An aluminium moka pot: lower boiler, waist, upper jug with a lid knob and a side handle (+x)."""
+    alu: RGBA = (0.62, 0.63, 0.66, 1.0)
+    dark: RGBA = (0.10, 0.10, 0.10, 1.0)
+    r, h = 0.032, 0.13
+    z0 = -h / 2
+    geoms = [
+        Geom("cylinder", (r, 0.028), (0, 0, z0 + 0.028), alu),  # boiler
+        Geom("cylinder", (r * 0.8, 0.006), (0, 0, z0 + 0.062), dark),  # waist
+        Geom("cylinder", (r * 0.95, 0.026), (0, 0, z0 + 0.094), alu),  # jug (grasped)
+        Geom("cylinder", (r * 0.55, 0.005), (0, 0, z0 + 0.125), dark),  # lid knob
+        Geom("box", (0.016, 0.006, 0.022), (r + 0.014, 0, z0 + 0.094), dark),  # handle
+        Geom("box", (0.008, 0.005, 0.005), (-r - 0.004, 0, z0 + 0.114), alu),  # spout
+    ]
+    return ObjectModel(
+        "moka_pot",
+        tuple(geoms),
+        (r + 0.03, r, h / 2),
+        density=600.0,
+        grasp=Grasp("body", z=0.095, axis=1),
+        description="aluminium moka pot, 13 cm tall, black handle; grasped across its upper jug",
+    )
+
+
+def _mug(kind: str, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
+    """A cup (floor + wall) with a handle on its +x side, pinched by the rim like a bowl."""
+    r, h, t = 0.04, 0.09, 0.006
+    geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), body)]
+    geoms += _ring(r - t / 2, t, h - t, t, body, n=14)
+    geoms.append(Geom("cylinder", (r + 0.0012, 0.012), (0, 0, h * 0.55), band, collide=False))
+    geoms += [
+        Geom("box", (0.006, 0.006, 0.024), (r + 0.018, 0, 0.045), body),  # handle grip
+        Geom("box", (0.011, 0.006, 0.004), (r + 0.008, 0, 0.066), body),
+        Geom("box", (0.011, 0.006, 0.004), (r + 0.008, 0, 0.024), body),
+    ]
+    return ObjectModel(
+        kind,
+        _shift(geoms, -h / 2),
+        (r + 0.024, r, h / 2),
+        density=700.0,
+        grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
+        regions={"top": Region((0, 0, -h / 2 + t), (r - t, r - t, 0))},
+        description=desc,
+    )
+
+
+def white_mug() -> ObjectModel:
+    return _mug("white_mug", WHITE, (0.80, 0.80, 0.78, 1.0), "white mug, 8 cm across, 9 cm tall, handle on one side")
+
+
+def yellow_white_mug() -> ObjectModel:
+    return _mug("yellow_white_mug", (0.96, 0.80, 0.15, 1.0), WHITE,
+                "yellow mug with a white band, 8 cm across, 9 cm tall")
+
+
+def book() -> ObjectModel:
+    """A hardback standing upright: thin along x (3.2 cm), 12 cm wide, 16 cm tall."""
+    hx, hy, hz = 0.016, 0.06, 0.08
+    geoms = (
+        Geom("box", (hx, hy, hz), (0, 0, 0), (0.15, 0.30, 0.60, 1.0)),
+        Geom("box", (hx * 0.8, 0.003, hz * 0.95), (0, -hy - 0.002, 0), (0.92, 0.88, 0.75, 1.0), collide=False),
+        Geom("box", (hx + 0.0008, hy * 0.6, hz * 0.15), (0, 0, hz * 0.4), (0.95, 0.75, 0.15, 1.0), collide=False),
+    )
+    return ObjectModel("book", geoms, (hx, hy, hz), density=500.0, friction=1.2,
+                       grasp=Grasp("body", z=2 * hz * 0.75, axis=0),
+                       description="blue hardback book standing upright, 16 x 12 x 3 cm; grasped across its thickness")
+
+
+def microwave() -> ObjectModel:
+    """A microwave whose cavity opens towards -x, closed by a door on a vertical hinge at its -y edge.
+
+    The door (part ``door``) swings out towards the robot: 0 = closed, ``opened`` = 1.75 rad (100 deg).
+    The cavity is tall (29 cm) so a hand holding a mug by its rim fits in. Region ``inside``.
+    """
+    hx, hy, hz = 0.14, 0.17, 0.165
+    t = 0.015
+    body: RGBA = (0.22, 0.22, 0.24, 1.0)
+    inner: RGBA = (0.80, 0.80, 0.76, 1.0)
+    geoms = [
+        Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), body),  # back
+        Geom("box", (hx, hy, t / 2), (0, 0, hz - t / 2), body),  # roof
+        Geom("box", (hx, hy, t / 2), (0, 0, -hz + t / 2), inner),  # floor
+        Geom("box", (hx, t / 2, hz), (0, hy - t / 2, 0), body),  # left side
+        Geom("box", (hx, t / 2, hz), (0, -hy + t / 2, 0), body),  # right side
+    ]
+    cavity_x = (-hx, hx - t)
+    cavity_y = (-hy + t, hy - t)
+    cz = (-hz + t, hz - t)
+    door_w, door_t = 2 * hy, 0.02
+    door = Part(
+        name="door", joint="hinge", pos=(-hx - 0.002, -hy, 0.0), axis=(0.0, 0.0, 1.0),
+        limits=(0.0, 1.8), closed=0.0, opened=1.75,
+        geoms=(Geom("box", (door_t / 2, door_w / 2, hz), (-door_t / 2, door_w / 2, 0), body),
+               Geom("box", (0.001, door_w * 0.32, hz * 0.7), (-door_t - 0.001, door_w * 0.42, 0),
+                    (0.08, 0.10, 0.12, 1.0), collide=False),
+               Geom("box", (0.008, 0.008, hz * 0.5), (-door_t - 0.012, door_w - 0.03, 0), (0.75, 0.75, 0.78, 1.0))),
+        handle=(-door_t - 0.012, door_w - 0.03, 0.0), handle_axis=1, damping=0.3, frictionloss=0.05,
+    )
+    return ObjectModel(
+        "microwave",
+        tuple(geoms),
+        (hx, hy, hz),
+        fixture=True,
+        regions={
+            "inside": Region(((cavity_x[0] + cavity_x[1]) / 2, 0, (cz[0] + cz[1]) / 2),
+                             ((cavity_x[1] - cavity_x[0]) / 2, (cavity_y[1] - cavity_y[0]) / 2, (cz[1] - cz[0]) / 2)),
+            "top": Region((0, 0, hz), (hx, hy, 0)),
+        },
+        description="dark microwave, 28 x 34 x 33 cm, cavity open to the front, door hinged on its right edge",
+        parts=(door,),
+    )
+
+
+def desk_caddy() -> ObjectModel:
+    """A desk caddy with two slots side by side in depth: ``front_compartment`` (-x) and ``back_compartment`` (+x).
+
+    Each slot is 5 cm deep (x) and 16 cm wide (y): an upright book fits only with its thin side along x.
+    """
+    slot_x, iy, wall, height, floor = 0.025, 0.08, 0.008, 0.07, 0.008
+    hx = 2 * slot_x + 1.5 * wall
+    hy = iy + wall
+    hz = (floor + height) / 2
+    rgba: RGBA = (0.30, 0.45, 0.35, 1.0)
+    wz = -hz + floor + height / 2
+    geoms = [
+        Geom("box", (hx, hy, floor / 2), (0, 0, -hz + floor / 2), rgba),
+        Geom("box", (wall / 2, hy, height / 2), (hx - wall / 2, 0, wz), rgba),
+        Geom("box", (wall / 2, hy, height / 2), (-hx + wall / 2, 0, wz), rgba),
+        Geom("box", (wall / 2, hy, height / 2), (0, 0, wz), rgba),  # divider
+        Geom("box", (hx, wall / 2, height / 2), (0, hy - wall / 2, wz), rgba),
+        Geom("box", (hx, wall / 2, height / 2), (0, -hy + wall / 2, wz), rgba),
+    ]
+    cx = wall / 2 + slot_x
+    region_z = (-hz + floor + height / 2, height / 2 + 0.06)
+    return ObjectModel(
+        "desk_caddy",
+        tuple(geoms),
+        (hx, hy, hz),
+        fixture=True,
+        regions={
+            "front_compartment": Region((-cx, 0, region_z[0]), (slot_x, iy, region_z[1])),
+            "back_compartment": Region((cx, 0, region_z[0]), (slot_x, iy, region_z[1])),
+        },
+        description="green desk caddy with a front and a back compartment, each 5 x 16 cm, 7 cm deep",
+    )
+
+
+def two_burner_stove() -> ObjectModel:
+    """A flat stove with two burners side by side (y) sharing one ``cook`` region, and a knob."""
+    hx, hy, hz = 0.10, 0.17, 0.012
+    dark: RGBA = (0.12, 0.12, 0.13, 1.0)
+    geoms = [Geom("box", (hx, hy, hz), (0, 0, 0), dark)]
+    for y in (-0.085, 0.085):
+        geoms.append(Geom("cylinder", (0.055, 0.001), (0.01, y, hz), (0.55, 0.12, 0.08, 1.0), collide=False))
+        geoms.append(Geom("cylinder", (0.035, 0.0015), (0.01, y, hz), (0.20, 0.20, 0.22, 1.0), collide=False))
+    knob = Part(
+        name="knob", joint="hinge", pos=(-hx + 0.025, 0.0, hz), axis=(0.0, 0.0, 1.0),
+        limits=(0.0, math.pi / 2), closed=0.0, opened=math.pi / 2,
+        geoms=(Geom("cylinder", (0.016, 0.006), (0, 0, 0.006), (0.75, 0.75, 0.75, 1.0)),
+               Geom("box", (0.022, 0.006, 0.012), (0, 0, 0.024), (0.85, 0.10, 0.10, 1.0))),
+        handle=(0.0, 0.0, 0.028), handle_axis=0, damping=0.05, frictionloss=0.02,
+    )
+    cook = Region((0.015, 0, hz), (0.055, 0.14, 0))
+    return ObjectModel(
+        "two_burner_stove",
+        tuple(geoms),
+        (hx, hy, hz + 0.036),
+        fixture=True,
+        regions={"top": cook, "cook": cook},
+        description="flat stove with two burners side by side (one cook region for both) and a knob",
+        parts=(knob,),
+    )
+
+
+def _plate_with_sides() -> ObjectModel:
+    """The plate, plus table-level regions beside it (``right`` = -y, ``left`` = +y; see predicates)."""
+    m = plate()
+    h = m.half_size[2]
+    side = {
+        "right": Region((0, -0.16, -h), (0.06, 0.05, 0), beside=True),
+        "left": Region((0, 0.16, -h), (0.06, 0.05, 0), beside=True),
+    }
+    return ObjectModel(m.kind, m.geoms, m.half_size, m.fixture, m.density, m.friction, m.grasp,
+                       {**m.regions, **side}, m.description, m.parts)
+
+
+CATALOGUE["moka_pot"] = moka_pot
+CATALOGUE["white_mug"] = white_mug
+CATALOGUE["yellow_white_mug"] = yellow_white_mug
+CATALOGUE["book"] = book
+CATALOGUE["microwave"] = microwave
+CATALOGUE["desk_caddy"] = desk_caddy
+CATALOGUE["two_burner_stove"] = two_burner_stove
+CATALOGUE["plate"] = _plate_with_sides

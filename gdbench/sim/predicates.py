@@ -6,6 +6,11 @@ Relations between an object and a region:
   region (default ``top``) within its horizontal extent;
 * ``In(a, b[.region])``: ``a``'s centre lies inside ``b``'s container region (default
   ``inside``) and ``a`` touches ``b``.
+* ``On(a, b.region)`` for a *beside* region (a table-level surface next to ``b``, such as
+  ``plate.right``, see :class:`~gdbench.sim.objects.Region`): ``a`` need not touch ``b``; its
+  centre lies within the region's horizontal extent and at resting height above the table
+  (its centre ``-bottom`` above the region's surface, within 1.5 cm), so an object held in the
+  air above the spot does not count.
 
 The region may belong to a moving part (``In(bowl, drawer_cabinet.top_drawer)``: the drawer's
 ``inside``), evaluated in the part's current frame. Joint states of a fixture's part:
@@ -110,15 +115,19 @@ class BoundRelation:
     center: np.ndarray  # region centre in the frame
     half: np.ndarray  # region half-size
     tol: float = 0.01
+    beside: bool = False  # a table-level region next to the target: no contact with it needed
+    subject_bottom: float = 0.0  # the subject's lowest point below its centre (negative), for beside regions
 
     def holds(self, s: Snapshot) -> bool:
         a, b = self.subject, self.target
-        if ((a, b) if a < b else (b, a)) not in s.contacts:
+        if not self.beside and ((a, b) if a < b else (b, a)) not in s.contacts:
             return False
         f = self.frame
         rel = quat_to_mat(s.quat[f]).T @ (s.pos[a] - s.pos[f]) - self.center
         if abs(rel[0]) > self.half[0] + self.tol or abs(rel[1]) > self.half[1] + self.tol:
             return False
+        if self.beside:
+            return bool(abs(rel[2] + self.subject_bottom) <= 0.015)
         if self.predicate.name == "On":
             return bool(rel[2] > 0.0)
         return bool(abs(rel[2]) <= self.half[2] + self.tol)

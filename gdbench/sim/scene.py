@@ -214,8 +214,10 @@ class TableScene(ManipulationEnv):
         self.cur_time = 0.0
         self.done = False
 
-    def compose_state(self, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-        """The integration state with the robot at its home pose and free objects at ``poses`` (pos, wxyz)."""
+    def compose_state(self, poses: dict[str, tuple[np.ndarray, np.ndarray]],
+                      joints: dict[str, float] | None = None) -> np.ndarray:
+        """The integration state with the robot at its home pose, free objects at ``poses`` (pos, wxyz)
+        and moving parts at ``joints`` (``"fixture.part"`` -> joint position; others at 0)."""
         self.reset()
         m, d = self.mj_model, self.mj_data
         qpos = d.qpos.copy()
@@ -225,6 +227,8 @@ class TableScene(ManipulationEnv):
             a = self.free_qpos_adr[name]
             d.qpos[a : a + 3] = pos
             d.qpos[a + 3 : a + 7] = quat
+        for key, q in (joints or {}).items():
+            d.qpos[self.part_qpos_adr[key]] = q
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         return self.get_state()

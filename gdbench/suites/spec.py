@@ -1,7 +1,8 @@
 """Suite and task specifications loaded from declarative TOML files, validated on load.
 
 A suite file holds a ``[suite]`` table (name, version, step budget, settle steps, trials), the
-suite's ``[fixtures]`` (static furniture with a fixed table-frame pose ``[x, y, yaw]``) and a list
+suite's ``[fixtures]`` (static furniture with a fixed table-frame pose ``[x, y, yaw]`` and optionally the initial joint
+positions of its moving parts, ``joints = { bottom_drawer = 0.14 }``) and a list
 of ``[[tasks]]``, each with an instruction, a goal (a list of predicates, all of which must hold)
 and its ``objects``: movable instances with a catalogue ``kind`` and a placement, either a
 table region (``x = [lo, hi]``, ``y = [lo, hi]``, optional ``yaw = [lo, hi]``) or ``on = "other"``
@@ -42,6 +43,7 @@ class ObjectSpec:
     kind: str
     placement: Placement | None = None
     fixed_pose: tuple[float, float, float] | None = None
+    joints: tuple[tuple[str, float], ...] = ()  # a fixture's initial joint positions: (part, value)
 
     @property
     def fixture(self) -> bool:
@@ -191,15 +193,35 @@ def _fixtures(ctx: _Ctx, table: dict[str, Any], task: str | None, where: str) ->
         f = f"{where}{name}"
         if not isinstance(spec, dict):
             raise ctx.err("expected a table {kind = ..., pose = [x, y, yaw]}", task, f)
-        _check_keys(ctx, spec, {"kind", "pose"}, f + ".", task)
+        _check_keys(ctx, spec, {"kind", "pose", "joints"}, f + ".", task)
         kind = _kind(ctx, spec.get("kind"), task, f + ".kind")
         if not build_model(kind).fixture:
             raise ctx.err(f"{kind!r} is a movable object, not a fixture; put it under objects", task, f + ".kind")
         pose = spec.get("pose")
         if not isinstance(pose, list) or len(pose) != 3 or not all(isinstance(x, (int, float)) for x in pose):
             raise ctx.err(f"expected pose = [x, y, yaw], got {pose!r}", task, f + ".pose")
-        out.append(ObjectSpec(name, kind, fixed_pose=(float(pose[0]), float(pose[1]), float(pose[2]))))
+        joints = _joints(ctx, spec.get("joints", {}), kind, task, f + ".joints")
+        out.append(ObjectSpec(name, kind, fixed_pose=(float(pose[0]), float(pose[1]), float(pose[2])), joints=joints))
     return out
+
+
+def _joints(ctx: _Ctx, table: Any, kind: str, task: str | None, field: str) -> tuple[tuple[str, float], ...]:
+    """``joints = { part = value }``: initial joint positions of a fixture's moving parts, within their limits."""
+    if not isinstance(table, dict):
+        raise ctx.err(f"expected a table {{part = joint position}}, got {table!r}", task, field)
+    parts = {p.name: p for p in build_model(kind).parts}
+    out = []
+    for part, value in table.items():
+        if part not in parts:
+            raise ctx.err(f"{kind!r} has no moving part {part!r}{did_you_mean(part, parts)}; "
+                          f"its parts: {choices_text(parts) or 'none'}", task, f"{field}.{part}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ctx.err(f"expected a joint position (number), got {value!r}", task, f"{field}.{part}")
+        lo, hi = parts[part].limits
+        if not lo <= value <= hi:
+            raise ctx.err(f"{value} is outside the joint range [{lo:g}, {hi:g}] of {part!r}", task, f"{field}.{part}")
+        out.append((part, float(value)))
+    return tuple(out)
 
 
 def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
