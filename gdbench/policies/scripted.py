@@ -110,7 +110,7 @@ class ScriptedExpert:
         g = info["grasp"]
         bottom = c[2] + info["bottom"]
         if g["kind"] == "rim":
-            u_angle = self._free_rim_direction(priv, subject, c[:2], g["radius"])
+            u_angle = self._free_rim_direction(priv, subject, c[:2], g["radius"], self._rim_preference(priv))
             u = np.array([math.cos(u_angle), math.sin(u_angle)])
             point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
             closing = u_angle
@@ -122,11 +122,12 @@ class ScriptedExpert:
         self.grasp = {"point": point, "yaw": yaw, "offset": point - c, "kind": g["kind"], "speed": 1.0}
         self.start_bottom = bottom
 
-    def _free_rim_direction(self, priv: dict[str, Any], subject: str, c: np.ndarray, radius: float) -> float:
+    def _free_rim_direction(self, priv: dict[str, Any], subject: str, c: np.ndarray, radius: float,
+                            prefer: float = math.pi) -> float:
         """Side of the rim to pinch: facing the robot unless a neighbour sits there."""
         best, best_score = math.pi, -1e9
         for k in range(16):
-            a = math.pi + 2 * math.pi * k / 16
+            a = prefer + 2 * math.pi * k / 16
             finger = c + (radius + 0.03) * np.array([math.cos(a), math.sin(a)])
             clearance = 1.0
             for name, info in self.task.objects.items():  # type: ignore[union-attr]
@@ -134,7 +135,7 @@ class ScriptedExpert:
                     continue
                 p = np.asarray(priv[name][:2])
                 clearance = min(clearance, float(np.linalg.norm(finger - p)) - info["radius"])
-            score = min(clearance, 0.04) - 0.01 * abs(math.remainder(a - math.pi, 2 * math.pi))
+            score = min(clearance, 0.04) - 0.01 * abs(math.remainder(a - prefer, 2 * math.pi))
             if score > best_score:
                 best, best_score = a, score
         return best
@@ -274,6 +275,9 @@ class ScriptedExpert:
         fixture_rot = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
         if spec["joint"] == "hinge" and math.hypot(spec["handle"][0], spec["handle"][1]) > 0.05:
             return self._step_door(priv, pos, rot, fixture, part, openness)
+        bottom = float(priv[fixture][2]) + self.task.objects[fixture]["bottom"]  # type: ignore[index]
+        if spec["joint"] == "slide" and pred == "Close" and handle[2] - bottom < 0.10:
+            return self._step_push_shut(pos, rot, handle, fixture_rot @ np.asarray(spec["axis"]), openness)
         self.phase_steps += 1
         done = openness >= stop if sign > 0 else openness <= stop
         if spec["joint"] == "slide":
@@ -329,6 +333,19 @@ class ScriptedExpert:
 
     # ------------------------------------------------------------------ Long suite: shared regions, alignment,
     # front entry into enclosed regions, doors
+    def _rim_preference(self, priv: dict[str, Any]) -> float:
+        """Preferred rim side to pinch (world angle from the centre): facing the robot (pi), but across
+        a drawer's slide when the object goes into a drawer, so the hand (long along the pinch) stays
+        clear of the drawer fronts above it."""
+        _, _, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
+        part = self.task.objects[target].get("parts", {}).get(region) if target else None  # type: ignore[union-attr]
+        if part is None or part["joint"] != "slide":
+            return math.pi
+        u = self._obj(priv, target)[1] @ np.asarray(part["axis"])
+        a = math.atan2(u[1], u[0]) - math.pi / 2
+        away = np.asarray(priv[self.task.goal[self.goal_index][1]][:2]) - np.asarray(priv[target][:2])  # type: ignore[union-attr]
+        return a if math.cos(a) * away[0] + math.sin(a) * away[1] >= 0 else a + math.pi  # the side away from the drawer
+
     def _region_frame(self, priv: dict[str, Any], target: str, region: str) -> tuple[np.ndarray, dict[str, Any]]:
         """Rotation of the frame a target region is expressed in, and the region's description."""
         parts = self.task.objects[target].get("parts", {})  # type: ignore[union-attr]
@@ -358,8 +375,17 @@ class ScriptedExpert:
                     cands.append(v)
             else:
                 room = np.maximum(half - r_s, 0.0)
-                cands = [np.array([fx * room[0], fy * room[1]]) for fx in np.linspace(-1, 1, 5)
-                         for fy in np.linspace(-1, 1, 5)]
+                cands = [np.array([fx * room[0], fy * room[1]]) for fx in np.linspace(-1, 1, 7)
+                         for fy in np.linspace(-1, 1, 7)]
+            if region in self.task.objects[target].get("parts", {}):  # type: ignore[union-attr]
+                # a drawer pulled out: only the part in front of the carcass (and of the handles of the
+                # drawers above, 4 cm out) is open from above
+                fpos, fr = self._obj(priv, target)
+                front = fpos[:2] - fr[:2, 0] * self.task.objects[target]["half_size"][0]  # type: ignore[index]
+                outside = [v for v in cands
+                           if float((front - (center[:2] + (r @ np.array([v[0], v[1], 0.0]))[:2])) @ fr[:2, 0])
+                           >= r_s + 0.05]
+                cands = outside or cands
             others = []
             for name, info in self.task.objects.items():  # type: ignore[union-attr]
                 if name in (subject, target) or info["fixture"]:
@@ -438,6 +464,42 @@ class ScriptedExpert:
         elif self.phase == "insert" and (np.linalg.norm(err) < 0.012 or self.phase_steps > 60):
             self._enter("lower")
         return goal, yaw, CLOSE
+
+    def _step_push_shut(self, pos: np.ndarray, rot: np.ndarray, handle: np.ndarray, u: np.ndarray,
+                        openness: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Push a low drawer shut (too close to the table for the level handle grasp, whose fingers
+        close vertically): the closed hand points down in front of the handle bar and pushes it along
+        the slide until the drawer is shut (the bar must stand out further than anything above it)."""
+        u = u / np.linalg.norm(u)
+        yaw = _wrap_half_pi(math.atan2(u[0], -u[1]) - self.axis0)  # fingers side by side along the bar
+        r_des = rot_z(yaw) @ self.r0
+        self.phase_steps += 1
+        front = handle + 0.06 * u
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            goal = np.array([front[0], front[1], max(handle[2] + 0.12, pos[2])])
+            if np.linalg.norm(goal[:2] - pos[:2]) < 0.015 or self.phase_steps > 80:
+                self._enter("reach")
+            return goal, r_des, CLOSE
+        if self.phase == "reach":
+            self.grasp["speed"] = 0.6
+            goal = np.array([front[0], front[1], handle[2] + 0.002])
+            if abs(pos[2] - goal[2]) < 0.008 or self.phase_steps > 60:
+                self._enter("move")
+            return goal, r_des, CLOSE
+        if self.phase == "move":
+            self.grasp["speed"] = 0.5
+            goal = handle - 0.05 * u
+            goal[2] = handle[2] + 0.002
+            if openness <= JOINT_SKILLS["Close"][1] or self.phase_steps > 120:
+                self._enter("retreat_joint")
+            return goal, r_des, CLOSE
+        if self.phase == "retreat_joint":
+            if self.phase_steps >= 10:
+                self.goal_index += 1
+                self._enter("approach")
+            return pos + 0.03 * u + np.array([0, 0, 0.03]), r_des, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")
 
     def _step_door(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray, fixture: str, part: str,
                    openness: float) -> tuple[np.ndarray, np.ndarray, float]:

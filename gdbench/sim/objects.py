@@ -696,6 +696,40 @@ def _plate_with_sides() -> ObjectModel:
                        {**m.regions, **side}, m.description, m.parts)
 
 
+def white_cabinet() -> ObjectModel:
+    """The three-drawer cabinet in white, its drawers pulling out further (19 cm), so that a pulled-out
+    bottom drawer is open from above clear of the drawers over it; the upper drawers have flat pulls
+    and the bottom one a long pull, so a hand pushing that pull from above clears the pulls above."""
+    m = drawer_cabinet()
+    paint: RGBA = (0.90, 0.90, 0.86, 1.0)
+    inner: RGBA = (0.78, 0.78, 0.74, 1.0)
+
+    def recolour(gs: tuple[Geom, ...], rgba: RGBA) -> tuple[Geom, ...]:
+        return tuple(Geom(g.type, g.size, g.pos, rgba if g.rgba in (WOOD, WOOD_DARK) else g.rgba, g.yaw, g.collide)
+                     for g in gs)
+
+    travel = 0.19
+    steel: RGBA = (0.78, 0.78, 0.80, 1.0)
+    parts = []
+    for p in m.parts:
+        front_face = p.geoms[5].pos[0] - p.geoms[5].size[0]  # the front panel's outer face
+        if p.name == "bottom_drawer":  # a long pull standing 5.5 cm out: pushed shut from above
+            hx = front_face - 0.055
+            handle = (Geom("box", (0.008, 0.05, 0.008), (hx, 0, 0), steel),
+                      Geom("box", (0.0235, 0.006, 0.006), (hx + 0.0315, 0.042, 0), steel),
+                      Geom("box", (0.0235, 0.006, 0.006), (hx + 0.0315, -0.042, 0), steel))
+        else:  # flat pulls, 1 cm out
+            hx = front_face - 0.005
+            handle = (Geom("box", (0.005, 0.05, 0.007), (hx, 0, 0.0), steel),)
+        geoms = (*recolour(p.geoms[:6], inner), *handle)
+        parts.append(Part(p.name, p.joint, p.pos, p.axis, (0.0, travel), p.closed, travel, geoms,
+                          (hx, 0.0, 0.0), p.handle_axis, p.damping, p.frictionloss, p.regions))
+    return ObjectModel("white_cabinet", recolour(m.geoms, paint), m.half_size, True, m.density, m.friction, None,
+                       m.regions, "white cabinet with three drawers (top, middle, bottom) that pull out 19 cm "
+                       "towards the robot; flat pulls on the upper two, a long pull on the bottom one", tuple(parts))
+
+
+CATALOGUE["white_cabinet"] = white_cabinet
 CATALOGUE["moka_pot"] = moka_pot
 CATALOGUE["white_mug"] = white_mug
 CATALOGUE["yellow_white_mug"] = yellow_white_mug
