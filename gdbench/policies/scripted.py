@@ -504,8 +504,9 @@ class ScriptedExpert:
     def _step_door(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray, fixture: str, part: str,
                    openness: float) -> tuple[np.ndarray, np.ndarray, float]:
         """Close a door on a vertical hinge by pushing its outer face near the free edge along the closing
-        arc: rise above the door, come down beside its outer face, then keep the hand a little ahead of
-        the door on the arc (closed loop on the door angle) until it is shut; back away along the face normal."""
+        arc: rise above the door, come down beside its outer face (fingertips just below its top edge,
+        so hand and arm stay above the door), then keep the hand a little ahead of the door on the arc
+        (closed loop on the door angle) until it is shut; back away along the face normal."""
         pred = self._predicate()
         if pred != "Close":
             raise ValueError(f"the scripted expert can only close doors, not {pred} ({fixture}.{part})")
@@ -515,11 +516,13 @@ class ScriptedExpert:
         s = 1.0 if (fr @ np.asarray(spec["axis"]))[2] > 0 else -1.0
         radius = 0.75 * abs(spec["handle"][1])
         top = float(priv[fixture][2]) + self.task.objects[fixture]["top"]  # type: ignore[index]
-        push_z = float(hinge[2]) - 0.03
+        push_z = top - 0.045  # fingertips just below the door's top edge: hand and arm stay above the door
+
+        side = 1.0 if spec["handle"][1] > 0 else -1.0  # the door runs along the part's +y or -y
 
         def door(angle: float) -> tuple[np.ndarray, np.ndarray]:
             rr = fr @ rot_z(s * angle)
-            return rr[:, 1], -rr[:, 0]  # along the door from the hinge, outer normal
+            return side * rr[:, 1], -rr[:, 0]  # along the door from the hinge, outer normal
 
         d, n = door(q - spec["closed"])
         want = math.atan2(d[1], d[0]) - self.axis0

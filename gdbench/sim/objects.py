@@ -582,9 +582,10 @@ def microwave() -> ObjectModel:
     """A microwave whose cavity opens towards -x, closed by a door on a vertical hinge at its -y edge.
 
     The door (part ``door``) swings out towards the robot: 0 = closed, ``opened`` = 1.75 rad (100 deg).
-    The cavity is tall (29 cm) so a hand holding a mug by its rim fits in. Region ``inside``.
+    The cavity is tall (37 cm) so a hand holding a mug by its rim fits in, wrist and forearm
+    included. Region ``inside``.
     """
-    hx, hy, hz = 0.14, 0.17, 0.165
+    hx, hy, hz = 0.14, 0.17, 0.20
     t = 0.015
     body: RGBA = (0.22, 0.22, 0.24, 1.0)
     inner: RGBA = (0.80, 0.80, 0.76, 1.0)
@@ -618,7 +619,7 @@ def microwave() -> ObjectModel:
                              ((cavity_x[1] - cavity_x[0]) / 2, (cavity_y[1] - cavity_y[0]) / 2, (cz[1] - cz[0]) / 2)),
             "top": Region((0, 0, hz), (hx, hy, 0)),
         },
-        description="dark microwave, 28 x 34 x 33 cm, cavity open to the front, door hinged on its right edge",
+        description="dark microwave, 28 x 34 x 40 cm, cavity open to the front, door hinged on its right edge",
         parts=(door,),
     )
 
