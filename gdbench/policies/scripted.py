@@ -69,6 +69,7 @@ class ScriptedExpert:
         priv = obs["privileged"]
         eef = np.asarray(priv["eef"], dtype=np.float64)
         pos, rot = eef[:3], quat_to_mat(eef[3:])
+        self.hand_rot = rot
         if self.r0 is None:
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.r0 = TOP_DOWN.copy()
@@ -189,8 +190,8 @@ class ScriptedExpert:
         open_grip = (CLOSE if self.phase_steps <= 3 else HOLD) if g["kind"] == "rim" else OPEN
         if self.phase == "approach":
             g["speed"] = 1.0
-            if np.linalg.norm(hover - pos) < 0.012 or self.phase_steps > 60:
-                self._enter("descend")
+            if (np.linalg.norm(hover - pos) < 0.012 and self._hand_yaw_error(yaw) < 0.1) or self.phase_steps > 60:
+                self._enter("descend")  # above the grasp and turned to it (a thin upright book tips over otherwise)
             if np.linalg.norm(hover[:2] - pos[:2]) > 0.03:
                 # travel at (at least) the current height; drop only once above the grasp, so the
                 # fingers never sweep through tall neighbours on the way
@@ -238,6 +239,8 @@ class ScriptedExpert:
             err = center[:2] - c[:2]
             release_bottom = floor + (0.012 if pred == "On" else 0.02)
             goal = pos + np.array([err[0], err[1], release_bottom - bottom])
+            if "yaw_want" in g and np.linalg.norm(err) > 0.006:
+                goal[2] = pos[2]  # a tight slot: line up over it before going down
             if bottom < release_bottom + 0.006 or self.phase_steps > 50:
                 self._enter("release")
             return goal, yaw, CLOSE
@@ -422,6 +425,12 @@ class ScriptedExpert:
         self.grasp["yaw_aligned"] = yaw + delta
         self.grasp["yaw_want"] = want
         return yaw + delta
+
+    def _hand_yaw_error(self, yaw: float) -> float:
+        """Angle between the hand's finger-closing axis and the one of hand yaw ``yaw`` (modulo a half turn)."""
+        want = (rot_z(yaw) @ self.r0)[:, 0]
+        have = self.hand_rot[:, 0]
+        return abs(_wrap_half_pi(math.atan2(have[1], have[0]) - math.atan2(want[1], want[0])))
 
     def _yaw_reached(self, priv: dict[str, Any], subject: str) -> bool:
         """The carried object lines up with the region (when :meth:`_aligned_yaw` turned it)."""

@@ -627,9 +627,9 @@ def microwave() -> ObjectModel:
 def desk_caddy() -> ObjectModel:
     """A desk caddy with two slots side by side in depth: ``front_compartment`` (-x) and ``back_compartment`` (+x).
 
-    Each slot is 5 cm deep (x) and 16 cm wide (y): an upright book fits only with its thin side along x.
+    Each slot is 6 cm deep (x) and 16 cm wide (y): an upright book fits only with its thin side along x.
     """
-    slot_x, iy, wall, height, floor = 0.025, 0.08, 0.008, 0.07, 0.008
+    slot_x, iy, wall, height, floor = 0.03, 0.08, 0.008, 0.07, 0.008
     hx = 2 * slot_x + 1.5 * wall
     hy = iy + wall
     hz = (floor + height) / 2
@@ -654,7 +654,7 @@ def desk_caddy() -> ObjectModel:
             "front_compartment": Region((-cx, 0, region_z[0]), (slot_x, iy, region_z[1])),
             "back_compartment": Region((cx, 0, region_z[0]), (slot_x, iy, region_z[1])),
         },
-        description="green desk caddy with a front and a back compartment, each 5 x 16 cm, 7 cm deep",
+        description="green desk caddy with a front and a back compartment, each 6 x 16 cm, 7 cm deep",
     )
 
 
