@@ -338,16 +338,24 @@ class ScriptedExpert:
     # front entry into enclosed regions, doors
     def _rim_preference(self, priv: dict[str, Any]) -> float:
         """Preferred rim side to pinch (world angle from the centre): facing the robot (pi), but across
-        a drawer's slide when the object goes into a drawer, so the hand (long along the pinch) stays
-        clear of the drawer fronts above it."""
+        a drawer's slide when the object goes into a drawer with drawers above it, so the hand (long
+        along the pinch) stays clear of the drawer fronts above."""
         _, _, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
         part = self.task.objects[target].get("parts", {}).get(region) if target else None  # type: ignore[union-attr]
-        if part is None or part["joint"] != "slide":
+        if part is None or part["joint"] != "slide" or not self._part_below_another(target, region):
             return math.pi
         u = self._obj(priv, target)[1] @ np.asarray(part["axis"])
         a = math.atan2(u[1], u[0]) - math.pi / 2
         away = np.asarray(priv[self.task.goal[self.goal_index][1]][:2]) - np.asarray(priv[target][:2])  # type: ignore[union-attr]
         return a if math.cos(a) * away[0] + math.sin(a) * away[1] >= 0 else a + math.pi  # the side away from the drawer
+
+    def _part_below_another(self, fixture: str, part: str) -> bool:
+        """``part`` is a moving part of ``fixture`` with another part above it (a lower drawer)."""
+        parts = self.task.objects[fixture].get("parts", {})  # type: ignore[union-attr]
+        if part not in parts:
+            return False
+        z = parts[part]["pos"][2]
+        return any(q["pos"][2] > z + 0.02 for name, q in parts.items() if name != part)
 
     def _region_frame(self, priv: dict[str, Any], target: str, region: str) -> tuple[np.ndarray, dict[str, Any]]:
         """Rotation of the frame a target region is expressed in, and the region's description."""
@@ -380,7 +388,7 @@ class ScriptedExpert:
                 room = np.maximum(half - r_s, 0.0)
                 cands = [np.array([fx * room[0], fy * room[1]]) for fx in np.linspace(-1, 1, 7)
                          for fy in np.linspace(-1, 1, 7)]
-            if region in self.task.objects[target].get("parts", {}):  # type: ignore[union-attr]
+            if self._part_below_another(target, region):
                 # a drawer pulled out: only the part in front of the carcass (and of the handles of the
                 # drawers above, 4 cm out) is open from above
                 fpos, fr = self._obj(priv, target)
