@@ -77,10 +77,10 @@ def test_parts_are_in_the_model_and_stay_closed(env: GdbenchEnv) -> None:
 
 def test_open_close_and_turn_predicates_follow_the_joints(env: GdbenchEnv) -> None:
     env.reset(seed=3)
-    _set_joint(env, "drawer_cabinet.middle_drawer", 0.135)
+    _set_joint(env, "drawer_cabinet.middle_drawer", 0.165)
     truth = env._evaluate()
     assert truth["Open(drawer_cabinet.middle_drawer)"]
-    _set_joint(env, "drawer_cabinet.middle_drawer", 0.09)  # 64% open: not open
+    _set_joint(env, "drawer_cabinet.middle_drawer", 0.11)  # 65% open: not open
     assert not env._evaluate()["Open(drawer_cabinet.middle_drawer)"]
     _set_joint(env, "knob_stove.knob", 1.0)
     assert env._evaluate()["TurnOn(knob_stove.knob)"]
@@ -91,7 +91,7 @@ def test_open_close_and_turn_predicates_follow_the_joints(env: GdbenchEnv) -> No
 def test_a_bowl_dropped_into_the_open_drawer_is_in_it(env: GdbenchEnv) -> None:
     env.reset(seed=3)
     scene = env.scene
-    _set_joint(env, "drawer_cabinet.top_drawer", 0.14)
+    _set_joint(env, "drawer_cabinet.top_drawer", 0.17)
     pos, _ = scene.frame_poses()
     inside = pos[scene.frame_index["drawer_cabinet.top_drawer"]]
     d = scene.mj_data
@@ -103,7 +103,7 @@ def test_a_bowl_dropped_into_the_open_drawer_is_in_it(env: GdbenchEnv) -> None:
         _, _, _, info = env.advance(NOOP)
     assert info["subgoals"]["In(black_bowl, drawer_cabinet.top_drawer)"], scene.object_poses()[0]
     # the drawer holds the bowl without being pushed shut (damping and friction loss keep it put)
-    assert abs(d.qpos[scene.part_qpos_adr["drawer_cabinet.top_drawer"]] - 0.14) < 0.01
+    assert abs(d.qpos[scene.part_qpos_adr["drawer_cabinet.top_drawer"]] - 0.17) < 0.01
 
 
 @pytest.mark.parametrize(("goal", "message"), [
@@ -122,9 +122,10 @@ def test_bad_joint_goals_are_reported(goal: str, message: str) -> None:
     assert message in str(e.value) and "task 'everything'" in str(e.value) and "goal[0]" in str(e.value)
 
 
-FRONT = (SUITE.replace("pose = [0.12, 0.26, 0.0]", "pose = [0.16, 0.0, 0.0]")
-         .replace("pose = [0.0, -0.28, 0.0]", "pose = [0.0, -0.32, 0.0]")
-         .replace('x = [-0.12, -0.1], y = [0.0, 0.02]', 'x = [-0.2, -0.18], y = [-0.05, -0.03]')
+# the Goal suite's layout: the cabinet at the robot's left, turned so that its drawers open towards it
+FRONT = (SUITE.replace("pose = [0.12, 0.26, 0.0]", "pose = [0.13, 0.33, 0.46]")
+         .replace("pose = [0.0, -0.28, 0.0]", "pose = [0.02, -0.31, 0.0]")
+         .replace('x = [-0.12, -0.1], y = [0.0, 0.02]', 'x = [-0.04, 0.02], y = [-0.04, 0.02]')
          .replace("max_steps = 100", "max_steps = 400"))
 
 
@@ -138,7 +139,7 @@ def test_expert_pulls_a_drawer_open_and_turns_a_knob_on() -> None:
     from gdbench.policies.scripted import ScriptedExpert
     from gdbench.protocol.episode import run_episode
 
-    env = _front_env('"Open(drawer_cabinet.middle_drawer)", "TurnOn(knob_stove.knob)"')
+    env = _front_env('"Open(drawer_cabinet.top_drawer)", "TurnOn(knob_stove.knob)"')
     try:
         env.init_states = np.stack([env.sample_state(np.random.default_rng(s)) for s in (1, 2)])
         for trial in (0, 1):
@@ -146,8 +147,8 @@ def test_expert_pulls_a_drawer_open_and_turns_a_knob_on() -> None:
             assert res.error is None, res.error
             assert res.success, (trial, res.steps, res.subgoals)
             d = env.scene.mj_data
-            assert d.qpos[env.scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] > 0.9 * 0.14
-            assert d.qpos[env.scene.part_qpos_adr["drawer_cabinet.top_drawer"]] < 0.01  # only the one it pulled
+            assert d.qpos[env.scene.part_qpos_adr["drawer_cabinet.top_drawer"]] > 0.9 * 0.17
+            assert d.qpos[env.scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] < 0.01  # only the one it pulled
     finally:
         env.close()
 
@@ -160,7 +161,7 @@ def test_expert_pushes_a_drawer_shut_and_turns_a_knob_off() -> None:
     try:
         scene = env.scene
         scene.restore(env.sample_state(np.random.default_rng(4)))
-        scene.mj_data.qpos[scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] = 0.13
+        scene.mj_data.qpos[scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] = 0.16
         scene.mj_data.qpos[scene.part_qpos_adr["knob_stove.knob"]] = 1.3
         mujoco.mj_forward(scene.mj_model, scene.mj_data)
         env.init_states = scene.get_state()[None]
@@ -169,7 +170,7 @@ def test_expert_pushes_a_drawer_shut_and_turns_a_knob_off() -> None:
         res = run_episode(env, ScriptedExpert(), env.task, 0, "scripted")
         assert res.error is None, res.error
         assert res.success, (res.steps, res.subgoals)
-        assert scene.mj_data.qpos[scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] < 0.05 * 0.14
+        assert scene.mj_data.qpos[scene.part_qpos_adr["drawer_cabinet.middle_drawer"]] < 0.05 * 0.17
     finally:
         env.close()
 

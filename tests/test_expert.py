@@ -11,7 +11,7 @@ from gdbench.suites.init_states import manifest_path
 from gdbench.suites.registry import make_env
 from gdbench.suites.spec import load_suite
 
-CASES = [(s, t.name) for s in ("libero_spatial", "libero_object") if manifest_path(s).is_file()
+CASES = [(s, t.name) for s in ("libero_spatial", "libero_object", "libero_goal") if manifest_path(s).is_file()
          for t in load_suite(s).tasks]
 
 

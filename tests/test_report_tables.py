@@ -183,16 +183,19 @@ def test_write_tables(two_policies: list[Path], tmp_path: Path) -> None:
     with open(out / "per_suite.csv", newline="") as f:
         suite_rows = list(csv.DictReader(f))
     assert list(suite_rows[0]) == ["policy", "s1_rate", "s1_successes", "s1_trials",
-                                   "s2_rate", "s2_successes", "s2_trials"]
+                                   "s2_rate", "s2_successes", "s2_trials", "average_rate"]
+    # the average is the mean of the suite rates (66.7 and 75.0), not the pooled rate (7/10)
     assert suite_rows[0] == {"policy": "A", "s1_rate": "66.7", "s1_successes": "4", "s1_trials": "6",
-                             "s2_rate": "75.0", "s2_successes": "3", "s2_trials": "4"}
+                             "s2_rate": "75.0", "s2_successes": "3", "s2_trials": "4", "average_rate": "70.8"}
     assert suite_rows[1]["policy"] == "B" and suite_rows[1]["s2_rate"] == ""
+    assert suite_rows[1]["average_rate"] == ""  # B has no s2 results: no average
 
     md = (out / "per_suite.md").read_text().splitlines()
-    assert md[0] == "| policy | s1 | s2 |"
-    assert md[1] == "| --- | ---: | ---: |"
-    assert md[2] == "| A | 66.7% (4/6) | 75.0% (3/4) |"
-    assert md[3] == "| B | 33.3% (1/3) | - |"
+    assert md[0] == "| policy | s1 | s2 | Average |"
+    assert md[1] == "| --- | ---: | ---: | ---: |"
+    assert md[2] == "| A | 66.7% (4/6) | 75.0% (3/4) | 70.8% |"
+    assert md[3] == "| B | 33.3% (1/3) | - | - |"
+    assert any(line.startswith("- Average: the mean of the suite success rates") for line in md)
     task_md = (out / "per_task.md").read_text().splitlines()
     assert task_md[0].startswith("| policy | suite | task |")
     assert all(line.count("|") == 10 for line in task_md)  # every row has all 9 cells
@@ -215,9 +218,19 @@ def test_write_tables_unwritable(two_policies: list[Path], tmp_path: Path) -> No
 def test_format_suite_table_text(two_policies: list[Path]) -> None:
     text = format_suite_table_text(aggregate(load_episodes(two_policies)))
     lines = text.splitlines()
-    assert lines[0].split() == ["policy", "s1", "s2"]
-    assert lines[2].split() == ["A", "66.7%", "(4/6)", "75.0%", "(3/4)"]
-    assert lines[3].split() == ["B", "33.3%", "(1/3)", "-"]
+    assert lines[0].split() == ["policy", "s1", "s2", "Average"]
+    assert lines[2].split() == ["A", "66.7%", "(4/6)", "75.0%", "(3/4)", "70.8%"]
+    assert lines[3].split() == ["B", "33.3%", "(1/3)", "-", "-"]
+
+
+def test_libero_suites_in_the_papers_order_with_an_average(tmp_path: Path) -> None:
+    rates = {"libero_long": 2, "libero_goal": 4, "libero_object": 3, "libero_spatial": 4, "other": 1}
+    episodes = [ep(suite, "t", i, i < k) for suite, k in rates.items() for i in range(4)]
+    agg = aggregate(load_episodes([make_run(tmp_path, "r", "P", episodes)]))
+    assert agg.suites == ["libero_spatial", "libero_object", "libero_goal", "libero_long", "other"]
+    assert agg.average("P") == pytest.approx((1.0 + 0.75 + 1.0 + 0.5 + 0.25) / 5)
+    single = aggregate(load_episodes([make_run(tmp_path, "s", "Q", [ep("s", "t", 0, True)])]))
+    assert not single.has_average and format_suite_table_text(single).split()[:2] == ["policy", "s"]
     assert format_suite_table_text(aggregate([])) == "no episodes\n"
 
 

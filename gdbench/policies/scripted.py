@@ -22,6 +22,7 @@ from gdbench.policies.base import Requirements, TaskInfo
 POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
 OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
+HOME = (-0.10, 0.0, 1.0)  # world position of the hand at the robot's home pose
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 # joint goal -> (direction, openness at which the skill stops: a margin past the predicate's threshold)
 JOINT_SKILLS = {"Open": (1.0, 0.93), "Close": (-1.0, 0.03), "TurnOn": (1.0, 0.62), "TurnOff": (-1.0, 0.05)}
@@ -34,6 +35,11 @@ def _wrap_half_pi(a: float) -> float:
     while a <= -math.pi / 2:
         a += math.pi
     return a
+
+
+def _angle(r: np.ndarray) -> float:
+    """Rotation angle of a rotation matrix."""
+    return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
 
 
 class ScriptedExpert:
@@ -73,13 +79,15 @@ class ScriptedExpert:
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.r0 = TOP_DOWN.copy()
             self.axis0 = math.atan2(TOP_DOWN[1, 0], TOP_DOWN[0, 0])
+        self.rot = rot
         if self.goal_index >= len(self.task.goal):
             target, r_des, grip = pos, rot, OPEN
         elif self.task.goal[self.goal_index][0] in JOINT_SKILLS:
             target, r_des, grip = self._step_joint(priv, pos, rot)
         else:
             target, yaw, grip = self._step_goal(priv, pos)
-            r_des = rot_z(yaw) @ self.r0
+            # a yaw about the top-down hand, or (while turning between skills) a full orientation
+            r_des = yaw if isinstance(yaw, np.ndarray) else rot_z(yaw) @ self.r0
         action = self._servo(pos, rot, target, r_des, grip)
         if self.noise > 0:
             action[:6] += self.rng.normal(0.0, self.noise, 6)
@@ -94,7 +102,17 @@ class ScriptedExpert:
         if n > speed:
             dp *= speed / n
         dr = mat_to_axis_angle(r_des @ rot.T) / ROT_SCALE
-        return np.concatenate([dp, np.clip(dr, -1, 1), [grip]])
+        m = float(np.max(np.abs(dr)))
+        if m > 1.0:
+            dr /= m  # scale, not clip, so that a large turn stays about its own axis
+        return np.concatenate([dp, dr, [grip]])
+
+    def _toward_home(self, pos: np.ndarray) -> np.ndarray:
+        """Towards the hand's home (in front of the robot, 20 cm above the table), never lower."""
+        return np.array([HOME[0], HOME[1], max(HOME[2], pos[2])])
+
+    def _far_from_home(self, pos: np.ndarray) -> bool:
+        return bool(np.linalg.norm(pos[:2] - np.asarray(HOME[:2])) > 0.08)
 
     def _obj(self, priv: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(priv[name], dtype=np.float64)
@@ -114,6 +132,9 @@ class ScriptedExpert:
             u = np.array([math.cos(u_angle), math.sin(u_angle)])
             point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
             closing = u_angle
+        elif g.get("round"):
+            closing = math.atan2(self.rot[1, 0], self.rot[0, 0])  # any direction will do: keep the hand's
+            point = np.array([c[0], c[1], bottom + g["z"]])
         else:
             local = r[:, g["axis"]]
             closing = math.atan2(local[1], local[0])
@@ -163,32 +184,51 @@ class ScriptedExpert:
         length2 = float(seg @ seg) or 1e-9
         reach = self.task.objects[subject]["radius"]  # type: ignore[index]
         top = float(priv[subject][2]) + self.task.objects[subject]["bottom"]  # type: ignore[index]
+        _, _, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
+        into_part = region in self.task.objects[target].get("parts", {})  # type: ignore[union-attr]
+        part_top = -np.inf
+        if into_part:  # a drawer pulled out of its cabinet: clear the drawer's walls, not the cabinet
+            center, floor = self._target_center(priv, target, region)
+            part_top = 2 * center[2] - floor + 0.05  # (the region reaches 2 cm above the walls already)
         for name, info in self.task.objects.items():  # type: ignore[union-attr]
-            if name == subject:
+            if name == subject or (into_part and name == target):
                 continue
             p = np.asarray(priv[name][:2], dtype=np.float64)
             s = min(1.0, max(0.0, float((p - start) @ seg) / length2))
             if np.linalg.norm(start + s * seg - p) < info["radius"] + reach + 0.02:
                 top = max(top, float(priv[name][2]) + info["top"])
-        return top + self.carry_clearance
+        return max(top + self.carry_clearance, part_top)
 
-    def _step_goal(self, priv: dict[str, Any], pos: np.ndarray) -> tuple[np.ndarray, float, float]:
+    def _step_goal(self, priv: dict[str, Any], pos: np.ndarray) -> tuple[np.ndarray, float | np.ndarray, float]:
         pred, subject, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
         info = self.task.objects[subject]  # type: ignore[union-attr]
+        if info["grasp"] is None:
+            return self._step_push(priv, pos)
         c, _ = self._obj(priv, subject)
         bottom = c[2] + info["bottom"]
         self.phase_steps += 1
         if self.phase == "approach" and self.phase_steps == 1:
             self._plan_grasp(priv, subject)
         g = self.grasp
+        if self.phase == "approach":
+            g["point"] = c + g["offset"]  # follow the object if something nudged it
         point, yaw = g["point"], g["yaw"]
-        hover = point + np.array([0, 0, 0.09])
+        # above the grasp, and with the fingertips clear of the object's top (tall bottles)
+        hover = point + np.array([0, 0, max(0.09, c[2] + info["top"] + 0.04 - point[2])])
         # rims are pinched with a half-open hand (close for 3 steps, then hold) so the outer finger
         # fits between a bowl and the wall of a drawer; bodies are approached fully open
         open_grip = (CLOSE if self.phase_steps <= 3 else HOLD) if g["kind"] == "rim" else OPEN
         if self.phase == "approach":
             g["speed"] = 1.0
-            if np.linalg.norm(hover - pos) < 0.012 or self.phase_steps > 60:
+            if self.phase_steps <= 45 and _angle(rot_z(yaw) @ self.r0 @ self.rot.T) > 0.6:
+                # a big turn (from a drawer's horizontal grasp, say): first back to the arm's home,
+                # where the wrist turns freely, then turn, then go
+                if self._far_from_home(pos):
+                    return self._toward_home(pos), self.rot, open_grip
+                return pos, rot_z(yaw) @ self.r0, open_grip
+            aligned = _angle(rot_z(yaw) @ self.r0 @ self.rot.T) < 0.08
+            if ((np.linalg.norm(hover[:2] - pos[:2]) < 0.006 and abs(hover[2] - pos[2]) < 0.015 and aligned)
+                    or self.phase_steps > 60):
                 self._enter("descend")
             if np.linalg.norm(hover[:2] - pos[:2]) > 0.03:
                 # travel at (at least) the current height; drop only once above the grasp, so the
@@ -247,6 +287,59 @@ class ScriptedExpert:
         raise AssertionError(f"unknown phase {self.phase}")
 
 
+    # ------------------------------------------------------------------ pushing
+    def _step_push(self, priv: dict[str, Any], pos: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Objects without a grasp (a plate) are pushed along the table: the closed fingers go down
+        behind the object, on the line from the target through its centre, and drive it there,
+        re-aiming as it goes; when it drifts off the line the hand lifts and sets up again."""
+        _, subject, target, region = self.task.goal[self.goal_index]  # type: ignore[union-attr]
+        info = self.task.objects[subject]  # type: ignore[union-attr]
+        c, _ = self._obj(priv, subject)
+        goal, _ = self._target_center(priv, target, region)
+        d = goal[:2] - c[:2]
+        dist = float(np.linalg.norm(d))
+        u = d / max(dist, 1e-9)
+        yaw = _wrap_half_pi(math.atan2(u[1], u[0]) + math.pi / 2 - self.axis0)  # fingers side by side across u
+        reach = info["radius"]
+        z_push = c[2] + 0.002
+        z_safe = c[2] - info["bottom"] + info["top"] + 0.06
+        behind = np.array([*(c[:2] - (reach + 0.03) * u), z_push])
+        self.phase_steps += 1
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            above = np.array([behind[0], behind[1], max(z_safe, min(pos[2], z_safe + 0.1))])
+            if np.linalg.norm(above[:2] - pos[:2]) < 0.01 or self.phase_steps > 60:
+                self._enter("push_down")
+            return above, yaw, CLOSE
+        if self.phase == "push_down":
+            self.grasp["speed"] = 0.6
+            if abs(pos[2] - z_push) < 0.006 or self.phase_steps > 30:
+                self._enter("push")
+            return behind, yaw, CLOSE
+        if self.phase == "push":
+            # the hand's offset across the pushing line; too far off and the object would turn away
+            rel = pos[:2] - c[:2]
+            across = abs(rel[0] * u[1] - rel[1] * u[0])
+            if dist < 0.015 or self.phase_steps > 150:
+                self._enter("retreat")
+                return pos, yaw, CLOSE
+            if self.phase_steps == 1 or dist < self.grasp["best"] - 0.003:
+                self.grasp["best"], self.grasp["best_step"] = dist, self.phase_steps
+            stuck = self.phase_steps - self.grasp["best_step"] > 25
+            if across > 0.03 or rel @ u > -reach + 0.01 or stuck:
+                self._enter("approach")
+                return pos + np.array([0.0, 0.0, 0.04]), yaw, CLOSE
+            self.grasp["speed"] = 0.25 if dist < 0.05 else 0.5
+            ahead = c[:2] - (reach + 0.005) * u + min(dist, 0.04) * u
+            return np.array([ahead[0], ahead[1], z_push]), yaw, CLOSE
+        if self.phase == "retreat":
+            self.grasp["speed"] = 1.0
+            if self.phase_steps >= 10:
+                self.goal_index += 1
+                self._enter("approach")
+            return np.array([pos[0], pos[1], z_safe]) - np.array([*(0.02 * u), 0.0]), yaw, OPEN
+        raise AssertionError(f"unknown phase {self.phase}")
+
     # ------------------------------------------------------------------ joint skills
     def _part_frame(self, priv: dict[str, Any], fixture: str, part: str) -> tuple[np.ndarray, np.ndarray, float]:
         p = np.asarray(priv[f"{fixture}.{part}"], dtype=np.float64)
@@ -283,14 +376,20 @@ class ScriptedExpert:
             pre = handle + np.array([0.0, 0.0, 0.08])
         if self.phase == "approach":
             self.grasp["speed"] = 1.0
+            if not done and self.phase_steps <= 45 and _angle(r_des @ rot.T) > 0.6:  # see _step_goal
+                return (self._toward_home(pos), rot, OPEN) if self._far_from_home(pos) else (pos, r_des, OPEN)
             if done:
                 self._enter("retreat_joint")
-            elif np.linalg.norm(pre - pos) < 0.012 or self.phase_steps > 80:
+            elif np.linalg.norm(pre - pos) < 0.02 or self.phase_steps > 80:
                 self._enter("reach")
             return pre, r_des, OPEN
         if self.phase == "reach":
-            self.grasp["speed"] = 0.4
-            if np.linalg.norm(handle - pos) < 0.006 or self.phase_steps > 40:
+            self.grasp["speed"] = 0.6
+            err = handle - pos
+            if spec["joint"] == "slide":  # an offset along the bar does not matter for the grasp
+                bar = prot[:, spec["handle_axis"]]
+                err = err - (err @ bar) * bar * (abs(err @ bar) < 0.025)
+            if np.linalg.norm(err) < 0.006 or self.phase_steps > 40:
                 self._enter("grip")
             return handle, r_des, OPEN
         if self.phase == "grip":
@@ -306,14 +405,17 @@ class ScriptedExpert:
             self.knob_yaw += sign * 0.08 * (1 if axis[2] > 0 else -1)
             return handle, rot_z(self.knob_yaw) @ self.r0, CLOSE
         if self.phase == "release_joint":
-            if self.phase_steps >= 6:
+            if self.phase_steps >= 4:
                 self._enter("retreat_joint")
             return pos, rot, OPEN
         if self.phase == "retreat_joint":
-            if self.phase_steps >= 10:
+            if self.phase_steps >= (16 if spec["joint"] == "slide" else 10):
                 self.goal_index += 1
                 self._enter("approach")
-            away = (0.06 * u) if spec["joint"] == "slide" else np.array([0.0, 0.0, 0.06])
+            # back off the handle, then (drawers) rise above the drawer front so that the next
+            # motion cannot catch it
+            away = (0.07 * u + (0.1 if self.phase_steps > 5 else 0.0) * np.array([0.0, 0.0, 1.0])
+                    if spec["joint"] == "slide" else np.array([0.0, 0.0, 0.06]))
             return handle + away, rot, OPEN
         raise AssertionError(f"unknown phase {self.phase}")
 

@@ -38,8 +38,10 @@ def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
             "top": m.top,
             "radius": max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)),
             "grasp": None if m.grasp is None else {
-                "kind": m.grasp.kind, "z": m.grasp.z, "axis": m.grasp.axis, "radius": m.grasp.radius},
-            "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in m.regions.items()},
+                "kind": m.grasp.kind, "z": m.grasp.z, "axis": m.grasp.axis, "radius": m.grasp.radius,
+                "round": m.round},
+            "regions": {k: {"center": list(r.center), "half": list(r.half), "table": r.table}
+                        for k, r in m.regions.items()},
             "parts": {
                 p.name: {"joint": p.joint, "axis": list(p.axis), "handle": list(p.handle), "handle_axis": p.handle_axis,
                          "closed": p.closed, "opened": p.opened, "pos": list(p.pos),

@@ -90,6 +90,20 @@ class Aggregates:
     suites: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
+    @property
+    def has_average(self) -> bool:
+        """Tables of several suites end with an Average column."""
+        return len(self.suites) > 1
+
+    def average(self, policy: str) -> float | None:
+        """Mean of the policy's per-suite rates, as the paper's Table 1 averages its four suites;
+        None unless the policy has results on every suite of the table (a partial mean would not
+        be comparable)."""
+        stats = [self.per_suite.get((policy, s)) for s in self.suites]
+        if any(st is None for st in stats):
+            return None
+        return sum(st.rate for st in stats if st is not None) / len(stats)
+
 
 # ----------------------------------------------------------------------------- loading
 
@@ -214,8 +228,16 @@ def aggregate(episodes: list[RunEpisode]) -> Aggregates:
         acc[2] += stats.errors
     agg.per_suite = {key: Stats(*acc) for key, acc in sorted(pooled.items())}
     agg.policies = sorted({p for p, _ in agg.per_suite})
-    agg.suites = sorted({s for _, s in agg.per_suite})
+    agg.suites = sorted({s for _, s in agg.per_suite}, key=_suite_order)
     return agg
+
+
+# the paper's column order for the suites it reports; any other suite follows, alphabetically
+PAPER_SUITE_ORDER = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
+
+
+def _suite_order(suite: str) -> tuple[int, str]:
+    return (PAPER_SUITE_ORDER.index(suite) if suite in PAPER_SUITE_ORDER else len(PAPER_SUITE_ORDER), suite)
 
 
 # ----------------------------------------------------------------------------- formatting
@@ -265,7 +287,12 @@ def _suite_csv_columns(agg: Aggregates) -> list[str]:
     cols = ["policy"]
     for suite in agg.suites:
         cols += [f"{suite}_rate", f"{suite}_successes", f"{suite}_trials"]
-    return cols
+    return cols + (["average_rate"] if agg.has_average else [])
+
+
+def _average_cell(agg: Aggregates, policy: str, suffix: str = "%") -> str:
+    avg = agg.average(policy)
+    return ("-" if suffix else "") if avg is None else _pct(avg) + suffix
 
 
 def _suite_csv_rows(agg: Aggregates) -> list[list[str]]:
@@ -275,17 +302,26 @@ def _suite_csv_rows(agg: Aggregates) -> list[list[str]]:
         for suite in agg.suites:
             s = agg.per_suite.get((policy, suite))
             row += ["", "", ""] if s is None else [_pct(s.rate), str(s.successes), str(s.trials)]
-        rows.append(row)
+        rows.append(row + ([_average_cell(agg, policy, suffix="")] if agg.has_average else []))
     return rows
+
+
+def _suite_cells(agg: Aggregates) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the per-suite table (Markdown and text)."""
+    header = ["policy", *agg.suites] + (["Average"] if agg.has_average else [])
+    rows = [[p, *(suite_cell(agg.per_suite.get((p, s))) for s in agg.suites)]
+            + ([_average_cell(agg, p)] if agg.has_average else []) for p in agg.policies]
+    return header, rows
+
+
+AVERAGE_NOTE = "Average: the mean of the suite success rates (shown when a policy has results on every suite)"
 
 
 def format_suite_table_text(aggregates: Aggregates) -> str:
     """Plain-text per-suite table (one row per policy, one column per suite) plus notes."""
     if not aggregates.per_suite:
         return "no episodes\n"
-    header = ["policy", *aggregates.suites]
-    rows = [[p, *(suite_cell(aggregates.per_suite.get((p, s))) for s in aggregates.suites)]
-            for p in aggregates.policies]
+    header, rows = _suite_cells(aggregates)
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
 
     def fmt(cells: list[str]) -> str:
@@ -305,10 +341,9 @@ def write_tables(aggregates: Aggregates, out_dir: Path) -> list[Path]:
     """
     out = Path(out_dir)
     task_rows = _task_rows(aggregates)
-    suite_header = ["policy", *aggregates.suites]
-    suite_md_rows = [[p, *(suite_cell(aggregates.per_suite.get((p, s))) for s in aggregates.suites)]
-                     for p in aggregates.policies]
+    suite_header, suite_md_rows = _suite_cells(aggregates)
     notes = _md_notes(aggregates.notes)
+    suite_notes = _md_notes([AVERAGE_NOTE, *aggregates.notes] if aggregates.has_average else aggregates.notes)
     paths = [out / "per_task.csv", out / "per_task.md", out / "per_suite.csv", out / "per_suite.md"]
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -323,7 +358,7 @@ def write_tables(aggregates: Aggregates, out_dir: Path) -> list[Path]:
             writer.writerow(_suite_csv_columns(aggregates))
             writer.writerows(_suite_csv_rows(aggregates))
         paths[3].write_text(
-            _md_table(suite_header, suite_md_rows, right=set(range(1, len(suite_header)))) + notes,
+            _md_table(suite_header, suite_md_rows, right=set(range(1, len(suite_header)))) + suite_notes,
             encoding="utf-8",
         )
     except OSError as exc:

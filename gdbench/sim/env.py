@@ -120,7 +120,8 @@ class GdbenchEnv(gym.Env):
         part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
         frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
         idx = scene.object_index
-        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half))
+        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half),
+                             table=region.table)
 
     @property
     def num_trials(self) -> int:

@@ -47,10 +47,15 @@ class Grasp:
 
 @dataclass(frozen=True)
 class Region:
-    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``."""
+    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``.
+
+    ``table=True`` marks a patch of the table beside the object (the stove's front, the right of a
+    plate): something is ``On`` it when it rests on the table with its centre inside the patch.
+    """
 
     center: tuple[float, float, float]
     half: tuple[float, float, float]
+    table: bool = False
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,12 @@ class ObjectModel:
         """Every region name :meth:`goal_region` accepts for ``predicate``."""
         wanted = "inside" if predicate == "In" else "top"
         return [*self.regions, *(p.name for p in self.parts if wanted in p.regions)]
+
+    @property
+    def round(self) -> bool:
+        """Whether the collision geometry is a stack of cylinders on the z axis (a can, a bottle):
+        a parallel grasp across it works from any direction."""
+        return all(g.type == "cylinder" and g.pos[0] == 0 and g.pos[1] == 0 for g in self.geoms if g.collide)
 
     @property
     def bottom(self) -> float:
@@ -204,19 +215,29 @@ WOOD: RGBA = (0.55, 0.36, 0.20, 1.0)
 WOOD_DARK: RGBA = (0.40, 0.25, 0.13, 1.0)
 
 
-def black_bowl() -> ObjectModel:
-    r, h, t = 0.055, 0.045, 0.008
+def _bowl(kind: str, r: float, h: float, t: float, desc: str) -> ObjectModel:
     geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), BLACK)]
     geoms += _ring(r - t / 2, t, h - t, t, BLACK)
+    floor = Region((0, 0, -h / 2 + t), (r - t, r - t, 0))
     return ObjectModel(
-        "black_bowl",
+        kind,
         _shift(geoms, -h / 2),
         (r, r, h / 2),
         density=500.0,
         grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
-        regions={"top": Region((0, 0, -h / 2 + t), (r - t, r - t, 0))},
-        description="black bowl, 11 cm across, grasped by its rim",
+        regions={"top": floor,
+                 "inside": Region((0, 0, -h / 2 + t + (h - t) / 2), ((r - t) * 0.8, (r - t) * 0.8, (h - t) / 2 + 0.02))},
+        description=desc,
     )
+
+
+def black_bowl() -> ObjectModel:
+    return _bowl("black_bowl", 0.055, 0.045, 0.008, "black bowl, 11 cm across, grasped by its rim")
+
+
+def large_black_bowl() -> ObjectModel:
+    return _bowl("large_black_bowl", 0.068, 0.05, 0.006,
+                 "large black bowl, 13.6 cm across (a cream cheese box fits inside), grasped by its rim")
 
 
 def plate() -> ObjectModel:
@@ -396,6 +417,7 @@ _GROCERIES: dict[str, Callable[[], ObjectModel]] = {
 
 CATALOGUE: dict[str, Callable[[], ObjectModel]] = {
     "black_bowl": black_bowl,
+    "large_black_bowl": large_black_bowl,
     "plate": plate,
     "ramekin": ramekin,
     "cookie_box": cookie_box,
@@ -453,7 +475,7 @@ def drawer_cabinet() -> ObjectModel:
     for k in range(1, 3):  # shelves between the drawers
         geoms.append(Geom("box", (hx - t, hy - t, 0.004), (0, 0, -hz + t / 2 + slot * k + 0.002), WOOD))
     parts = tuple(
-        _drawer(name, z, inner, 0.0, 0.14, WOOD_DARK, (0.78, 0.78, 0.80, 1.0))
+        _drawer(name, z, inner, 0.0, 0.17, WOOD_DARK, (0.78, 0.78, 0.80, 1.0))
         for name, z in zip(("top_drawer", "middle_drawer", "bottom_drawer"), zs)
     )
     parts = tuple(Part(p.name, p.joint, (-0.012, 0.0, p.pos[2]), p.axis, p.limits, p.closed, p.opened, p.geoms,
@@ -492,6 +514,8 @@ def knob_stove() -> ObjectModel:
         regions={
             "top": Region((0.01, 0, hz), (0.06, 0.06, 0)),
             "cook": Region((0.01, 0, hz), (0.06, 0.06, 0)),
+            # the table in front of the stove (towards the robot)
+            "front": Region((-hx - 0.115, 0, -hz), (0.06, 0.08, 0), table=True),
         },
         description="flat stove with one burner and a knob (turn it a quarter turn to switch on)",
         parts=(knob,),
@@ -500,3 +524,50 @@ def knob_stove() -> ObjectModel:
 
 CATALOGUE["drawer_cabinet"] = drawer_cabinet
 CATALOGUE["knob_stove"] = knob_stove
+
+
+def wine_bottle() -> ObjectModel:
+    """A dark-green wine bottle standing upright, 19 cm tall, taken across its body."""
+    r, body_h, neck_h = 0.03, 0.125, 0.065
+    h = body_h + neck_h
+    z0 = -h / 2
+    green: RGBA = (0.10, 0.28, 0.14, 1.0)
+    geoms = (
+        Geom("cylinder", (r, body_h / 2), (0, 0, z0 + body_h / 2), green),
+        Geom("cylinder", (r * 0.62, 0.012), (0, 0, z0 + body_h + 0.012), green),
+        Geom("cylinder", (0.013, (neck_h - 0.024) / 2), (0, 0, z0 + body_h + 0.024 + (neck_h - 0.024) / 2), green),
+        Geom("cylinder", (r + 0.001, 0.03), (0, 0, z0 + body_h * 0.5), (0.92, 0.88, 0.75, 1.0), collide=False),
+        Geom("cylinder", (0.014, 0.008), (0, 0, h / 2 - 0.008), (0.45, 0.05, 0.08, 1.0), collide=False),
+    )
+    return ObjectModel("wine_bottle", geoms, (r, r, h / 2), density=700.0,
+                       grasp=Grasp("body", z=body_h * 0.72, axis=1),
+                       description="dark-green wine bottle with a cream label, 19 cm tall")
+
+
+def wine_rack() -> ObjectModel:
+    """A small bottle stand: a platform on four legs with a collar that holds a bottle upright."""
+    hx = hy = 0.065
+    height, plate_t, collar_h = 0.09, 0.01, 0.035
+    hz = (height + collar_h) / 2
+    z0 = -hz
+    rgba: RGBA = (0.45, 0.28, 0.15, 1.0)
+    geoms = [Geom("box", (hx, hy, 0.006), (0, 0, z0 + 0.006), rgba)]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            geoms.append(Geom("box", (0.008, 0.008, height / 2), (sx * (hx - 0.008), sy * (hy - 0.008), z0 + height / 2),
+                              rgba))
+    top_z = z0 + height
+    geoms.append(Geom("box", (hx, hy, plate_t / 2), (0, 0, top_z - plate_t / 2), rgba))
+    geoms += _ring(0.056, 0.008, collar_h, top_z, (0.30, 0.18, 0.09, 1.0), n=12)
+    return ObjectModel(
+        "wine_rack",
+        tuple(geoms),
+        (hx, hy, hz),
+        fixture=True,
+        regions={"top": Region((0, 0, top_z), (0.035, 0.035, 0))},
+        description="wooden wine rack: a platform 9 cm high whose collar holds one bottle upright",
+    )
+
+
+CATALOGUE["wine_bottle"] = wine_bottle
+CATALOGUE["wine_rack"] = wine_rack

@@ -5,7 +5,9 @@ Relations between an object and a region:
 * ``On(a, b[.region])``: ``a`` touches ``b`` and ``a``'s centre lies above ``b``'s support
   region (default ``top``) within its horizontal extent;
 * ``In(a, b[.region])``: ``a``'s centre lies inside ``b``'s container region (default
-  ``inside``) and ``a`` touches ``b``.
+  ``inside``) and ``a`` touches ``b``;
+* ``On(a, b.region)`` for a patch of the table beside ``b`` (the stove's ``front``, a plate's
+  ``right``): ``a`` rests on the table with its centre inside the patch.
 
 The region may belong to a moving part (``In(bowl, drawer_cabinet.top_drawer)``: the drawer's
 ``inside``), evaluated in the part's current frame. Joint states of a fixture's part:
@@ -27,6 +29,7 @@ import numpy as np
 
 from gdbench.geometry import quat_to_mat
 
+TABLE = -2  # the table's index in contact pairs (objects are 0.., the robot and world -1)
 RELATIONS = {"On": "top", "In": "inside"}
 # joint predicate -> (compare "ge"/"le", threshold on openness 0 = closed .. 1 = open)
 JOINT_STATES = {"Open": ("ge", 0.9), "Close": ("le", 0.05), "TurnOn": ("ge", 0.5), "TurnOff": ("le", 0.1)}
@@ -109,10 +112,11 @@ class BoundRelation:
     frame: int
     center: np.ndarray  # region centre in the frame
     half: np.ndarray  # region half-size
+    table: bool = False  # a patch of the table beside the target: rest on the table, not on the target
     tol: float = 0.01
 
     def holds(self, s: Snapshot) -> bool:
-        a, b = self.subject, self.target
+        a, b = self.subject, TABLE if self.table else self.target
         if ((a, b) if a < b else (b, a)) not in s.contacts:
             return False
         f = self.frame

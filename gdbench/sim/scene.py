@@ -23,6 +23,7 @@ from robosuite.utils.mjcf_utils import array_to_string
 
 from gdbench.sim.builder import to_mujoco_object
 from gdbench.sim.objects import ObjectModel
+from gdbench.sim.predicates import TABLE
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 TABLE_TOP_Z = 0.8
@@ -140,11 +141,15 @@ class TableScene(ManipulationEnv):
             raise RuntimeError(f"part bodies missing from the compiled model: {self.part_keys}")
         self.frame_ids = np.concatenate([self.body_ids, np.array(part_bodies, dtype=self.body_ids.dtype)])
         self.frame_index = {**self.object_index, **{k: len(self.body_ids) + i for i, k in enumerate(self.part_keys)}}
-        # geom -> owning object index (-1: robot, table, world)
+        # geom -> owning object index (TABLE for the table top, -1: robot, floor, world)
         owner = np.full(m.ngeom, -1, dtype=np.int64)
         root = m.body_rootid
         for i, bid in enumerate(self.body_ids):
             owner[np.isin(root[m.geom_bodyid], [bid])] = i
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "table")
+        if table < 0:
+            raise RuntimeError("the arena has no body named 'table'")
+        owner[m.geom_bodyid == table] = TABLE
         self.geom_owner = owner
         robot = self.robots[0]
         self.eef_site_id = int(robot.eef_site_id["right"])
@@ -231,7 +236,7 @@ class TableScene(ManipulationEnv):
 
     # ------------------------------------------------------------------ reading the state
     def contact_pairs(self) -> set[tuple[int, int]]:
-        """Pairs (i, j), i < j, of object indices in contact; index -1 is robot/table/world."""
+        """Pairs (i, j), i < j, of object indices in contact; :data:`TABLE` is the table, -1 robot/world."""
         d = self.mj_data
         n = d.ncon
         if n == 0:
