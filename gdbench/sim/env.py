@@ -121,7 +121,7 @@ class GdbenchEnv(gym.Env):
         frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
         idx = scene.object_index
         return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half),
-                             beside=region.beside, subject_bottom=self.task.object(p.subject).model().bottom)
+                             table=region.table)
 
     @property
     def num_trials(self) -> int:

@@ -5,12 +5,9 @@ Relations between an object and a region:
 * ``On(a, b[.region])``: ``a`` touches ``b`` and ``a``'s centre lies above ``b``'s support
   region (default ``top``) within its horizontal extent;
 * ``In(a, b[.region])``: ``a``'s centre lies inside ``b``'s container region (default
-  ``inside``) and ``a`` touches ``b``.
-* ``On(a, b.region)`` for a *beside* region (a table-level surface next to ``b``, such as
-  ``plate.right``, see :class:`~gdbench.sim.objects.Region`): ``a`` need not touch ``b``; its
-  centre lies within the region's horizontal extent and at resting height above the table
-  (its centre ``-bottom`` above the region's surface, within 1.5 cm), so an object held in the
-  air above the spot does not count.
+  ``inside``) and ``a`` touches ``b``;
+* ``On(a, b.region)`` for a patch of the table beside ``b`` (the stove's ``front``, a plate's
+  ``right``): ``a`` rests on the table with its centre inside the patch.
 
 The region may belong to a moving part (``In(bowl, drawer_cabinet.top_drawer)``: the drawer's
 ``inside``), evaluated in the part's current frame. Joint states of a fixture's part:
@@ -32,6 +29,7 @@ import numpy as np
 
 from gdbench.geometry import quat_to_mat
 
+TABLE = -2  # the table's index in contact pairs (objects are 0.., the robot and world -1)
 RELATIONS = {"On": "top", "In": "inside"}
 # joint predicate -> (compare "ge"/"le", threshold on openness 0 = closed .. 1 = open)
 JOINT_STATES = {"Open": ("ge", 0.9), "Close": ("le", 0.05), "TurnOn": ("ge", 0.5), "TurnOff": ("le", 0.1)}
@@ -114,20 +112,17 @@ class BoundRelation:
     frame: int
     center: np.ndarray  # region centre in the frame
     half: np.ndarray  # region half-size
+    table: bool = False  # a patch of the table beside the target: rest on the table, not on the target
     tol: float = 0.01
-    beside: bool = False  # a table-level region next to the target: no contact with it needed
-    subject_bottom: float = 0.0  # the subject's lowest point below its centre (negative), for beside regions
 
     def holds(self, s: Snapshot) -> bool:
-        a, b = self.subject, self.target
-        if not self.beside and ((a, b) if a < b else (b, a)) not in s.contacts:
+        a, b = self.subject, TABLE if self.table else self.target
+        if ((a, b) if a < b else (b, a)) not in s.contacts:
             return False
         f = self.frame
         rel = quat_to_mat(s.quat[f]).T @ (s.pos[a] - s.pos[f]) - self.center
         if abs(rel[0]) > self.half[0] + self.tol or abs(rel[1]) > self.half[1] + self.tol:
             return False
-        if self.beside:
-            return bool(abs(rel[2] + self.subject_bottom) <= 0.015)
         if self.predicate.name == "On":
             return bool(rel[2] > 0.0)
         return bool(abs(rel[2]) <= self.half[2] + self.tol)
