@@ -525,7 +525,8 @@ class ScriptedExpert:
         info = self.task.objects[subject]  # type: ignore[index]
         ox, oy = info["half_size"][0], info["half_size"][1]
         hx, hy = reg["half"][0], reg["half"][1]
-        if min(hx, hy) >= max(ox, oy) or self.phase not in ("carry", "insert"):
+        if (min(hx, hy) >= max(ox, oy) or self.phase not in ("carry", "insert")
+                or (info["grasp"] or {}).get("kind") == "rim"):  # a bowl held by its rim would swing round
             return yaw
         region_yaw = math.atan2(r[1, 0], r[0, 0])
         want = region_yaw if (ox <= hx and oy <= hy) else region_yaw + math.pi / 2
