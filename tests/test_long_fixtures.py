@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.geometry import quat_to_mat
 from gdbench.sim.env import GdbenchEnv
 from gdbench.sim.objects import build_model
 from gdbench.sim.scene import TABLE_TOP_Z
@@ -240,7 +241,10 @@ def test_expert_closes_the_microwave_door_by_pushing_it() -> None:
         assert res.success, (res.steps, res.subgoals)
         scene = env.scene
         assert scene.mj_data.qpos[scene.part_qpos_adr["microwave.door"]] < 0.05 * 1.75
-        mug = scene.object_poses()[0][scene.object_index["yellow_white_mug"]]
-        assert mug[0] > 0.18 - 0.14 + 0.04  # well inside the front opening, not just touching it
+        pos, quat = scene.object_poses()
+        mw = scene.object_index["microwave"]
+        mug = quat_to_mat(quat[mw]).T @ (pos[scene.object_index["yellow_white_mug"]] - pos[mw])  # microwave frame
+        front = -build_model("microwave").half_size[0]  # the opening faces the microwave's -x
+        assert mug[0] > front + 0.04  # well inside the front opening, not just touching it
     finally:
         env.close()
