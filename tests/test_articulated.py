@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import set_joint
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.sim.env import GdbenchEnv
@@ -49,12 +50,6 @@ def env():
     e.close()
 
 
-def _set_joint(env: GdbenchEnv, key: str, value: float) -> None:
-    d = env.scene.mj_data
-    d.qpos[env.scene.part_qpos_adr[key]] = value
-    mujoco.mj_forward(env.scene.mj_model, d)
-
-
 NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])
 
 
@@ -77,21 +72,21 @@ def test_parts_are_in_the_model_and_stay_closed(env: GdbenchEnv) -> None:
 
 def test_open_close_and_turn_predicates_follow_the_joints(env: GdbenchEnv) -> None:
     env.reset(seed=3)
-    _set_joint(env, "drawer_cabinet.middle_drawer", 0.165)
+    set_joint(env, "drawer_cabinet.middle_drawer", 0.165)
     truth = env._evaluate()
     assert truth["Open(drawer_cabinet.middle_drawer)"]
-    _set_joint(env, "drawer_cabinet.middle_drawer", 0.11)  # 65% open: not open
+    set_joint(env, "drawer_cabinet.middle_drawer", 0.11)  # 65% open: not open
     assert not env._evaluate()["Open(drawer_cabinet.middle_drawer)"]
-    _set_joint(env, "knob_stove.knob", 1.0)
+    set_joint(env, "knob_stove.knob", 1.0)
     assert env._evaluate()["TurnOn(knob_stove.knob)"]
-    _set_joint(env, "knob_stove.knob", 0.3)
+    set_joint(env, "knob_stove.knob", 0.3)
     assert not env._evaluate()["TurnOn(knob_stove.knob)"]
 
 
 def test_a_bowl_dropped_into_the_open_drawer_is_in_it(env: GdbenchEnv) -> None:
     env.reset(seed=3)
     scene = env.scene
-    _set_joint(env, "drawer_cabinet.top_drawer", 0.17)
+    set_joint(env, "drawer_cabinet.top_drawer", 0.17)
     pos, _ = scene.frame_poses()
     inside = pos[scene.frame_index["drawer_cabinet.top_drawer"]]
     d = scene.mj_data

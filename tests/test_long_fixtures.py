@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import set_joint
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.geometry import quat_to_mat
@@ -57,12 +58,6 @@ def env():
     e.reset(seed=0)
     yield e
     e.close()
-
-
-def _set_joint(env: GdbenchEnv, key: str, value: float) -> None:
-    d = env.scene.mj_data
-    d.qpos[env.scene.part_qpos_adr[key]] = value
-    mujoco.mj_forward(env.scene.mj_model, d)
 
 
 def _put(env: GdbenchEnv, name: str, xyz, yaw: float = 0.0) -> None:
@@ -124,7 +119,7 @@ def test_microwave_door_starts_where_the_suite_says_and_stays(env: GdbenchEnv) -
 def test_door_open_close_thresholds(env: GdbenchEnv, q: float, is_open: bool, is_closed: bool) -> None:
     # open: within 10% of 1.75 rad (>= 1.575); closed: within 5% (<= 0.0875)
     env.reset(seed=0)
-    _set_joint(env, "microwave.door", q)
+    set_joint(env, "microwave.door", q)
     truth = env._evaluate()
     assert truth["Open(microwave.door)"] is is_open
     assert truth["Close(microwave.door)"] is is_closed

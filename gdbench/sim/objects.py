@@ -301,12 +301,19 @@ def basket() -> ObjectModel:
     )
 
 
+def _stove_top(hx: float, hy: float, hz: float, burner_x: float) -> list[Geom]:
+    """A dark stove slab with one burner (red ring, grey centre) drawn on top at ``burner_x``."""
+    return [
+        Geom("box", (hx, hy, hz), (0, 0, 0), (0.12, 0.12, 0.13, 1.0)),
+        Geom("cylinder", (0.055, 0.001), (burner_x, 0.0, hz), (0.55, 0.12, 0.08, 1.0), collide=False),
+        Geom("cylinder", (0.035, 0.0015), (burner_x, 0.0, hz), (0.20, 0.20, 0.22, 1.0), collide=False),
+    ]
+
+
 def flat_stove() -> ObjectModel:
     hx, hy, hz = 0.10, 0.10, 0.012
     geoms = [
-        Geom("box", (hx, hy, hz), (0, 0, 0), (0.12, 0.12, 0.13, 1.0)),
-        Geom("cylinder", (0.055, 0.001), (0, 0, hz), (0.55, 0.12, 0.08, 1.0), collide=False),
-        Geom("cylinder", (0.035, 0.0015), (0, 0, hz), (0.20, 0.20, 0.22, 1.0), collide=False),
+        *_stove_top(hx, hy, hz, burner_x=0.0),
         Geom("box", (0.012, 0.012, 0.008), (-hx + 0.015, hy - 0.02, hz + 0.008), (0.75, 0.75, 0.75, 1.0)),
     ]
     return ObjectModel(
@@ -494,11 +501,7 @@ def drawer_cabinet() -> ObjectModel:
 def knob_stove() -> ObjectModel:
     """A flat stove with a burner (``cook``/``top``), a ``front`` region and a knob on a hinge joint."""
     hx, hy, hz = 0.10, 0.10, 0.012
-    geoms = [
-        Geom("box", (hx, hy, hz), (0, 0, 0), (0.12, 0.12, 0.13, 1.0)),
-        Geom("cylinder", (0.055, 0.001), (0.01, 0.0, hz), (0.55, 0.12, 0.08, 1.0), collide=False),
-        Geom("cylinder", (0.035, 0.0015), (0.01, 0.0, hz), (0.20, 0.20, 0.22, 1.0), collide=False),
-    ]
+    geoms = _stove_top(hx, hy, hz, burner_x=0.01)
     knob = Part(
         name="knob", joint="hinge", pos=(-hx + 0.025, hy - 0.025, hz), axis=(0.0, 0.0, 1.0),
         limits=(0.0, math.pi / 2), closed=0.0, opened=math.pi / 2,
