@@ -1,4 +1,4 @@
-"""The ``gdbench`` command: run, report, list, plan, doctor.
+"""The ``gdbench`` command: run, serve, report, list, plan, doctor.
 
 User mistakes (unknown names, bad values, malformed files, unwritable folders) print one
 paragraph naming the problem and the valid choices and exit with code 2, never a traceback.
@@ -67,14 +67,20 @@ def _positive(ctx: click.Context, param: click.Parameter, value: int | None) -> 
 @click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed for stochastic policies.")
 @click.option("--workers", type=int, callback=_positive, help="Worker processes (default: all cores).")
 @click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
-@click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/).")
+@click.option("--batch", type=int, callback=_positive, help="Episodes of a task each worker runs at once, their "
+              "policy queries answered in one batched call (policies with act_batch; default 1).")
+@click.option("--save-actions/--no-save-actions", default=True, show_default=True,
+              help="Keep each episode's actions in the run (actions/), for the replay policy.")
+@click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
+              "that ended with an error are run again.")
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
-        resume: str | None) -> None:
+        batch: int | None, save_actions: bool, resume: str | None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish."""
     from tqdm import tqdm
 
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
+    from gdbench.protocol.episode import check_policy_fits, supports_batching
     from gdbench.protocol.executor import Job, run_jobs
     from gdbench.protocol.store import RunStore, StoreError, new_run_id
     from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
@@ -85,7 +91,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     root = Path(out) if out else results_dir()
     if resume:
         given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
-                                          ("--policy-arg", policy_args)) if value]
+                                          ("--policy-arg", policy_args), ("--batch", batch)) if value]
         if given:
             raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
         rdir = Path(resume)
@@ -96,7 +102,10 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         suite_name, tasks, trials = cfg["suite"], tuple(cfg["tasks"]), cfg["trials"]
         card_name, overrides, policy_seed = cfg["policy_card"], cfg["policy_params"], cfg["policy_seed"]
         card = dataclasses.replace(load_card(card_name), params=overrides)  # the run's exact parameters
-        click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done)")
+        batch = int(cfg.get("batch", 1))
+        retry = len(store.done_keys(include_errors=True)) - len(store.done_keys())
+        click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done"
+                   + (f", {retry} that ended with an error run again)" if retry else ")"))
     else:
         if not suite_name:
             raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
@@ -111,14 +120,24 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
             raise click.BadParameter(f"--trials {n_trials}: {suite.name} has {t.trials} frozen trials per task",
                                      param_hint="--trials")
         load_task_states(t)  # fail now, not in a worker
-    make_policy(card).close()  # validates the card's parameters before anything runs
+    probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
+    try:
+        req = probe.requirements
+        check_policy_fits(req)
+        batch = batch or 1
+        if batch > 1 and not supports_batching(probe):
+            raise click.UsageError(f"--batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
+                                   f"queries cannot be batched; run without --batch")
+    finally:
+        probe.close()
     if store is None:
         config = {
             "suite": suite.name, "suite_version": suite.version, "tasks": [t.name for t in task_specs],
             "trials": n_trials, "policy": card.name, "policy_card": card.path or policy_name,
             "policy_adapter": card.adapter, "policy_params": card.params, "policy_seed": policy_seed,
             "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
-            "max_steps": {t.name: t.max_steps for t in task_specs},
+            "max_steps": {t.name: t.max_steps for t in task_specs}, "batch": batch,
+            "observation": req.record(),  # the convention (image orientation, size, state) the policy saw
         }
         try:
             store = RunStore.create(root, new_run_id(f"{suite.name}-{card.name}"), config)
@@ -132,12 +151,15 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     ]
     n_workers = workers or os.cpu_count() or 1
     click.echo(f"run {store.run_id}: {suite.name}, {len(task_specs)} tasks x {n_trials} trials, policy "
-               f"{card.name}, {n_workers} workers -> {store.run_dir}")
+               f"{card.name} (convention {req.convention}), {n_workers} workers"
+               + (f", batches of {batch}" if batch > 1 else "") + f" -> {store.run_dir}")
     successes = errors = 0
     t0 = time.time()
     bar = tqdm(total=len(jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
     try:
-        for result in run_jobs(jobs, n_workers):
+        for result in run_jobs(jobs, n_workers, batch):
+            if save_actions:
+                store.save_actions(result)
             store.append(result)
             successes += result.success
             errors += result.error is not None
@@ -153,7 +175,53 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     agg = aggregate(load_episodes([store.run_dir]))
     click.echo(format_suite_table_text(agg))
     if errors:
-        click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}", err=True)
+        click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run them "
+                   f"again with: gdbench run --resume {store.run_dir}", err=True)
+
+
+# ---------------------------------------------------------------------------- serve
+
+
+@cli.command()
+@click.option("--policy", "policy_name", required=True, help="Policy card name, card .toml or module:factory.")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE", help="Override a card parameter.")
+@click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed the policy is built with.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind (0.0.0.0 to accept other machines; then set an API key).")
+@click.option("--port", type=click.IntRange(0, 65535), default=8000, show_default=True,
+              help="Port (0 picks a free one and prints it).")
+@click.option("--api-key", envvar="GDBENCH_API_KEY", default="", help="Require 'Authorization: Api-Key KEY' "
+              "(default: $GDBENCH_API_KEY; none when unset).")
+def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host: str, port: int,
+          api_key: str) -> None:
+    """Serve a gdbench policy over the openpi / GaussianDream websocket protocol (and /healthz)."""
+    import signal
+    import threading
+
+    from gdbench.policies.registry import load_card, make_policy, parse_policy_args
+    from gdbench.policies.server import PolicyServer
+    from gdbench.suites.errors import GdbenchError
+
+    card = load_card(policy_name).with_overrides(parse_policy_args(policy_args))
+    try:
+        server = PolicyServer(lambda: make_policy(card, seed=policy_seed), card.name, card.adapter, host, port,
+                              api_key)
+    except OSError as e:
+        raise GdbenchError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
+    conv = server.requirements.convention
+    click.echo(f"serving policy {card.name} ({card.adapter}, convention {conv}) on ws://{server.host}:{server.port}"
+               f" (health: http://{server.host}:{server.port}/healthz"
+               + (", API key required)" if api_key else ")"), err=False)
+    if host not in ("127.0.0.1", "localhost", "::1") and not api_key:
+        click.echo(f"warning: listening on {host} without an API key: anyone who reaches it can query the policy",
+                   err=True)
+    sys.stdout.flush()
+    signal.signal(signal.SIGTERM, lambda *_: threading.Thread(target=server.shutdown, daemon=True).start())
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        server.shutdown()
+    click.echo(f"stopped after {server.requests} request(s)")
 
 
 # ---------------------------------------------------------------------------- report

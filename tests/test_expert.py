@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
-from gdbench.policies.scripted import RandomPolicy, ScriptedExpert
+from gdbench.policies.baselines import RandomPolicy
+from gdbench.policies.scripted import ScriptedExpert
 from gdbench.protocol.episode import run_episode
 from gdbench.suites.init_states import manifest_path
 from gdbench.suites.registry import make_env

@@ -138,8 +138,24 @@ def test_append_load_roundtrip(tmp_path: Path) -> None:
     assert json.loads(lines[2])["error"]["type"] == "RuntimeError"
     reopened = RunStore.open(s.run_dir)
     assert reopened.load() == eps
-    assert reopened.done_keys() == {("libero_spatial", "t0", 0), ("libero_spatial", "t0", 1),
-                                    ("libero_spatial", "t1", 0)}
+    assert reopened.done_keys() == {("libero_spatial", "t0", 0), ("libero_spatial", "t0", 1)}
+    assert reopened.done_keys(include_errors=True) == {("libero_spatial", "t0", 0), ("libero_spatial", "t0", 1),
+                                                       ("libero_spatial", "t1", 0)}
+
+
+def test_a_rerun_supersedes_an_error_which_stays_in_the_file(tmp_path: Path) -> None:
+    s = make(tmp_path)
+    s.append(ep("t1", 0, error=True))
+    s.append(ep("t1", 0, error=True))  # failed again
+    retry = ep("t1", 0)
+    s.append(retry)
+    with pytest.raises(StoreError, match="already recorded"):
+        s.append(ep("t1", 0))
+    lines = s.episodes_path.read_text().splitlines()
+    assert len(lines) == 3 and json.loads(lines[0])["error"] is not None
+    reopened = RunStore.open(s.run_dir)
+    assert reopened.load() == [retry]
+    assert reopened.done_keys() == {("libero_spatial", "t1", 0)}
 
 
 def test_append_duplicate_key_refused(tmp_path: Path) -> None:

@@ -23,7 +23,7 @@ class Requirements:
     image_size: int = 256
     depth: bool = False
     history: tuple[int, ...] = (0,)  # frame offsets in control steps (e.g. (10, 5, 0))
-    state: str = "libero"  # state convention name
+    convention: str = "gdbench"  # observation convention act() receives (gdbench.policies.conventions)
     privileged: bool = False
     replan_every: int = 5  # steps of a chunk executed before the next query
 
@@ -34,6 +34,19 @@ class Requirements:
             raise ValueError(f"history offsets must be >= 0, got {self.history}")
         if self.replan_every <= 0:
             raise ValueError(f"replan_every must be positive, got {self.replan_every}")
+        object.__setattr__(self, "cameras", tuple(self.cameras))
+        object.__setattr__(self, "history", tuple(int(o) for o in self.history))
+        from gdbench.policies.conventions import get_convention
+
+        get_convention(self.convention).check(self)
+
+    def record(self) -> dict[str, Any]:
+        """The requirements as ``run.json`` stores them."""
+        from gdbench.policies.conventions import get_convention
+
+        return {"cameras": list(self.cameras), "image_size": self.image_size, "depth": self.depth,
+                "history": list(self.history), "privileged": self.privileged, "replan_every": self.replan_every,
+                "convention": get_convention(self.convention).record()}
 
 
 @dataclass(frozen=True)
@@ -46,6 +59,19 @@ class TaskInfo:
     goal: tuple[tuple[str, str, str, str], ...]  # (predicate, subject, target, region)
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     seed: int = 0  # per-episode policy seed, derived from (policy seed, suite, task, trial)
+    trial: int = -1  # the frozen trial the episode starts from (-1: not a protocol trial)
+
+    def to_wire(self) -> dict[str, Any]:
+        """A plain dict (strings, numbers, lists) for sending the task to a policy server."""
+        return {"suite": self.suite, "task": self.task, "instruction": self.instruction,
+                "goal": [list(g) for g in self.goal], "objects": self.objects, "seed": self.seed,
+                "trial": self.trial}
+
+    @classmethod
+    def from_wire(cls, d: dict[str, Any]) -> TaskInfo:
+        return cls(str(d["suite"]), str(d["task"]), str(d["instruction"]),
+                   tuple(tuple(str(x) for x in g) for g in d.get("goal", ())),  # type: ignore[misc]
+                   dict(d.get("objects", {})), int(d.get("seed", 0)), int(d.get("trial", -1)))
 
 
 @runtime_checkable

@@ -23,7 +23,10 @@ from gdbench.suites.errors import GdbenchError, UnknownNameError, choices_text, 
 
 ADAPTERS: dict[str, str] = {
     "scripted": "gdbench.policies.scripted:ScriptedExpert",
-    "random": "gdbench.policies.scripted:RandomPolicy",
+    "random": "gdbench.policies.baselines:RandomPolicy",
+    "noop": "gdbench.policies.baselines:NoopPolicy",
+    "replay": "gdbench.policies.baselines:ReplayPolicy",
+    "remote": "gdbench.policies.remote:RemotePolicy",
     "python": "",  # params["factory"] = "module:callable"
 }
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

@@ -676,21 +676,3 @@ class ScriptedExpert:
             return pos + 0.04 * n + np.array([0, 0, 0.02]), r_des, CLOSE
         raise AssertionError(f"unknown phase {self.phase}")
 
-
-class RandomPolicy:
-    """Uniform random actions in [-1, 1], seeded per episode (a lower bound for every suite)."""
-
-    requirements = Requirements(cameras=(), privileged=False, replan_every=5)
-
-    def __init__(self, chunk: int = 5, seed: int = 0) -> None:
-        self.chunk = int(chunk)
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self, task: TaskInfo) -> None:
-        self.rng = np.random.default_rng(task.seed)
-
-    def act(self, obs: dict[str, Any]) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, (self.chunk, 7))
-
-    def close(self) -> None:
-        pass

@@ -10,21 +10,23 @@ from __future__ import annotations
 
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import Any
 
 import numpy as np
 
-from gdbench.policies.base import Policy, TaskInfo, check_actions
+from gdbench.policies.base import Policy, PolicyError, Requirements, TaskInfo, check_actions
+from gdbench.policies.conventions import get_convention
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 from gdbench.seeding import policy_episode_seed
-from gdbench.sim.env import GdbenchEnv
+from gdbench.sim.env import CAMERAS, GdbenchEnv
 from gdbench.suites.spec import TaskSpec
 
 NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])
+STATE_DIM = 8  # eef position 3, eef axis-angle 3, gripper qpos 2
 
 
-def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
+def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
     """The :class:`TaskInfo` of a task (goal and object geometry, for policies)."""
     objects: dict[str, dict[str, Any]] = {}
     for o in task.objects:
@@ -50,7 +52,7 @@ def task_info(task: TaskSpec, seed: int = 0) -> TaskInfo:
             },
         }
     goal = tuple((p.name, p.subject, p.target, p.region) for p in task.goal)
-    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed)
+    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial)
 
 
 class _Frames:
@@ -90,19 +92,29 @@ class _Frames:
         return {k: np.stack(v) for k, v in out.items()}
 
 
-def run_episode(
+Request = tuple[str, Any]  # ("reset", TaskInfo) or ("act", observation)
+
+
+def episode_steps(
     env: GdbenchEnv,
-    policy: Policy,
+    req: Requirements,
     task: TaskSpec,
     trial: int,
     policy_name: str,
     policy_seed: int = 0,
     scene_seed: int = 0,
     on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
-) -> EpisodeResult:
-    """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result."""
+) -> Generator[Request, tuple[Any, float], EpisodeResult]:
+    """One episode as a generator of policy requests, so one driver can run many at once.
+
+    It yields ``("reset", TaskInfo)`` once and then ``("act", obs)`` (``obs`` already encoded by
+    the policy's convention) whenever the action chunk is used up; the driver sends back
+    ``(reply, policy_seconds)`` or throws the policy's exception into it. It returns the
+    episode's :class:`EpisodeResult`. The episode depends only on its own replies, never on the
+    other episodes a driver runs beside it.
+    """
     t_start = time.perf_counter()
-    req = policy.requirements
+    convention = get_convention(req.convention)
     seed = policy_episode_seed(policy_seed, task.suite, task.name, trial)
     policy_time = 0.0
     calls = 0
@@ -112,6 +124,7 @@ def run_episode(
     truth: dict[str, bool] = {}
     ever: dict[str, bool] = {}
     init_hash = ""
+    executed: list[np.ndarray] = []
     try:
         truth = env.restore_trial({"trial": trial})["subgoals"]  # no render: nothing reads this frame
         init_hash = env.init_state_hash
@@ -120,9 +133,8 @@ def run_episode(
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
     if error is None:
         try:
-            t0 = time.perf_counter()
-            policy.reset(task_info(task, seed))
-            policy_time += time.perf_counter() - t0
+            _, dt = yield ("reset", task_info(task, seed, trial))
+            policy_time += dt
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
     if error is None:
@@ -144,14 +156,16 @@ def run_episode(
                         obs.update(frames.stacked(t))
                     if not req.privileged:
                         obs.pop("privileged", None)
-                    t0 = time.perf_counter()
-                    actions = check_actions(policy.act(obs), env.action_space.shape[0])
-                    policy_time += time.perf_counter() - t0
+                    reply, dt = yield ("act", convention.encode(obs))
+                    actions = check_actions(reply, env.action_space.shape[0])
+                    policy_time += dt
                     calls += 1
                     chunk = list(actions[: req.replan_every])
                     frames.plan(t, len(chunk))
                     where = "simulator"
-                _, term, trunc, info = env.advance(chunk.pop(0))
+                action = chunk.pop(0)
+                executed.append(action)
+                _, term, trunc, info = env.advance(action)
                 t += 1
                 truth = info["subgoals"]
                 for k, v in truth.items():
@@ -183,4 +197,122 @@ def run_episode(
         policy_calls=calls,
         final_state_hash=env.state_hash() if error is None else "",
         error=error,
+        actions=np.array(executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
     )
+
+
+def run_episode(
+    env: GdbenchEnv,
+    policy: Policy,
+    task: TaskSpec,
+    trial: int,
+    policy_name: str,
+    policy_seed: int = 0,
+    scene_seed: int = 0,
+    on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+) -> EpisodeResult:
+    """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result."""
+    gen = episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, scene_seed, on_step)
+    reply: tuple[Any, float] | None = None
+    exc: BaseException | None = None
+    while True:
+        try:
+            kind, payload = _resume(gen, reply, exc)
+        except StopIteration as stop:
+            return stop.value
+        reply, exc = None, None
+        t0 = time.perf_counter()
+        try:
+            out = policy.reset(payload) if kind == "reset" else policy.act(payload)
+        except Exception as e:  # noqa: BLE001 - thrown into the episode, which records it
+            exc = e
+            continue
+        reply = (out, time.perf_counter() - t0)
+
+
+def _resume(gen: Generator[Request, tuple[Any, float], EpisodeResult], reply: tuple[Any, float] | None,
+            exc: BaseException | None) -> Request:
+    """The episode's next request after ``reply`` (or after the policy raised ``exc``)."""
+    if exc is not None:
+        return gen.throw(exc)
+    return next(gen) if reply is None else gen.send(reply)
+
+
+def check_policy_fits(req: Requirements) -> None:
+    """Refuse a policy whose convention, cameras or state this suite family's robot cannot give.
+
+    (The LIBERO-style suites: a Panda with cameras ``agentview`` and ``robot0_eye_in_hand`` and an
+    8-D state.)
+    """
+    get_convention(req.convention).check(req, CAMERAS, STATE_DIM)
+
+
+def supports_batching(policy: Any) -> bool:
+    """Whether a policy answers many episodes' queries in one call (``act_batch``)."""
+    return callable(getattr(policy, "act_batch", None))
+
+
+def run_episodes_batched(
+    envs: list[GdbenchEnv],
+    policy: Any,
+    task: TaskSpec,
+    trials: list[int],
+    policy_name: str,
+    policy_seed: int = 0,
+    scene_seeds: list[int] | None = None,
+) -> list[EpisodeResult]:
+    """Run one episode per env at once, answering all their queries with one ``act_batch`` call.
+
+    The policy's batched form is ``act_batch(obs_list, tasks, states) -> list of chunks``, where
+    ``states[i]`` is what ``batch_state(task)`` returned at episode i's start (its per-episode
+    state, e.g. a noise generator). Each episode steps its own env and reads only its own reply,
+    so outcomes are those of unbatched runs for any policy whose replies do not depend on the
+    other members of the batch.
+    """
+    assert len(envs) == len(trials)
+    seeds = scene_seeds or [0] * len(trials)
+    gens = [episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s)
+            for env, trial, s in zip(envs, trials, seeds, strict=True)]
+    results: list[EpisodeResult | None] = [None] * len(gens)
+    tasks: list[TaskInfo | None] = [None] * len(gens)
+    states: list[Any] = [None] * len(gens)
+    pending: dict[int, Request] = {}
+
+    def advance(i: int, reply: tuple[Any, float] | None = None, exc: BaseException | None = None) -> None:
+        try:
+            pending[i] = _resume(gens[i], reply, exc)
+        except StopIteration as stop:
+            pending.pop(i, None)
+            results[i] = stop.value
+
+    for i in range(len(gens)):
+        advance(i)
+    make_state = getattr(policy, "batch_state", None)
+    while pending:
+        for i, (kind, payload) in list(pending.items()):
+            if kind == "reset":
+                t0 = time.perf_counter()
+                try:
+                    tasks[i] = payload
+                    states[i] = make_state(payload) if make_state is not None else None
+                except Exception as e:  # noqa: BLE001
+                    advance(i, exc=e)
+                    continue
+                advance(i, (None, time.perf_counter() - t0))
+        asking = [i for i, (kind, _) in pending.items() if kind == "act"]
+        if not asking:
+            continue
+        t0 = time.perf_counter()
+        try:
+            replies = list(policy.act_batch([pending[i][1] for i in asking], [tasks[i] for i in asking],
+                                            [states[i] for i in asking]))
+            if len(replies) != len(asking):
+                raise PolicyError(f"act_batch returned {len(replies)} replies for {len(asking)} observations")
+        except Exception as e:  # noqa: BLE001 - every episode in the call records the error
+            for i in asking:
+                advance(i, exc=e)
+            continue
+        share = (time.perf_counter() - t0) / len(asking)
+        for i, reply in zip(asking, replies, strict=True):
+            advance(i, (reply, share))
+    return [r for r in results if r is not None]

@@ -37,11 +37,12 @@ class Job:
 
 class _Worker:
     def __init__(self) -> None:
-        self.envs: OrderedDict[tuple[str, str], tuple] = OrderedDict()
+        self.envs: OrderedDict[tuple[str, str], tuple[list, object]] = OrderedDict()
         self.policy = None
         self.policy_key: tuple | None = None
 
-    def env_for(self, job: Job):
+    def envs_for(self, job: Job, n: int = 1) -> tuple[list, object]:
+        """``n`` envs of the job's task (built once, kept for the two most recent tasks)."""
         from gdbench.sim.env import GdbenchEnv
         from gdbench.suites.init_states import load_task_states
         from gdbench.suites.spec import load_suite
@@ -49,18 +50,22 @@ class _Worker:
         key = (job.suite, job.task)
         if key in self.envs:
             self.envs.move_to_end(key)
-            return self.envs[key]
-        while len(self.envs) >= 2:
-            _, (old_env, _) = self.envs.popitem(last=False)
-            old_env.close()
-        root = Path(job.suites_root) if job.suites_root else None
-        task = load_suite(job.suite, root).task(job.task)
-        policy = self.policy_for(job)
-        req = policy.requirements
-        env = GdbenchEnv(task, init_states=load_task_states(task, root), cameras=req.cameras,
-                         image_size=req.image_size, depth=req.depth, privileged=True)
-        self.envs[key] = (env, task)
-        return self.envs[key]
+        else:
+            while len(self.envs) >= 2:
+                _, (old, _) = self.envs.popitem(last=False)
+                for e in old:
+                    e.close()
+            root = Path(job.suites_root) if job.suites_root else None
+            task = load_suite(job.suite, root).task(job.task)
+            self.envs[key] = ([], task)
+        envs, task = self.envs[key]
+        if len(envs) < n:
+            req = self.policy_for(job).requirements
+            states = load_task_states(task, Path(job.suites_root) if job.suites_root else None)  # type: ignore[arg-type]
+            while len(envs) < n:
+                envs.append(GdbenchEnv(task, init_states=states, cameras=req.cameras,  # type: ignore[arg-type]
+                                       image_size=req.image_size, depth=req.depth, privileged=True))
+        return envs[:n], task
 
     def policy_for(self, job: Job):
         from gdbench.policies.registry import PolicyCard, make_policy
@@ -74,29 +79,42 @@ class _Worker:
             self.policy_key = key
         return self.policy
 
-    def run(self, job: Job) -> EpisodeResult:
-        from gdbench.protocol.episode import run_episode
+    def run(self, jobs: list[Job]) -> list[EpisodeResult]:
+        """Run a group of episodes of one task: one at a time, or (more than one) batched."""
+        from gdbench.protocol.episode import run_episode, run_episodes_batched
         from gdbench.seeding import trial_seed
 
+        first = jobs[0]
         try:
-            env, task = self.env_for(job)
-            policy = self.policy_for(job)
-        except Exception as e:  # noqa: BLE001 - the episode is recorded as a harness error
-            return EpisodeResult(
-                suite=job.suite, suite_version=job.suite_version, task=job.task, trial=job.trial,
-                seed=trial_seed(job.suite, job.task, job.trial), init_state_hash="", policy=job.policy_name,
-                policy_seed=job.policy_seed, success=False, steps=0,
-                error=EpisodeError(type(e).__name__, str(e), "harness", traceback.format_exc(limit=8)),
-            )
-        return run_episode(env, policy, task, job.trial, job.policy_name, job.policy_seed,
-                           scene_seed=trial_seed(job.suite, job.task, job.trial))
+            envs, task = self.envs_for(first, len(jobs))
+            policy = self.policy_for(first)
+        except Exception as e:  # noqa: BLE001 - the episodes are recorded as harness errors
+            err = EpisodeError(type(e).__name__, str(e), "harness", traceback.format_exc(limit=8))
+            return [_error_result(job, err) for job in jobs]
+        seeds = [trial_seed(j.suite, j.task, j.trial) for j in jobs]
+        if len(jobs) == 1:
+            return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,  # type: ignore[arg-type]
+                                scene_seed=seeds[0])]
+        return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,  # type: ignore[arg-type]
+                                    first.policy_seed, seeds)
 
     def close(self) -> None:
-        for env, _ in self.envs.values():
-            env.close()
+        for envs, _ in self.envs.values():
+            for env in envs:
+                env.close()
         self.envs.clear()
         if self.policy is not None:
             self.policy.close()
+
+
+def _error_result(job: Job, error: EpisodeError) -> EpisodeResult:
+    from gdbench.seeding import trial_seed
+
+    return EpisodeResult(
+        suite=job.suite, suite_version=job.suite_version, task=job.task, trial=job.trial,
+        seed=trial_seed(job.suite, job.task, job.trial), init_state_hash="", policy=job.policy_name,
+        policy_seed=job.policy_seed, success=False, steps=0, error=error,
+    )
 
 
 _WORKER: _Worker | None = None
@@ -109,72 +127,85 @@ def _init_worker() -> None:
     _WORKER = _Worker()
 
 
-def _run_job(job: Job) -> EpisodeResult:
+def _run_group(group: list[Job]) -> list[EpisodeResult]:
     assert _WORKER is not None
-    return _WORKER.run(job)
+    return _WORKER.run(group)
 
 
 def _crash_result(job: Job, detail: str) -> EpisodeResult:
-    from gdbench.seeding import trial_seed
-
-    return EpisodeResult(
-        suite=job.suite, suite_version=job.suite_version, task=job.task, trial=job.trial,
-        seed=trial_seed(job.suite, job.task, job.trial), init_state_hash="", policy=job.policy_name,
-        policy_seed=job.policy_seed, success=False, steps=0,
-        error=EpisodeError("WorkerCrashed", detail, "harness"),
-    )
+    return _error_result(job, EpisodeError("WorkerCrashed", detail, "harness"))
 
 
-def run_jobs(jobs: list[Job], workers: int) -> Iterator[EpisodeResult]:
-    """Run ``jobs`` and yield each result as soon as it is done.
+def plan_groups(jobs: list[Job], batch: int = 1) -> list[list[Job]]:
+    """Jobs in (suite, task, trial) order, grouped into the episodes run together: with ``batch``
+    > 1, the trials of one task in the aligned blocks ``[k*batch, (k+1)*batch)``, so which
+    episodes share a batched policy call depends on the plan, never on the worker count."""
+    jobs = sorted(jobs, key=lambda j: (j.suite, j.task, j.trial))
+    groups: list[list[Job]] = []
+    for job in jobs:
+        last = groups[-1][0] if groups else None
+        if (batch > 1 and last is not None and (last.suite, last.task) == (job.suite, job.task)
+                and last.trial // batch == job.trial // batch):
+            groups[-1].append(job)
+        else:
+            groups.append([job])
+    return groups
+
+
+def run_jobs(jobs: list[Job], workers: int, batch: int = 1) -> Iterator[EpisodeResult]:
+    """Run ``jobs`` and yield each result as soon as it is done (a batch's results together).
+
+    With ``batch`` > 1 each worker runs up to ``batch`` episodes of a task at once and answers
+    their policy queries with one batched call (see :func:`plan_groups`).
 
     A worker process that dies (a segfault in a renderer or a policy, the OOM killer) does not
     hang or end the run: the episodes it may have been running are retried one at a time in a
     fresh process, and the one that kills its process again is recorded as a ``WorkerCrashed``
     error. Every other episode is unaffected (each depends only on its own trial).
     """
-    jobs = sorted(jobs, key=lambda j: (j.suite, j.task, j.trial))
-    if workers <= 1 or len(jobs) <= 1:
+    groups = plan_groups(jobs, batch)
+    if workers <= 1 or len(groups) <= 1:
         _init_worker()
         assert _WORKER is not None
         try:
-            for job in jobs:
-                yield _WORKER.run(job)
+            for group in groups:
+                yield from _WORKER.run(group)
         finally:
             _WORKER.close()
         return
     suspects: list[Job] = []
-    yield from _pool_run(jobs, min(workers, len(jobs)), suspects)
+    yield from _pool_run(groups, min(workers, len(groups)), suspects)
     for job in suspects:  # isolate: one job per fresh process
         alone: list[Job] = []
-        results = list(_pool_run([job], 1, alone))
+        results = list(_pool_run([[job]], 1, alone))
         yield results[0] if results else _crash_result(
             job, "the worker process died while running this episode (twice, the second time alone)")
 
 
-def _pool_run(jobs: list[Job], workers: int, suspects: list[Job]) -> Iterator[EpisodeResult]:
-    """Run jobs in a pool, keeping 2 per worker in flight (in order, so each worker stays on one
-    task); jobs in flight when the pool breaks are appended to ``suspects``."""
+def _pool_run(groups: list[list[Job]], workers: int, suspects: list[Job]) -> Iterator[EpisodeResult]:
+    """Run job groups in a pool, keeping 2 per worker in flight (in order, so each worker stays on
+    one task); jobs in flight when the pool breaks are appended to ``suspects``."""
     ctx = mp.get_context("spawn")  # no GL context or MuJoCo state is ever forked
-    pending = list(reversed(jobs))
+    pending = list(reversed(groups))
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
-    in_flight: dict[Future[EpisodeResult], Job] = {}
+    in_flight: dict[Future[list[EpisodeResult]], list[Job]] = {}
     try:
         while pending or in_flight:
             while pending and len(in_flight) < 2 * workers:
-                job = pending.pop()
-                in_flight[pool.submit(_run_job, job)] = job
+                group = pending.pop()
+                in_flight[pool.submit(_run_group, group)] = group
             done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
             broken = False
             for fut in done:
-                job = in_flight.pop(fut)
+                group = in_flight.pop(fut)
                 try:
-                    yield fut.result()
+                    yield from fut.result()
                 except BrokenProcessPool:
-                    suspects.append(job)
+                    suspects.extend(group)
                     broken = True
             if broken:  # every job still in flight died with the pool
-                suspects.extend(in_flight.values())
+                for g in in_flight.values():
+                    suspects.extend(g)
                 in_flight.clear()
                 pool.shutdown(wait=False, cancel_futures=True)
                 pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)

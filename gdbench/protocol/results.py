@@ -40,6 +40,8 @@ class EpisodeResult:
     policy_calls: int = 0
     final_state_hash: str = ""
     error: EpisodeError | None = None
+    # the policy actions executed, in order (stored beside the record, never in the JSON line)
+    actions: Any = field(default=None, compare=False, repr=False)
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -47,7 +49,8 @@ class EpisodeResult:
         return (self.suite, self.task, self.trial)
 
     def to_json(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(dataclasses.replace(self, actions=None))
+        del d["actions"]
         d["schema"] = SCHEMA_VERSION
         return d
 

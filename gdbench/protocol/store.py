@@ -12,9 +12,15 @@ A run lives in ``<root>/runs/<run_id>/`` and holds two files:
     One :meth:`EpisodeResult.to_json` object per line, appended, flushed and fsynced per episode,
     so a killed run loses at most the episode being written.
 
+``actions/<suite>/<task>/<trial>.npz``
+    The policy actions each episode executed (``actions``: float64, steps x action_dim), written
+    before its line (``--save-actions``, the default); the ``replay`` policy reads them.
+
 A run killed in the middle of a write can leave a partial last line. :meth:`RunStore.open` repairs it
 (for ``--resume``): the unparsable tail is copied to ``episodes.jsonl.corrupt-<timestamp>`` and then
-cut off. If an episode key appears twice, :meth:`RunStore.load` keeps the first and warns.
+cut off. An episode that ended with an error may be run again (``--resume`` does): the new line
+supersedes the error, which stays in the file. If an episode key has two results without an
+error, :meth:`RunStore.load` keeps the first and warns.
 """
 
 from __future__ import annotations
@@ -35,6 +41,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gdbench.protocol.results import EpisodeResult
 
 RUN_SCHEMA_VERSION = 1
@@ -43,6 +51,11 @@ EPISODES_FILE = "episodes.jsonl"
 DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
 
 EpisodeKey = tuple[str, str, int]
+
+
+def actions_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
+    """Where a run keeps the actions of one episode."""
+    return Path(run_dir) / "actions" / suite / task / f"{int(trial):03d}.npz"
 
 
 class StoreError(Exception):
@@ -215,7 +228,8 @@ class RunStore:
         """Wrap an existing run directory; use :meth:`create` or :meth:`open` instead."""
         self.run_dir = run_dir
         self.meta = meta
-        self._keys: set[EpisodeKey] | None = None
+        self._keys: set[EpisodeKey] | None = None  # keys with a result that is not an error
+        self._errors: set[EpisodeKey] = set()  # keys whose only results are errors (may be re-run)
 
     # --- construction
 
@@ -363,7 +377,8 @@ class RunStore:
             raise StoreError(f"cannot repair {path}: {exc.strerror or exc}") from exc
 
     def load(self) -> list[EpisodeResult]:
-        """Return the run's episodes in file order, each key once (the first occurrence wins).
+        """Return the run's episodes, each key once: its first result without an error, else its
+        last error (a re-run supersedes an error).
 
         Warns (``RuntimeWarning``) about duplicate keys and about a partial last line (only seen when
         the store was opened with ``repair=False`` or another process is writing).
@@ -372,33 +387,51 @@ class RunStore:
         if scan.tail:
             warnings.warn(f"{self.episodes_path}: ignoring a partial last line ({len(scan.tail)} bytes)",
                           RuntimeWarning, stacklevel=2)
-        seen: set[EpisodeKey] = set()
-        out: list[EpisodeResult] = []
+        final: dict[EpisodeKey, EpisodeResult] = {}  # first non-error result, else the last error
         dupes: list[EpisodeKey] = []
         for result in scan.results:
-            if result.key in seen:
-                dupes.append(result.key)
+            prev = final.get(result.key)
+            if prev is not None and prev.error is None:
+                if result.error is None:
+                    dupes.append(result.key)
                 continue
-            seen.add(result.key)
-            out.append(result)
+            final[result.key] = result
         if dupes:
             shown = ", ".join(map(str, dupes[:5])) + (" ..." if len(dupes) > 5 else "")
             warnings.warn(f"{self.episodes_path}: {len(dupes)} duplicate episode key(s), kept the first "
                           f"occurrence of each: {shown}", RuntimeWarning, stacklevel=2)
+        out = list(final.values())
+        seen = {k for k, r in final.items() if r.error is None}
+        self._errors = {k for k, r in final.items() if r.error is not None}
         self._keys = seen
         return out
 
-    def done_keys(self) -> set[EpisodeKey]:
-        """The (suite, task, trial) keys already recorded, e.g. to skip them on resume."""
+    def done_keys(self, *, include_errors: bool = False) -> set[EpisodeKey]:
+        """The (suite, task, trial) keys already recorded without an error (to skip on resume);
+        with ``include_errors`` also those whose only results are errors."""
         if self._keys is None:
             self.load()
         assert self._keys is not None
-        return set(self._keys)
+        return set(self._keys) | (self._errors if include_errors else set())
+
+    def save_actions(self, result: EpisodeResult) -> None:
+        """Write the episode's executed actions (before its line is appended)."""
+        if result.actions is None:
+            return
+        path = actions_path(self.run_dir, *result.key)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp.npz")
+            np.savez_compressed(tmp, actions=np.asarray(result.actions, dtype=np.float64))
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise StoreError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
     def append(self, result: EpisodeResult) -> None:
         """Append one episode as a JSON line, flushed and fsynced before returning.
 
-        Raises :class:`StoreError` if the key is already recorded or the file cannot be written.
+        Raises :class:`StoreError` if the key is already recorded (an error may be superseded) or
+        the file cannot be written.
         """
         if self._keys is None:
             self.load()
@@ -414,7 +447,11 @@ class RunStore:
                 os.fsync(f.fileno())
         except OSError as exc:
             raise StoreError(f"cannot append to {self.episodes_path}: {exc.strerror or exc}") from exc
-        keys.add(result.key)
+        if result.error is None:
+            keys.add(result.key)
+            self._errors.discard(result.key)
+        else:
+            self._errors.add(result.key)
 
     def __repr__(self) -> str:
         """Short description with the run directory."""

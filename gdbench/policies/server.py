@@ -1,0 +1,124 @@
+"""``gdbench serve``: any gdbench policy behind the openpi / GaussianDream websocket protocol.
+
+One GPU machine serves, many CPU machines evaluate with the ``remote`` adapter (or any openpi
+client). The protocol is PROTOCOLS.md section 4: the first frame is the metadata map, then one
+msgpack-numpy request per query and one reply ``{"actions": chunk x action_dim, "server_timing":
+{"infer_ms": ...}}``; a failed request gets a text frame with the error and the connection stays
+open. ``GET /healthz`` answers 200 ``OK``. With an API key every connection must send
+``Authorization: Api-Key <key>`` (401 otherwise).
+
+Each connection gets its own policy instance (a policy holds per-episode state). A request
+carrying ``gdbench/task`` resets it with that task (what gdbench's remote client sends at each
+episode's first query); a client that never sends one (e.g. ``openpi_client``) gets a reset with
+the request's prompt at its first request and whenever the prompt changes.
+"""
+
+from __future__ import annotations
+
+import hmac
+import http
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+from gdbench.policies.base import Policy, TaskInfo, check_actions
+from gdbench.policies.remote import TASK_KEY
+from gdbench.policies.wire import WireError, packb, unpackb
+
+
+class PolicyServer:
+    """A websocket server around a policy factory (one policy per connection)."""
+
+    def __init__(self, make: Callable[[], Policy], name: str, adapter: str, host: str = "127.0.0.1",
+                 port: int = 8000, api_key: str = "", action_dim: int = 7) -> None:
+        from websockets.sync.server import serve
+
+        self.make, self.name, self.adapter = make, name, adapter
+        self.api_key, self.action_dim = api_key, action_dim
+        probe = make()  # fails now (bad card, missing weights) rather than at the first client
+        self.requirements = probe.requirements
+        probe.close()
+        self.requests = 0
+        self._lock = threading.Lock()
+        self._live: set[Any] = set()  # open connections, closed at shutdown
+        self._server = serve(self._handle, host, port, compression=None, max_size=None,
+                             process_request=self._process_request)
+        self.host, self.port = self._server.socket.getsockname()[:2]
+
+    def metadata(self) -> dict[str, Any]:
+        import gdbench
+
+        req = self.requirements
+        return {
+            "gdbench": {"version": getattr(gdbench, "__version__", "0.1.0"), "policy": self.name,
+                        "adapter": self.adapter, "convention": req.convention, "action_dim": self.action_dim,
+                        "requirements": {"cameras": list(req.cameras), "image_size": req.image_size,
+                                         "depth": req.depth, "history": list(req.history),
+                                         "privileged": req.privileged, "replan_every": req.replan_every}},
+        }
+
+    def _process_request(self, connection: Any, request: Any) -> Any:
+        if request.path.split("?")[0] == "/healthz":
+            return connection.respond(http.HTTPStatus.OK, "OK\n")
+        if self.api_key:
+            given = request.headers.get("Authorization", "")
+            if not hmac.compare_digest(given.encode(), f"Api-Key {self.api_key}".encode()):
+                return connection.respond(http.HTTPStatus.UNAUTHORIZED, "missing or wrong API key\n")
+        return None
+
+    def _handle(self, ws: Any) -> None:
+        from websockets import ConnectionClosed
+
+        policy: Policy | None = None
+        prompt: str | None = None
+        with self._lock:
+            self._live.add(ws)
+        try:
+            ws.send(packb(self.metadata()))
+            policy = self.make()
+            for frame in ws:
+                if isinstance(frame, str):
+                    ws.send("gdbench serve: expected a binary msgpack frame, got a text frame")
+                    continue
+                t0 = time.perf_counter()
+                try:
+                    obs = unpackb(frame)
+                    if not isinstance(obs, dict):
+                        raise WireError(f"expected a map of observations, got {type(obs).__name__}")
+                    task = obs.pop(TASK_KEY, None)
+                    if task is not None:
+                        policy.reset(TaskInfo.from_wire(task))
+                        prompt = str(obs.get("prompt", obs.get("instruction", "")))
+                    else:
+                        p = str(obs.get("prompt", obs.get("instruction", "")))
+                        if p != prompt:  # a client that sends no task: a new prompt starts a new episode
+                            policy.reset(TaskInfo("", "", p, ()))
+                            prompt = p
+                    actions = check_actions(policy.act(obs), self.action_dim)
+                except Exception as e:  # noqa: BLE001 - the client gets the error as a text frame
+                    ws.send(f"gdbench serve: {type(e).__name__}: {e}\n{traceback.format_exc(limit=6)}")
+                    continue
+                infer_ms = 1000 * (time.perf_counter() - t0)
+                with self._lock:
+                    self.requests += 1
+                ws.send(packb({"actions": actions, "server_timing": {"infer_ms": infer_ms}}))
+        except ConnectionClosed:
+            pass
+        finally:
+            with self._lock:
+                self._live.discard(ws)
+            if policy is not None:
+                policy.close()
+
+    def serve_forever(self) -> None:
+        self._server.serve_forever()
+
+    def shutdown(self) -> None:
+        """Stop accepting connections and close the open ones (their clients see the server go)."""
+        self._server.shutdown()
+        with self._lock:
+            live = list(self._live)
+        for ws in live:
+            ws.close(1001, "server shutting down")
