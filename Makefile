@@ -39,6 +39,7 @@ object: setup
 
 bench: venv
 	$(BIN)/python bench/bench_step.py
+	$(BIN)/python bench/bench_remote.py
 
 clean:
 	rm -rf $(VENV) *.egg-info
