@@ -31,3 +31,8 @@ def policies_dir() -> Path:
 def results_dir() -> Path:
     """Default results root: ``$GDBENCH_RESULTS_DIR`` or ``./results``."""
     return Path(os.environ.get("GDBENCH_RESULTS_DIR", "results"))
+
+
+def episode_actions_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
+    """Where a run keeps the executed actions of one episode (written by the store, read by replay)."""
+    return Path(run_dir) / "actions" / suite / task / f"{int(trial):03d}.npz"

@@ -81,6 +81,9 @@ def test_requirements_refuse_what_the_convention_cannot_carry() -> None:
         Requirements(cameras=("robot0_eye_in_hand",), convention="libero")
     with pytest.raises(ConventionError, match="no key for camera"):
         Requirements(cameras=("agentview", "frontview"), convention="libero")
+    with pytest.raises(ValueError, match="must name its observation convention: 'libero'"):
+        Requirements(cameras=("agentview",))  # no silent default for images
+    assert Requirements().convention == "gdbench"  # no cameras: nothing to orient
     with pytest.raises(UnknownNameError, match="did you mean 'libero'"):
         Requirements(convention="lbero")
 

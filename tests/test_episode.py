@@ -20,7 +20,8 @@ class RecordingPolicy:
     """Moves the arm a little and keeps every observation it was sent."""
 
     def __init__(self, history: tuple[int, ...], chunk: int = 5, fail_at: int | None = None) -> None:
-        self.requirements = Requirements(cameras=("agentview",), image_size=32, history=history, replan_every=5)
+        self.requirements = Requirements(cameras=("agentview",), image_size=32, history=history, replan_every=5,
+                                         convention="gdbench")
         self.chunk, self.fail_at = chunk, fail_at
         self.seen: list[dict[str, Any]] = []
 

@@ -23,7 +23,9 @@ class Requirements:
     image_size: int = 256
     depth: bool = False
     history: tuple[int, ...] = (0,)  # frame offsets in control steps (e.g. (10, 5, 0))
-    convention: str = "gdbench"  # observation convention act() receives (gdbench.policies.conventions)
+    # observation convention act() receives (gdbench.policies.conventions); a policy that reads
+    # cameras must name it, since it decides the images' orientation
+    convention: str = ""
     privileged: bool = False
     replan_every: int = 5  # steps of a chunk executed before the next query
 
@@ -35,6 +37,13 @@ class Requirements:
         if self.replan_every <= 0:
             raise ValueError(f"replan_every must be positive, got {self.replan_every}")
         object.__setattr__(self, "cameras", tuple(self.cameras))
+        if not self.convention:
+            if self.cameras:
+                raise ValueError(
+                    f"a policy that reads cameras {list(self.cameras)} must name its observation convention: "
+                    f"'libero' (images rotated 180 degrees and padded to 224, as LIBERO-trained policies expect) "
+                    f"or 'gdbench' (robosuite's raw, upside-down renders)")
+            object.__setattr__(self, "convention", "gdbench")
         object.__setattr__(self, "history", tuple(int(o) for o in self.history))
         from gdbench.policies.conventions import get_convention
 

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from gdbench.paths import episode_actions_path
 from gdbench.policies.base import PolicyError, Requirements, TaskInfo
 
 NOOP_ACTION = np.array([0, 0, 0, 0, 0, 0, -1.0])
@@ -77,9 +78,7 @@ class ReplayPolicy:
         self.where = ""
 
     def reset(self, task: TaskInfo) -> None:
-        from gdbench.protocol.store import actions_path
-
-        path = actions_path(self.run_dir, task.suite, task.task, task.trial)
+        path = episode_actions_path(self.run_dir, task.suite, task.task, task.trial)
         if not path.is_file():
             raise PolicyError(f"{self.run_dir} recorded no actions for {task.suite}/{task.task} trial {task.trial}")
         with np.load(path) as z:

@@ -145,7 +145,7 @@ def _make_python_policy(card: PolicyCard, seed: int) -> Any:
         params.setdefault("seed", seed)
     try:
         policy = factory(**params)
-    except TypeError as e:
+    except (TypeError, ValueError) as e:
         raise PolicyCardError(f"policy {card.name!r}: {target}({params}) failed: {e}") from None
     missing = [m for m in ("requirements", "reset", "act", "close") if not hasattr(policy, m)]
     if missing or not isinstance(policy, Policy) or not isinstance(policy.requirements, Requirements):

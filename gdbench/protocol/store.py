@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from gdbench.paths import episode_actions_path
 from gdbench.protocol.results import EpisodeResult
 
 RUN_SCHEMA_VERSION = 1
@@ -51,11 +52,6 @@ EPISODES_FILE = "episodes.jsonl"
 DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
 
 EpisodeKey = tuple[str, str, int]
-
-
-def actions_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
-    """Where a run keeps the actions of one episode."""
-    return Path(run_dir) / "actions" / suite / task / f"{int(trial):03d}.npz"
 
 
 class StoreError(Exception):
@@ -418,7 +414,7 @@ class RunStore:
         """Write the episode's executed actions (before its line is appended)."""
         if result.actions is None:
             return
-        path = actions_path(self.run_dir, *result.key)
+        path = episode_actions_path(self.run_dir, *result.key)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".tmp.npz")
