@@ -14,6 +14,11 @@ system:
 	  echo "installing Debian's libosmesa6 (software OpenGL for headless MuJoCo rendering)"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6 >/dev/null; \
 	fi
+	@if ! command -v pdflatex >/dev/null; then \
+	  echo "installing a LaTeX engine with booktabs (the tests compile the LaTeX tables)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+	    texlive-latex-base texlive-latex-recommended >/dev/null; \
+	fi
 
 venv: $(BIN)/gdbench
 

@@ -232,12 +232,34 @@ def report() -> None:
     """Tables (and later plots) from stored runs."""
 
 
+def _formats(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    from gdbench.report.render import FORMATS
+
+    chosen = tuple(f.strip() for f in value.split(",") if f.strip())
+    bad = [f for f in chosen if f not in FORMATS]
+    if bad or not chosen:
+        raise click.BadParameter(f"unknown format(s) {bad or value!r}; valid: {', '.join(FORMATS)} "
+                                 f"(comma-separated)")
+    return chosen
+
+
 @report.command("tables")
 @click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
               "(default: results/runs).")
 @click.option("--out", type=click.Path(), help="Output folder (default: results/tables).")
-def report_tables(runs: tuple[str, ...], out: str | None) -> None:
-    """Per-task and per-suite success tables (CSV + Markdown), each rate with its trial count."""
+@click.option("--format", "formats", default="csv,md,tex,html", show_default=True, callback=_formats,
+              help="Formats of the paper-layout tables (comma-separated: csv, md, tex, html).")
+@click.option("--ci", is_flag=True, help="Show the 95% Wilson interval in every measured cell.")
+@click.option("--reference", default="paper", show_default=True,
+              help="Published rows printed beside measured ones: 'paper' (results/reference/), 'none', or a folder "
+                   "of reference CSVs.")
+def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ...], ci: bool,
+                  reference: str) -> None:
+    """Success tables: the LIBERO table (Spatial/Object/Goal/Long/Average) with the paper's reported
+    rows, group tables for suites with report groups, per-task tables, and flat CSV/Markdown data."""
+    from gdbench.paths import reference_dir
+    from gdbench.report.layouts import load_protocols, paper_tables
+    from gdbench.report.render import to_text, write_layout_tables
     from gdbench.report.tables import (
         aggregate,
         find_runs,
@@ -246,12 +268,52 @@ def report_tables(runs: tuple[str, ...], out: str | None) -> None:
         write_tables,
     )
 
+    if reference == "none":
+        ref_dir = None
+    elif reference == "paper":
+        ref_dir = reference_dir()
+    else:
+        ref_dir = Path(reference)
+        if not ref_dir.is_dir():
+            raise click.BadParameter(f"{reference!r} is not a folder (use 'paper', 'none' or a folder of CSVs)",
+                                     param_hint="--reference")
     paths = [Path(r) for r in runs] or [results_dir() / "runs"]
-    agg = aggregate(load_episodes(find_runs(paths)))
-    written = write_tables(agg, Path(out) if out else results_dir() / "tables")
-    click.echo(format_suite_table_text(agg))
+    run_dirs = find_runs(paths)
+    agg = aggregate(load_episodes(run_dirs))
+    out_dir = Path(out) if out else results_dir() / "tables"
+    written = write_tables(agg, out_dir)
+    tables = paper_tables(agg, load_protocols(run_dirs, agg.suites), ref_dir)
+    written += write_layout_tables(tables, out_dir, formats, ci)
+    shown = [t for t in tables if not t.name.startswith("tasks_")]
+    click.echo("\n".join(to_text(t, ci) for t in shown) if shown else format_suite_table_text(agg))
     for p in written:
         click.echo(f"wrote {p}")
+
+
+@report.command("compare")
+@click.argument("run_a", type=click.Path())
+@click.argument("run_b", type=click.Path())
+@click.option("--out", type=click.Path(), help="Also write compare.csv and compare.md into this folder.")
+def report_compare(run_a: str, run_b: str, out: str | None) -> None:
+    """Paired comparison of two runs on the same trials: B - A with a 95% interval and McNemar's test."""
+    from gdbench.report.compare import compare_runs, to_csv, to_markdown, to_text
+    from gdbench.report.tables import ReportError
+
+    def resolve(r: str) -> Path:
+        p = Path(r)
+        return p if (p / "run.json").is_file() or not (results_dir() / "runs" / r).is_dir() else results_dir() / "runs" / r
+
+    c = compare_runs(resolve(run_a), resolve(run_b))
+    click.echo(to_text(c), nl=False)
+    if out:
+        d = Path(out)
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            (d / "compare.csv").write_text(to_csv(c), encoding="utf-8")
+            (d / "compare.md").write_text(to_markdown(c), encoding="utf-8")
+        except OSError as exc:
+            raise ReportError(f"cannot write to {d}: {exc.strerror or exc}") from exc
+        click.echo(f"wrote {d / 'compare.csv'}\nwrote {d / 'compare.md'}")
 
 
 # ---------------------------------------------------------------------------- list

@@ -28,6 +28,17 @@ def policies_dir() -> Path:
     return _data_dir("policies", "GDBENCH_POLICIES_DIR")
 
 
+def reference_dir() -> Path:
+    """Published numbers: ``$GDBENCH_REFERENCE_DIR``, else the checkout's ``results/reference/``,
+    else the installed package data."""
+    if os.environ.get("GDBENCH_REFERENCE_DIR"):
+        return Path(os.environ["GDBENCH_REFERENCE_DIR"])
+    for candidate in (REPO_DIR / "results" / "reference", PACKAGE_DIR / "data" / "reference"):
+        if candidate.is_dir():
+            return candidate
+    return REPO_DIR / "results" / "reference"
+
+
 def results_dir() -> Path:
     """Default results root: ``$GDBENCH_RESULTS_DIR`` or ``./results``."""
     return Path(os.environ.get("GDBENCH_RESULTS_DIR", "results"))

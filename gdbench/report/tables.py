@@ -15,7 +15,6 @@ Episodes with an ``error`` count as failures in the rates and are also counted s
 from __future__ import annotations
 
 import csv
-import math
 import os
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -24,31 +23,11 @@ from pathlib import Path
 
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.store import RUN_FILE, RunStore, StoreError
-
-Z95 = 1.959963984540054
+from gdbench.report.stats import wilson_interval
 
 
 class ReportError(Exception):
     """Runs cannot be found or read, or tables cannot be written; the message names the path."""
-
-
-# ----------------------------------------------------------------------------- statistics
-
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval for ``k`` successes in ``n`` trials (95 % by default); ``n=0`` -> (0, 1)."""
-    if n < 0 or k < 0 or k > n:
-        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    z2 = z * z
-    denom = 1.0 + z2 / n
-    center = (p + z2 / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-    lo = 0.0 if k == 0 else max(0.0, center - half)
-    hi = 1.0 if k == n else min(1.0, center + half)
-    return (lo, hi)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,9 @@ positions of its moving parts, ``joints = { bottom_drawer = 0.14 }``) and a list
 of ``[[tasks]]``, each with an instruction, a goal (a list of predicates, all of which must hold)
 and its ``objects``: movable instances with a catalogue ``kind`` and a placement, either a
 table region (``x = [lo, hi]``, ``y = [lo, hi]``, optional ``yaw = [lo, hi]``) or ``on = "other"``
-/ ``on = "fixture.region"``. Every mistake is reported with the file, the task and the field.
+/ ``on = "fixture.region"``. A suite may declare report groups (``[suite] groups = ["Pick&Place",
+...]``, then ``group = "..."`` on every task); reports pool its tasks by group, as RoboCasa's
+table does. Every mistake is reported with the file, the task and the field.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class TaskSpec:
     max_steps: int
     settle_steps: int
     trials: int
+    group: str = ""  # the suite's report group this task belongs to ("" when the suite has none)
 
     @property
     def env_id(self) -> str:
@@ -91,6 +94,7 @@ class SuiteSpec:
     settle_steps: int
     trials: int
     tasks: tuple[TaskSpec, ...]
+    groups: tuple[str, ...] = ()  # report groups in table order (RoboCasa: Pick&Place, Doors/Drawers, Others)
 
     def task(self, name: str) -> TaskSpec:
         for t in self.tasks:
@@ -229,7 +233,8 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     ctx = _Ctx(path)
     _check_keys(ctx, data, {"suite", "fixtures", "tasks"}, "", None)
     suite = _get(ctx, data, "suite", dict, "")
-    _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials"}, "suite.", None)
+    _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups"},
+                "suite.", None)
     name = _get(ctx, suite, "name", str, "suite.")
     if not _NAME.match(name):
         raise ctx.err(f"suite name {name!r} must be lower_snake_case", None, "suite.name")
@@ -238,6 +243,9 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     max_steps = _get(ctx, suite, "max_steps", int, "suite.")
     settle = _get(ctx, suite, "settle_steps", int, "suite.", default=10)
     trials = _get(ctx, suite, "trials", int, "suite.", default=50)
+    groups = _get(ctx, suite, "groups", list, "suite.", default=[])
+    if not all(isinstance(g, str) and g for g in groups) or len(set(groups)) != len(groups):
+        raise ctx.err(f"expected a list of distinct group names, got {groups!r}", None, "suite.groups")
     for key, v in (("max_steps", max_steps), ("trials", trials)):
         if v <= 0:
             raise ctx.err(f"must be positive, got {v}", None, f"suite.{key}")
@@ -253,7 +261,7 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
         label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
         if not isinstance(t, dict):
             raise ctx.err("expected a table", label, "tasks")
-        _check_keys(ctx, t, {"name", "instruction", "goal", "objects", "fixtures", "max_steps"}, "", label)
+        _check_keys(ctx, t, {"name", "instruction", "goal", "objects", "fixtures", "max_steps", "group"}, "", label)
         tname = _get(ctx, t, "name", str, "", label)
         if not _NAME.match(tname):
             raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
@@ -302,9 +310,15 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
                 raise ctx.err(f"the subject {p.subject!r} of {g!r} is a fixture; it cannot move", tname, field)
             goal.append(p)
         tmax = _get(ctx, t, "max_steps", int, "", tname, default=max_steps)
+        group = _get(ctx, t, "group", str, "", tname, default="")
+        if groups and group not in groups:
+            raise ctx.err(f"{'missing' if not group else f'unknown group {group!r}'}{did_you_mean(group, groups)}: "
+                          f"every task needs one of the suite's groups: {', '.join(groups)}", tname, "group")
+        if group and not groups:
+            raise ctx.err(f"group {group!r}, but the suite declares no groups (suite.groups = [...])", tname, "group")
         tasks.append(TaskSpec(name, version, i, tname, instruction, (*task_fixtures.values(), *objects),
-                              tuple(goal), tmax, settle, trials))
-    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks))
+                              tuple(goal), tmax, settle, trials, group))
+    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups))
 
 
 def _objects(ctx: _Ctx, table: dict[str, Any], task: str, fixtures: dict[str, ObjectSpec]) -> list[ObjectSpec]:

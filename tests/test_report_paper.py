@@ -1,0 +1,203 @@
+"""Paper-layout tables (LIBERO, groups, per task), reference rows, LaTeX that compiles, the
+paired comparison and its statistics checked against values worked out by hand."""
+
+from __future__ import annotations
+
+import csv
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gdbench.paths import REPO_DIR, reference_dir
+from gdbench.protocol.results import EpisodeResult
+from gdbench.protocol.store import RunStore
+from gdbench.report.compare import compare_runs
+from gdbench.report.layouts import load_protocols, paper_tables
+from gdbench.report.render import cell_text, to_csv, to_latex, to_markdown, write_layout_tables
+from gdbench.report.stats import Paired, mcnemar_exact, paired_difference, wilson_interval
+from gdbench.report.tables import ReportError, aggregate, load_episodes
+
+LIBERO = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
+
+
+def ep(suite: str, task: str, trial: int, success: bool, init: str = "h") -> EpisodeResult:
+    return EpisodeResult(suite=suite, suite_version="1", task=task, trial=trial, seed=trial, init_state_hash=init,
+                         policy="p", policy_seed=0, success=success, steps=10)
+
+
+def make_run(root: Path, run_id: str, policy: str, suite: str, episodes: list[EpisodeResult],
+             protocol: dict | None = None) -> Path:
+    cfg = {"policy": policy, "suite": suite}
+    if protocol is not None:
+        cfg["protocol"] = protocol
+    store = RunStore.create(root, run_id, cfg, versions={}, git_rev=None, machine={})
+    for e in episodes:
+        store.append(e)
+    return store.run_dir
+
+
+# ----------------------------------------------------------------------------- statistics by hand
+
+
+def test_wilson_by_hand() -> None:
+    # k=8, n=10, z=1.96: centre (0.8 + 1.9208/10)/1.38416 = 0.71673..., half 0.22658...
+    lo, hi = wilson_interval(8, 10)
+    assert (round(lo, 4), round(hi, 4)) == (0.4902, 0.9433)
+    assert wilson_interval(0, 10) == (0.0, pytest.approx(0.2775, abs=1e-4))
+
+
+def test_mcnemar_exact_by_hand() -> None:
+    # b=12, c=2: 2 * (C(14,0) + C(14,1) + C(14,2)) / 2^14 = 2 * 106 / 16384
+    assert mcnemar_exact(12, 2) == pytest.approx(212 / 16384)
+    assert mcnemar_exact(2, 12) == mcnemar_exact(12, 2)
+    assert mcnemar_exact(0, 0) == 1.0
+    assert mcnemar_exact(3, 3) == 1.0  # capped: 2 * P(X <= 3 | n=6) = 2 * 42/64 > 1
+    assert mcnemar_exact(0, 5) == pytest.approx(2 / 32)
+    with pytest.raises(ValueError):
+        mcnemar_exact(-1, 2)
+
+
+def test_newcombe_paired_interval_matches_the_paper() -> None:
+    # Newcombe (1998), paired example a=36, b=12, c=2, d=0: p1 - p2 = 0.2, method 10: 0.0569 to 0.3404
+    lo, hi = paired_difference(36, 12, 2, 0)  # ours is B - A = -(p1 - p2)
+    assert (round(-hi, 4), round(-lo, 4)) == (0.0569, 0.3404)
+    lo, hi = paired_difference(10, 0, 0, 0)  # identical outcomes: symmetric around 0
+    assert lo == pytest.approx(-hi) and lo < 0 < hi
+    assert Paired(36, 12, 2, 0).difference == pytest.approx(-0.2)
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+@pytest.fixture()
+def libero_runs(tmp_path: Path) -> list[Path]:
+    """Policy P on all four suites (2 tasks x 4 trials; the protocol asks 4), Q on Spatial only."""
+    runs = []
+    k = {"libero_spatial": 8, "libero_object": 7, "libero_goal": 6, "libero_long": 4}
+    for suite in LIBERO:
+        eps = [ep(suite, t, i, (j * 4 + i) < k[suite]) for j, t in enumerate(("t0", "t1")) for i in range(4)]
+        runs.append(make_run(tmp_path / "runs", f"P-{suite}", "P", suite, eps,
+                             {"trials": 4, "tasks": ["t0", "t1"]}))
+    runs.append(make_run(tmp_path / "runs", "Q", "Q", "libero_spatial",
+                         [ep("libero_spatial", "t0", i, True) for i in range(2)], {"trials": 4, "tasks": ["t0", "t1"]}))
+    return runs
+
+
+def test_libero_table_layout_average_and_reported_rows(libero_runs: list[Path]) -> None:
+    agg = aggregate(load_episodes(libero_runs))
+    tables = paper_tables(agg, load_protocols(libero_runs, agg.suites), reference_dir())
+    lib = tables[0]
+    assert lib.name == "libero" and lib.columns == ["Spatial", "Object", "Goal", "Long", "Average"]
+    p = next(r for r in lib.rows if r.label == "P")
+    assert [c.value for c in p.cells] == [1.0, 7 / 8, 6 / 8, 4 / 8, pytest.approx((8 + 7 + 6 + 4) / 32)]
+    assert p.cells[4].stats is not None and p.cells[4].stats.trials == 32  # equal trials: pooled, with interval
+    q = next(r for r in lib.rows if r.label == "Q")
+    assert q.cells[0].short and q.cells[4].value is None  # 2 of 8 trials; no average without all suites
+    assert cell_text(q.cells[0], ci=False) == "100.0 (2)†"
+    gd = next(r for r in lib.rows if r.label == "GaussianDream (reported)")
+    assert gd.reported and [round(100 * c.value, 1) for c in gd.cells] == [99.0, 99.6, 99.0, 96.0, 98.4]
+    assert all(r.reported for r in lib.rows[2:]) and len(lib.rows) == 2 + 10
+    assert any("not measured here" in n for n in lib.notes) and any("fewer trials" in n for n in lib.notes)
+    # the measured average is P's own, untouched by the reported rows
+    assert p.cells[4].value == pytest.approx(25 / 32)
+    md = to_markdown(lib, ci=True)
+    assert "| P | **100.0 [67.6, 100.0] (8)** | 87.5 [52.9, 97.8] (8) |" in md  # Spatial best: P's 100
+    assert "| *3D-CAVLA (reported)* | 98.2 | **99.8** |" in md  # the best Object rate is a reported one
+    rows = list(csv.DictReader(to_csv(lib).splitlines()))
+    assert rows[0]["method"] == "P" and rows[0]["kind"] == "measured" and rows[0]["Spatial_trials"] == "8"
+    assert rows[0]["Average_rate"] == "78.1" and rows[1]["Spatial_short"] == "1"
+    assert rows[-1]["method"] == "GaussianDream" and rows[-1]["kind"] == "reported" and rows[-1]["Average_rate"] == "98.4"
+    tasks = next(t for t in tables if t.name == "tasks_libero_spatial")
+    assert [r.label for r in tasks.rows] == ["t0", "t1"] and tasks.columns == ["P", "Q"]
+
+
+def test_group_table_from_a_suite_that_declares_groups(tmp_path: Path) -> None:
+    proto = {"trials": 2, "tasks": ["a", "b", "c"], "groups": ["Pick&Place", "Doors/Drawers"],
+             "task_groups": {"a": "Pick&Place", "b": "Pick&Place", "c": "Doors/Drawers"}}
+    eps = [ep("kitchen", "a", 0, True), ep("kitchen", "a", 1, True), ep("kitchen", "b", 0, False),
+           ep("kitchen", "b", 1, True), ep("kitchen", "c", 0, False), ep("kitchen", "c", 1, False)]
+    run = make_run(tmp_path, "k", "P", "kitchen", eps, proto)
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    (ref / "kitchen.csv").write_text("method,Pick&Place,Doors/Drawers,average,source\nX,10.0,20.0,14.0,paper\n")
+    agg = aggregate(load_episodes([run]))
+    (table,) = [t for t in paper_tables(agg, load_protocols([run], agg.suites), ref) if t.name == "kitchen_groups"]
+    assert table.columns == ["Pick&Place", "Doors/Drawers", "Average"]
+    assert [c.value for c in table.rows[0].cells] == [0.75, 0.0, pytest.approx(0.5)]
+    assert table.rows[1].label == "X (reported)" and table.rows[1].cells[2].value == pytest.approx(0.14)
+    tex = to_latex(table)
+    assert r"Pick\&Place" in tex and r"\toprule" in tex and r"\emph{Reported}" in tex
+
+
+def test_reference_none_and_bad_reference_file(libero_runs: list[Path], tmp_path: Path) -> None:
+    agg = aggregate(load_episodes(libero_runs))
+    assert not any(r.reported for r in paper_tables(agg, {}, None)[0].rows)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "libero.csv").write_text("method,libero_spatial\npi0,ninety\n")
+    with pytest.raises(ReportError, match="libero.csv:2: column 'libero_spatial': expected a percentage"):
+        paper_tables(agg, {}, bad)
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no LaTeX engine (make setup installs one)")
+def test_latex_tables_compile(libero_runs: list[Path], tmp_path: Path) -> None:
+    agg = aggregate(load_episodes(libero_runs))
+    tables = paper_tables(agg, load_protocols(libero_runs, agg.suites), reference_dir())
+    out = tmp_path / "tex"
+    write_layout_tables(tables, out, ("tex",), ci=True)
+    p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "tables.tex"], cwd=out,
+                       capture_output=True, text=True, timeout=120, check=False)
+    assert p.returncode == 0, p.stdout[-2000:]
+    assert (out / "tables.pdf").stat().st_size > 1000
+
+
+def test_report_tables_command(libero_runs: list[Path], tmp_path: Path) -> None:
+    out = tmp_path / "tables"
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "tables", "--runs", str(tmp_path / "runs"),
+                        "--out", str(out), "--ci"], capture_output=True, text=True, cwd=REPO_DIR, timeout=120,
+                       check=False)
+    assert p.returncode == 0, p.stderr
+    assert "LIBERO success rate" in p.stdout and "GaussianDream (reported)" in p.stdout
+    for name in ("libero.csv", "libero.md", "libero.tex", "libero.html", "tables.tex", "tables.html",
+                 "tasks_libero_long.md", "per_suite.csv"):
+        assert (out / name).is_file(), name
+    q = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "tables", "--runs", str(tmp_path / "runs"),
+                        "--out", str(out), "--format", "csv,pdf", "--reference", "none"], capture_output=True,
+                       text=True, cwd=REPO_DIR, timeout=120, check=False)
+    assert q.returncode == 2 and "unknown format(s) ['pdf']; valid: csv, md, tex, html" in q.stderr
+
+
+# ----------------------------------------------------------------------------- paired comparison
+
+
+def test_compare_pairs_trials_and_refuses_different_ones(tmp_path: Path) -> None:
+    a_out = [True] * 6 + [False] * 4
+    b_out = [True] * 4 + [False] * 2 + [True] * 3 + [False]  # both 4, only A 2, only B 3, neither 1
+    a = make_run(tmp_path, "A", "A", "s", [ep("s", "t", i, x) for i, x in enumerate(a_out)])
+    b = make_run(tmp_path, "B", "B", "s", [ep("s", "t", i, x) for i, x in enumerate(b_out)])
+    c = compare_runs(a, b)
+    ((suite, task, paired),) = c.per_task
+    assert (suite, task) == ("s", "t")
+    assert (paired.both, paired.only_a, paired.only_b, paired.neither) == (4, 2, 3, 1)
+    assert paired.difference == pytest.approx(0.1) and paired.p_value == pytest.approx(1.0)
+    assert c.overall == paired
+    fewer = make_run(tmp_path, "C", "C", "s", [ep("s", "t", i, True) for i in range(8)])
+    with pytest.raises(ReportError, match="did not evaluate the same trials: 2 only in A"):
+        compare_runs(a, fewer)
+    other = make_run(tmp_path, "D", "D", "s", [ep("s", "t", i, True, init="other") for i in range(10)])
+    with pytest.raises(ReportError, match="different init states"):
+        compare_runs(a, other)
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "compare", str(a), str(b), "--out",
+                        str(tmp_path / "cmp")], capture_output=True, text=True, cwd=REPO_DIR, timeout=60, check=False)
+    assert p.returncode == 0, p.stderr
+    assert "+10.0" in p.stdout and (tmp_path / "cmp" / "compare.csv").is_file()
+    rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").read_text().splitlines()))
+    assert rows[-1]["task"] == "all" and rows[-1]["only_a"] == "2" and rows[-1]["only_b"] == "3"
+    q = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "compare", str(a), str(fewer)],
+                       capture_output=True, text=True, cwd=REPO_DIR, timeout=60, check=False)
+    assert q.returncode == 2 and "same trials" in q.stderr and "Traceback" not in q.stderr
+    assert math.isfinite(paired.ci[0])
