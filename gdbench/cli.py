@@ -73,9 +73,12 @@ def _positive(ctx: click.Context, param: click.Parameter, value: int | None) -> 
               help="Keep each episode's actions in the run (actions/), for the replay policy.")
 @click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
               "that ended with an error are run again.")
+@click.option("--run-id", hidden=True, help="Name of the new run (default: <time>-<suite>-<policy>-<random>).")
+@click.option("--label", hidden=True, help="Policy name in tables (default: the card's name).")
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
-        batch: int | None, save_actions: bool, resume: str | None) -> None:
+        batch: int | None, save_actions: bool, resume: str | None, run_id: str | None = None,
+        label: str | None = None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish."""
     from tqdm import tqdm
 
@@ -133,14 +136,16 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     if store is None:
         config = {
             "suite": suite.name, "suite_version": suite.version, "tasks": [t.name for t in task_specs],
-            "trials": n_trials, "policy": card.name, "policy_card": card.path or policy_name,
+            "trials": n_trials, "policy": label or card.name, "policy_card": card.path or policy_name,
             "policy_adapter": card.adapter, "policy_params": card.params, "policy_seed": policy_seed,
             "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
             "max_steps": {t.name: t.max_steps for t in task_specs}, "batch": batch,
             "observation": req.record(),  # the convention (image orientation, size, state) the policy saw
+            "protocol": {"trials": suite.trials, "tasks": suite.task_names, "groups": list(suite.groups),
+                         "task_groups": {t.name: t.group for t in suite.tasks if t.group}},
         }
         try:
-            store = RunStore.create(root, new_run_id(f"{suite.name}-{card.name}"), config)
+            store = RunStore.create(root, run_id or new_run_id(f"{suite.name}-{card.name}"), config)
         except StoreError as e:  # carries the path and the reason
             raise GdbenchError(str(e)) from None
     done = store.done_keys()
@@ -177,6 +182,78 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     if errors:
         click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run them "
                    f"again with: gdbench run --resume {store.run_dir}", err=True)
+
+
+# ---------------------------------------------------------------------------- ablate
+
+
+@cli.command()
+@click.option("--spec", "spec_name", required=True, help="Ablation spec: a name in ablations/ or a .toml path.")
+@click.option("--suite", "suites", multiple=True, help="Only these of the spec's suites (repeatable).")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: the spec's, else all).")
+@click.option("--trials", type=int, callback=_positive, help="Trials per task (default: the spec's, else the suite's).")
+@click.option("--workers", type=int, callback=_positive, help="Worker processes (default: all cores).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
+@click.option("--report-only", is_flag=True, help="Only build the grid from the runs that exist.")
+@click.pass_context
+def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: tuple[str, ...], trials: int | None,
+           workers: int | None, out: str | None, report_only: bool) -> None:
+    """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
+    from gdbench.paths import ablations_dir, reference_dir
+    from gdbench.protocol.store import RunStore
+    from gdbench.report.ablation import grid, load_spec, to_csv, to_latex, to_markdown, to_text
+    from gdbench.report.tables import ReportError, aggregate, load_episodes
+    from gdbench.suites.errors import GdbenchError
+
+    path = Path(spec_name)
+    if path.suffix != ".toml":
+        path = ablations_dir() / f"{spec_name}.toml"
+        if not path.is_file():
+            from gdbench.suites.errors import UnknownNameError
+
+            raise UnknownNameError("ablation spec", spec_name, [p.stem for p in ablations_dir().glob("*.toml")])
+    spec = load_spec(path)
+    bad = [s for s in suites if s not in spec.suites]
+    if bad:
+        raise click.BadParameter(f"{bad} not in the spec's suites ({', '.join(spec.suites)})", param_hint="--suite")
+    spec = dataclasses.replace(spec, suites=tuple(suites) or spec.suites, tasks=tuple(tasks) or spec.tasks,
+                               trials=trials or spec.trials)
+    root = Path(out) if out else results_dir()
+    run_dirs = []
+    for v in spec.variants:
+        for suite in spec.suites:
+            rdir = root / "runs" / spec.run_id(v.name, suite)
+            if report_only:
+                if (rdir / "run.json").is_file():
+                    run_dirs.append(rdir)
+                continue
+            click.echo(f"== {spec.name}: variant {v.name} on {suite}")
+            if (rdir / "run.json").is_file():
+                cfg = RunStore.open(rdir).config
+                want_tasks = list(spec.tasks) if spec.tasks else None
+                if (spec.trials and cfg["trials"] != spec.trials) or (want_tasks and cfg["tasks"] != want_tasks):
+                    raise GdbenchError(f"{rdir} exists with trials={cfg['trials']}, tasks={cfg['tasks']}; this "
+                                       f"ablation asks for other ones. Delete that run or choose another --out")
+                ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers)
+            else:
+                ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
+                           policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
+                           policy_seed=v.seed, workers=workers, out=str(root), run_id=rdir.name,
+                           label=spec.label(v.name))
+            run_dirs.append(rdir)
+    if not run_dirs:
+        raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
+                           f"{spec_name}` first")
+    g = grid(spec, aggregate(load_episodes(run_dirs)), reference_dir())
+    click.echo(to_text(g), nl=False)
+    out_dir = root / "ablations" / spec.name
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for name, text in (("grid.csv", to_csv(g)), ("grid.md", to_markdown(g)), ("grid.tex", to_latex(g))):
+            (out_dir / name).write_text(text, encoding="utf-8")
+            click.echo(f"wrote {out_dir / name}")
+    except OSError as exc:
+        raise ReportError(f"cannot write the grid to {out_dir}: {exc.strerror or exc}") from exc
 
 
 # ---------------------------------------------------------------------------- serve

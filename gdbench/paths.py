@@ -28,6 +28,11 @@ def policies_dir() -> Path:
     return _data_dir("policies", "GDBENCH_POLICIES_DIR")
 
 
+def ablations_dir() -> Path:
+    """``$GDBENCH_ABLATIONS_DIR``, else the checkout's ``ablations/``, else the installed package data."""
+    return _data_dir("ablations", "GDBENCH_ABLATIONS_DIR")
+
+
 def reference_dir() -> Path:
     """Published numbers: ``$GDBENCH_REFERENCE_DIR``, else the checkout's ``results/reference/``,
     else the installed package data."""
