@@ -367,6 +367,25 @@ def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ..
         click.echo(f"wrote {p}")
 
 
+@report.command("plots")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--suite", "suites", multiple=True, help="Only these suites (default: every suite in the runs).")
+@click.option("--out", type=click.Path(), help="Output folder (default: results/plots).")
+def report_plots(runs: tuple[str, ...], suites: tuple[str, ...], out: str | None) -> None:
+    """Per-task success bars with 95% interval whiskers, one colour per policy (PNG and PDF)."""
+    from gdbench.report.plots import plot_all
+    from gdbench.report.tables import aggregate, find_runs, load_episodes
+
+    agg = aggregate(load_episodes(find_runs([Path(r) for r in runs] or [results_dir() / "runs"])))
+    bad = [s for s in suites if s not in agg.suites]
+    if bad:
+        raise click.BadParameter(f"no episodes of {bad} in these runs; suites there: {', '.join(agg.suites)}",
+                                 param_hint="--suite")
+    for p in plot_all(agg, Path(out) if out else results_dir() / "plots", list(suites) or None):
+        click.echo(f"wrote {p}")
+
+
 @report.command("compare")
 @click.argument("run_a", type=click.Path())
 @click.argument("run_b", type=click.Path())

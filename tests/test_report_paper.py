@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gdbench.paths import REPO_DIR, reference_dir
@@ -201,3 +202,23 @@ def test_compare_pairs_trials_and_refuses_different_ones(tmp_path: Path) -> None
                        capture_output=True, text=True, cwd=REPO_DIR, timeout=60, check=False)
     assert q.returncode == 2 and "same trials" in q.stderr and "Traceback" not in q.stderr
     assert math.isfinite(paired.ci[0])
+
+
+def test_report_plots(libero_runs: list[Path], tmp_path: Path) -> None:
+    import cv2
+
+    out = tmp_path / "plots"
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "plots", "--runs", str(tmp_path / "runs"),
+                        "--out", str(out), "--suite", "libero_spatial", "--suite", "libero_long"],
+                       capture_output=True, text=True, cwd=REPO_DIR, timeout=120, check=False)
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in out.iterdir()) == ["libero_long.pdf", "libero_long.png", "libero_spatial.pdf",
+                                                     "libero_spatial.png"]
+    img = cv2.imread(str(out / "libero_spatial.png"))
+    assert img is not None and img.shape[1] > img.shape[0] > 300
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 10  # bars in colour, not a blank canvas
+    assert (out / "libero_long.pdf").read_bytes().startswith(b"%PDF")
+    q = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "plots", "--runs", str(tmp_path / "runs"),
+                        "--out", str(out), "--suite", "libero_90"], capture_output=True, text=True, cwd=REPO_DIR,
+                       timeout=120, check=False)
+    assert q.returncode == 2 and "suites there: libero_spatial" in q.stderr
