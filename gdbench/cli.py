@@ -386,6 +386,32 @@ def report_plots(runs: tuple[str, ...], suites: tuple[str, ...], out: str | None
         click.echo(f"wrote {p}")
 
 
+@report.command("all")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root to write tables/, plots/ and "
+              "ablations/ into (default: results/).")
+@click.option("--ci", is_flag=True, help="Show the 95% Wilson interval in every measured cell.")
+@click.pass_context
+def report_all(ctx: click.Context, runs: tuple[str, ...], out: str | None, ci: bool) -> None:
+    """Everything at once: tables (with the paper's rows), plots, and the grid of every ablation in
+    ablations/ whose runs exist under the results root."""
+    from gdbench.paths import ablations_dir
+
+    root = Path(out) if out else results_dir()
+    run_args = runs or (str(root / "runs"),)
+    from gdbench.report.render import FORMATS
+
+    ctx.invoke(report_tables, runs=run_args, out=str(root / "tables"), ci=ci, formats=FORMATS)
+    ctx.invoke(report_plots, runs=run_args, out=str(root / "plots"))
+    for spec in sorted(ablations_dir().glob("*.toml")):
+        from gdbench.report.ablation import load_spec
+
+        s = load_spec(spec)
+        if any((root / "runs" / s.run_id(v.name, suite)).is_dir() for v in s.variants for suite in s.suites):
+            ctx.invoke(ablate, spec_name=str(spec), out=str(root), report_only=True)
+
+
 @report.command("compare")
 @click.argument("run_a", type=click.Path())
 @click.argument("run_b", type=click.Path())

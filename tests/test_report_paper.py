@@ -222,3 +222,14 @@ def test_report_plots(libero_runs: list[Path], tmp_path: Path) -> None:
                         "--out", str(out), "--suite", "libero_90"], capture_output=True, text=True, cwd=REPO_DIR,
                        timeout=120, check=False)
     assert q.returncode == 2 and "suites there: libero_spatial" in q.stderr
+
+
+def test_report_all_writes_tables_and_plots(libero_runs: list[Path], tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "all", "--runs", str(tmp_path / "runs"),
+                        "--out", str(out)], capture_output=True, text=True, cwd=REPO_DIR, timeout=180, check=False)
+    assert p.returncode == 0, p.stderr
+    assert (out / "tables" / "libero.tex").is_file() and (out / "plots" / "libero_goal.png").is_file()
+    assert "GaussianDream (reported)" in p.stdout
+    rows = [x for x in (out / "tables" / "tasks_libero_goal.md").read_text().splitlines() if x.startswith("|")]
+    assert rows and not any("**" in x for x in rows)  # no "best" across the tasks of one policy

@@ -65,6 +65,7 @@ class Table:
     columns: list[str]
     rows: list[Row]
     notes: list[str] = field(default_factory=list)
+    bold_best: bool = True  # bold the best value of each column (not in per-task tables: columns are policies)
 
     @property
     def measured(self) -> list[Row]:
@@ -223,7 +224,7 @@ def task_table(agg: Aggregates, suite: str, protocol: Protocol | None) -> Table 
     tasks = [t for t in order if t in rows_by_task] + sorted(t for t in rows_by_task if t not in order)
     expected = protocol.trials if protocol else None
     rows = [Row(t, [Cell(stats=rows_by_task[t].get(p), expected=expected) for p in policies]) for t in tasks]
-    table = Table(f"tasks_{suite}", f"{suite}: success rate (%) per task", "Task", policies, rows)
+    table = Table(f"tasks_{suite}", f"{suite}: success rate (%) per task", "Task", policies, rows, bold_best=False)
     _notes(table, expected)
     return table
 

@@ -38,6 +38,8 @@ def cell_text(cell: Cell, ci: bool, dagger: str = "†", interval: tuple[str, st
 
 
 def _is_best(table: Table, col: int, cell: Cell) -> bool:
+    if not table.bold_best:
+        return False
     best = table.best(col)
     return best is not None and cell.value is not None and f"{cell.value:.4f}" == f"{best:.4f}" \
         and sum(1 for r in table.rows if r.cells[col].value is not None) > 1
