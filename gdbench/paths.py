@@ -36,3 +36,18 @@ def results_dir() -> Path:
 def episode_actions_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
     """Where a run keeps the executed actions of one episode (written by the store, read by replay)."""
     return Path(run_dir) / "actions" / suite / task / f"{int(trial):03d}.npz"
+
+
+def task_video_dir(run_dir: str | os.PathLike[str], suite: str, task: str) -> Path:
+    """Folder of a task's episode videos in a run (``trial_003_success.mp4``, ...)."""
+    return Path(run_dir) / "videos" / suite / task
+
+
+def episode_video_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int, outcome: str) -> Path:
+    """The mp4 of one episode; ``outcome`` is ``success``, ``failure`` or ``error``."""
+    return task_video_dir(run_dir, suite, task) / f"trial_{int(trial):03d}_{outcome}.mp4"
+
+
+def episode_recording_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
+    """The rerun recording (``.rrd``) of one episode in a run."""
+    return Path(run_dir) / "recordings" / suite / task / f"{int(trial):03d}.rrd"

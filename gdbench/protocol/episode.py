@@ -4,14 +4,21 @@ Cameras are rendered only at the steps whose frames a policy will read: the quer
 the steps ``offset`` before the next query for each frame-history offset. An exception in the
 policy or the simulator ends the episode as an *error* (type and message recorded), never as a
 plain failure.
+
+An optional *recorder* (:class:`EpisodeRecorder`, e.g. :class:`gdbench.record.hook.RecordingHook`
+for videos and rerun recordings) is called at the episode's start, at each policy query (raw
+observation and action chunk), after each control step (``info`` with ``subgoals``) and at the end
+(the :class:`EpisodeResult`). It only reads the simulation, so it never changes an outcome; an
+exception it raises is reported on stderr and recording stops for that episode, the result is kept.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 import traceback
 from collections.abc import Callable, Generator
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -95,6 +102,35 @@ class _Frames:
 Request = tuple[str, Any]  # ("reset", TaskInfo) or ("act", observation)
 
 
+class EpisodeRecorder(Protocol):
+    """What the runner tells a recorder (videos, rerun): it reads the env, never steps it."""
+
+    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None: ...
+
+    def on_query(self, env: GdbenchEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None: ...
+
+    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None: ...
+
+    def finish(self, env: GdbenchEnv, result: EpisodeResult) -> None: ...
+
+
+class _Guarded:
+    """Calls a recorder, and after its first exception stops calling it (reported on stderr)."""
+
+    def __init__(self, recorder: EpisodeRecorder | None, where: str) -> None:
+        self.recorder, self.where = recorder, where
+
+    def __call__(self, method: str, *args: Any) -> None:
+        if self.recorder is None:
+            return
+        try:
+            getattr(self.recorder, method)(*args)
+        except Exception as e:  # noqa: BLE001 - recording never decides an episode
+            print(f"gdbench: warning: recording of {self.where} stopped in {method} ({type(e).__name__}: {e}); "
+                  f"the episode result is kept", file=sys.stderr, flush=True)
+            self.recorder = None
+
+
 def episode_steps(
     env: GdbenchEnv,
     req: Requirements,
@@ -104,6 +140,7 @@ def episode_steps(
     policy_seed: int = 0,
     scene_seed: int = 0,
     on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+    recorder: EpisodeRecorder | None = None,
 ) -> Generator[Request, tuple[Any, float], EpisodeResult]:
     """One episode as a generator of policy requests, so one driver can run many at once.
 
@@ -111,7 +148,8 @@ def episode_steps(
     the policy's convention) whenever the action chunk is used up; the driver sends back
     ``(reply, policy_seconds)`` or throws the policy's exception into it. It returns the
     episode's :class:`EpisodeResult`. The episode depends only on its own replies, never on the
-    other episodes a driver runs beside it.
+    other episodes a driver runs beside it. ``recorder`` (optional) sees the episode as it goes
+    (see the module docstring).
     """
     t_start = time.perf_counter()
     convention = get_convention(req.convention)
@@ -125,10 +163,12 @@ def episode_steps(
     ever: dict[str, bool] = {}
     init_hash = ""
     executed: list[np.ndarray] = []
+    record = _Guarded(recorder, f"{task.suite}/{task.name} trial {trial}")
     try:
         truth = env.restore_trial({"trial": trial})["subgoals"]  # no render: nothing reads this frame
         init_hash = env.init_state_hash
         ever = dict(truth)
+        record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
     if error is None:
@@ -161,6 +201,7 @@ def episode_steps(
                     policy_time += dt
                     calls += 1
                     chunk = list(actions[: req.replan_every])
+                    record("on_query", env, t, obs, actions)
                     frames.plan(t, len(chunk))
                     where = "simulator"
                 action = chunk.pop(0)
@@ -172,6 +213,7 @@ def episode_steps(
                     ever[k] = ever.get(k, False) or v
                 if on_step is not None:
                     on_step(env, info)
+                record("on_step", env, t, action, info)
                 done = term or trunc
                 if not done:
                     frames.maybe_capture(t)
@@ -179,7 +221,7 @@ def episode_steps(
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), where, traceback.format_exc(limit=8))
         steps = env.steps
-    return EpisodeResult(
+    result = EpisodeResult(
         suite=task.suite,
         suite_version=task.suite_version,
         task=task.name,
@@ -199,6 +241,8 @@ def episode_steps(
         error=error,
         actions=np.array(executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
     )
+    record("finish", env, result)
+    return result
 
 
 def run_episode(
@@ -210,9 +254,11 @@ def run_episode(
     policy_seed: int = 0,
     scene_seed: int = 0,
     on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+    recorder: EpisodeRecorder | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result."""
-    gen = episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, scene_seed, on_step)
+    gen = episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, scene_seed, on_step,
+                        recorder)
     reply: tuple[Any, float] | None = None
     exc: BaseException | None = None
     while True:
@@ -260,6 +306,7 @@ def run_episodes_batched(
     policy_name: str,
     policy_seed: int = 0,
     scene_seeds: list[int] | None = None,
+    recorders: list[EpisodeRecorder | None] | None = None,
 ) -> list[EpisodeResult]:
     """Run one episode per env at once, answering all their queries with one ``act_batch`` call.
 
@@ -267,12 +314,13 @@ def run_episodes_batched(
     ``states[i]`` is what ``batch_state(task)`` returned at episode i's start (its per-episode
     state, e.g. a noise generator). Each episode steps its own env and reads only its own reply,
     so outcomes are those of unbatched runs for any policy whose replies do not depend on the
-    other members of the batch.
+    other members of the batch. ``recorders[i]`` (optional) records episode i.
     """
     assert len(envs) == len(trials)
     seeds = scene_seeds or [0] * len(trials)
-    gens = [episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s)
-            for env, trial, s in zip(envs, trials, seeds, strict=True)]
+    recs = recorders or [None] * len(trials)
+    gens = [episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s, recorder=r)
+            for env, trial, s, r in zip(envs, trials, seeds, recs, strict=True)]
     results: list[EpisodeResult | None] = [None] * len(gens)
     tasks: list[TaskInfo | None] = [None] * len(gens)
     states: list[Any] = [None] * len(gens)

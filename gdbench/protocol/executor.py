@@ -4,6 +4,10 @@ Each worker builds a task's env once (and keeps the two most recent), creates th
 and runs episodes handed to it in (task, trial) order; outcomes depend only on (suite version,
 task, trial, policy, policy seed) because every episode restores its frozen state and re-seeds
 its policy. Results arrive in completion order; the caller stores them as they come.
+
+A job may ask for recordings (``video``, ``record``, into ``run_dir``): the worker then gives the
+episode a :class:`gdbench.record.hook.RecordingHook`, which writes its files itself; the outcome
+is the same with or without it.
 """
 
 from __future__ import annotations
@@ -33,6 +37,18 @@ class Job:
     policy_adapter: str
     policy_params: tuple[tuple[str, object], ...]
     policy_seed: int
+    run_dir: str | None = None  # where recordings go (needed when video or record is on)
+    video: str = "none"  # none | failures | all
+    video_max: int = 5  # videos kept per task (the lowest trials)
+    record: str = "none"  # none | rerun
+
+    def recorder(self):  # -> RecordingHook | None
+        """The recording hook of this job's episode (``None`` when nothing is recorded)."""
+        if (self.video == "none" and self.record == "none") or self.run_dir is None:
+            return None
+        from gdbench.record.hook import make_hook
+
+        return make_hook(self.run_dir, self.suite, self.task, self.trial, self.video, self.video_max, self.record)
 
 
 class _Worker:
@@ -92,11 +108,12 @@ class _Worker:
             err = EpisodeError(type(e).__name__, str(e), "harness", traceback.format_exc(limit=8))
             return [_error_result(job, err) for job in jobs]
         seeds = [trial_seed(j.suite, j.task, j.trial) for j in jobs]
+        recorders = [j.recorder() for j in jobs]
         if len(jobs) == 1:
             return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,  # type: ignore[arg-type]
-                                scene_seed=seeds[0])]
+                                scene_seed=seeds[0], recorder=recorders[0])]
         return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,  # type: ignore[arg-type]
-                                    first.policy_seed, seeds)
+                                    first.policy_seed, seeds, recorders)
 
     def close(self) -> None:
         for envs, _ in self.envs.values():

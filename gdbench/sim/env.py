@@ -221,6 +221,25 @@ class GdbenchEnv(gym.Env):
                 obs[f"{cam}_depth"] = r.depth(scene.mj_data, cam)
         return obs
 
+    def render_views(self, cameras: tuple[str, ...] = CAMERAS, image_size: int | None = None,
+                     depth: bool = False) -> dict[str, np.ndarray]:
+        """Render ``cameras`` at ``image_size`` (default: the env's) without building an observation.
+
+        Returns ``<camera>_image`` (uint8, raw orientation) and, with ``depth``, ``<camera>_depth``
+        (metres). Reads the simulation state only; physics is never touched (used by recorders).
+        """
+        unknown = [c for c in cameras if c not in CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
+        hw = self.image_hw if image_size is None else (int(image_size), int(image_size))
+        r = self._renderer(hw)
+        out: dict[str, np.ndarray] = {}
+        for cam in cameras:
+            out[f"{cam}_image"] = r.rgb(self.scene.mj_data, cam)
+            if depth:
+                out[f"{cam}_depth"] = r.depth(self.scene.mj_data, cam)
+        return out
+
     def state_hash(self) -> str:
         """Hash of the current full integration state (for determinism checks)."""
         return state_hash(self.scene.get_state())
@@ -234,10 +253,11 @@ class GdbenchEnv(gym.Env):
         return self._init_hash
 
     # ------------------------------------------------------------------ internals
-    def _renderer(self) -> CameraRenderer:
-        r = self._renderers.get(self.image_hw)
+    def _renderer(self, hw: tuple[int, int] | None = None) -> CameraRenderer:
+        hw = hw or self.image_hw
+        r = self._renderers.get(hw)
         if r is None:
-            r = self._renderers[self.image_hw] = CameraRenderer(self.scene.mj_model, *self.image_hw)
+            r = self._renderers[hw] = CameraRenderer(self.scene.mj_model, *hw)
         return r
 
     def _evaluate(self) -> dict[str, bool]:
