@@ -1,4 +1,4 @@
-"""The ``gdbench`` command: run, serve, report, list, plan, doctor.
+"""The ``gdbench`` command: run, replay, serve, report, list, plan, doctor.
 
 User mistakes (unknown names, bad values, malformed files, unwritable folders) print one
 paragraph naming the problem and the valid choices and exit with code 2, never a traceback.
@@ -18,6 +18,19 @@ import click
 from gdbench.paths import results_dir
 
 EXIT_USAGE = 2
+VIDEO_MODES = ("none", "failures", "all")  # as gdbench.record.hook (not imported here: cv2 loads lazily)
+RECORD_MODES = ("none", "rerun")
+DEFAULT_VIDEO_MAX = 5
+
+
+def _check_rerun() -> None:
+    """Fail early, with the fix, when rerun recordings are asked for and rerun-sdk is missing."""
+    from gdbench.suites.errors import GdbenchError
+
+    try:
+        import rerun  # noqa: F401
+    except ImportError as e:
+        raise GdbenchError(f"--record rerun needs rerun-sdk (pip install 'rerun-sdk==0.22.1'): {e}") from None
 
 
 class _Group(click.Group):
@@ -71,17 +84,27 @@ def _positive(ctx: click.Context, param: click.Parameter, value: int | None) -> 
               "policy queries answered in one batched call (policies with act_batch; default 1).")
 @click.option("--save-actions/--no-save-actions", default=True, show_default=True,
               help="Keep each episode's actions in the run (actions/), for the replay policy.")
+@click.option("--video", type=click.Choice(VIDEO_MODES), help="Write mp4s of the agent and wrist views with the "
+              "instruction and outcome to videos/<suite>/<task>/ (default: none; a resumed run keeps its own).")
+@click.option("--video-max", type=int, callback=_positive, help="At most this many videos per task, the lowest "
+              "trials (default 5).")
+@click.option("--record", "record_mode", type=click.Choice(RECORD_MODES), help="'rerun': one .rrd per episode in "
+              "recordings/<suite>/<task>/ (cameras, eef path, actions, chunks, subgoals, outcome; default: none).")
 @click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
               "that ended with an error are run again.")
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
-        batch: int | None, save_actions: bool, resume: str | None) -> None:
-    """Evaluate a policy on a suite: every task x trial, results appended as they finish."""
+        batch: int | None, save_actions: bool, video: str | None, video_max: int | None,
+        record_mode: str | None, resume: str | None) -> None:
+    """Evaluate a policy on a suite: every task x trial, results appended as they finish.
+
+    Recording (``--video``, ``--record``) renders extra views but never changes an outcome.
+    """
     from tqdm import tqdm
 
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
     from gdbench.protocol.episode import check_policy_fits, supports_batching
-    from gdbench.protocol.executor import Job, run_jobs
+    from gdbench.protocol.executor import Job, prune_task_videos, run_jobs
     from gdbench.protocol.store import RunStore, StoreError, new_run_id
     from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
     from gdbench.suites.errors import GdbenchError
@@ -103,6 +126,10 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         card_name, overrides, policy_seed = cfg["policy_card"], cfg["policy_params"], cfg["policy_seed"]
         card = dataclasses.replace(load_card(card_name), params=overrides)  # the run's exact parameters
         batch = int(cfg.get("batch", 1))
+        rec_cfg = cfg.get("recording", {})
+        video = video or rec_cfg.get("video", "none")
+        video_max = video_max or rec_cfg.get("video_max", DEFAULT_VIDEO_MAX)
+        record_mode = record_mode or rec_cfg.get("record", "none")
         retry = len(store.done_keys(include_errors=True)) - len(store.done_keys())
         click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done"
                    + (f", {retry} that ended with an error run again)" if retry else ")"))
@@ -112,6 +139,9 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         card = load_card(policy_name)
         card = card.with_overrides(parse_policy_args(policy_args))
         store = None
+    video, video_max, record_mode = video or "none", video_max or DEFAULT_VIDEO_MAX, record_mode or "none"
+    if record_mode == "rerun":
+        _check_rerun()
     suite = load_suite(suite_name)
     task_specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
     n_trials = trials or suite.trials
@@ -138,6 +168,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
             "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
             "max_steps": {t.name: t.max_steps for t in task_specs}, "batch": batch,
             "observation": req.record(),  # the convention (image orientation, size, state) the policy saw
+            "recording": {"video": video, "video_max": video_max, "record": record_mode},
         }
         try:
             store = RunStore.create(root, new_run_id(f"{suite.name}-{card.name}"), config)
@@ -146,13 +177,17 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     done = store.done_keys()
     jobs = [
         Job(suite.name, suite.version, os.environ.get("GDBENCH_SUITES_DIR"), t.name, i, card.name, card.adapter,
-            tuple(sorted(card.params.items())), policy_seed)
+            tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), video, video_max, record_mode)
         for t in task_specs for i in range(n_trials) if (suite.name, t.name, i) not in done
     ]
     n_workers = workers or os.cpu_count() or 1
     click.echo(f"run {store.run_id}: {suite.name}, {len(task_specs)} tasks x {n_trials} trials, policy "
                f"{card.name} (convention {req.convention}), {n_workers} workers"
                + (f", batches of {batch}" if batch > 1 else "") + f" -> {store.run_dir}")
+    if video != "none" or record_mode != "none":
+        click.echo("recording: " + ", ".join(
+            ([f"videos ({video}, at most {video_max} per task)"] if video != "none" else [])
+            + (["rerun .rrd per episode"] if record_mode != "none" else [])))
     successes = errors = 0
     t0 = time.time()
     bar = tqdm(total=len(jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
@@ -161,6 +196,8 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
             if save_actions:
                 store.save_actions(result)
             store.append(result)
+            if video == "failures":  # keep the lowest-trial failures, whatever order workers finish in
+                prune_task_videos(store.run_dir, result.suite, result.task, video_max)
             successes += result.success
             errors += result.error is not None
             bar.update(1)
@@ -177,6 +214,60 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     if errors:
         click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run them "
                    f"again with: gdbench run --resume {store.run_dir}", err=True)
+
+
+# ---------------------------------------------------------------------------- replay
+
+
+@cli.command()
+@click.argument("run_ref", metavar="RUN")
+@click.option("--task", "task_name", required=True, help="Task of the episode (one of the run's tasks).")
+@click.option("--trial", type=click.IntRange(min=0), required=True, help="Trial index of the episode.")
+@click.option("--out", type=click.Path(dir_okay=False), help="Where to write the .rrd (default: "
+              "RUN/recordings/<suite>/<task>/<trial>.rrd).")
+@click.option("--open", "open_viewer", is_flag=True, help="Also open the recording in the rerun viewer (needs a "
+              "display; headless, the file is only written).")
+def replay(run_ref: str, task_name: str, trial: int, out: str | None, open_viewer: bool) -> None:
+    """Re-run a stored episode from its recorded actions and write its rerun recording (.rrd).
+
+    RUN is a run directory or a run id under results/runs/. The replay must end exactly as the
+    stored episode did; if it does not, that is reported and the exit code is 1.
+    """
+    import shutil
+    import subprocess
+
+    from gdbench.protocol.replay import replay_episode
+
+    _check_rerun()
+    rdir = Path(run_ref)
+    if not (rdir / "run.json").is_file() and (results_dir() / "runs" / run_ref / "run.json").is_file():
+        rdir = results_dir() / "runs" / run_ref
+    rep = replay_episode(rdir, task_name, trial, out)
+    r = rep.result
+    outcome = f"error {r.error.type}: {r.error.message}" if r.error else ("success" if r.success else "failure")
+    click.echo(f"replayed {r.suite}/{r.task} trial {r.trial}: {outcome} after {r.steps} steps")
+    for p in rep.written:
+        click.echo(f"wrote {p}")
+    if not any(p.suffix == ".rrd" for p in rep.written):
+        click.echo("the recording could not be written (see the warning above)", err=True)
+        sys.exit(1)
+    if rep.stored is None:
+        click.echo("note: the run has no stored record of this episode to compare with", err=True)
+    elif not rep.reproduced:
+        s = rep.stored
+        click.echo(f"warning: the replay differs from the stored episode (stored: success={s.success}, steps={s.steps},"
+                   f" final state {s.final_state_hash[:12]}; replay: success={r.success}, steps={r.steps}, final "
+                   f"state {r.final_state_hash[:12]})", err=True)
+        sys.exit(1)
+    else:
+        click.echo("identical to the stored episode (success, steps, final state hash)")
+    if open_viewer:
+        rrd = next(p for p in rep.written if p.suffix == ".rrd")
+        viewer = shutil.which("rerun")
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or viewer is None:
+            click.echo(f"no display or rerun viewer here; open it elsewhere with: rerun {rrd}", err=True)
+        else:
+            subprocess.Popen([viewer, str(rrd)], start_new_session=True)
 
 
 # ---------------------------------------------------------------------------- serve

@@ -153,6 +153,18 @@ def _crash_result(job: Job, detail: str) -> EpisodeResult:
     return _error_result(job, EpisodeError("WorkerCrashed", detail, "harness"))
 
 
+def prune_task_videos(run_dir: str | Path, suite: str, task: str, keep: int) -> list[Path]:
+    """Keep the videos of a task's ``keep`` lowest trials (``--video failures``: call after each result).
+
+    Workers write every failure's video; pruning by trial order in the main process makes the
+    kept set independent of the worker count and of completion order.
+    """
+    from gdbench.paths import task_video_dir
+    from gdbench.record.video import prune_videos
+
+    return prune_videos(task_video_dir(run_dir, suite, task), keep)
+
+
 def plan_groups(jobs: list[Job], batch: int = 1) -> list[list[Job]]:
     """Jobs in (suite, task, trial) order, grouped into the episodes run together: with ``batch``
     > 1, the trials of one task in the aligned blocks ``[k*batch, (k+1)*batch)``, so which

@@ -4,8 +4,8 @@
 ``recorder``: ``start`` after the trial is restored, ``on_query`` with the raw observation and the
 policy's action chunk, ``on_step`` after every control step with ``info`` (``subgoals``), and
 ``finish`` with the :class:`~gdbench.protocol.results.EpisodeResult`. It renders the camera views
-its recorders want (both cameras at :data:`VIEW_SIZE`, every :data:`FRAME_EVERY` steps, once for
-all of them) and isolates them: a recorder that raises is reported on stderr, its partial file is
+its recorders want (both cameras at :data:`VIEW_SIZE`, every :data:`FRAME_EVERY` steps and the
+last step, once for all of them) and isolates them: a recorder that raises is reported on stderr, its partial file is
 removed and it is dropped for the rest of the episode; the episode itself never sees the error.
 """
 
@@ -58,10 +58,12 @@ class RecordingHook:
         self.size = int(size)
         self.written: list[Path] = []
         self._framed = -1
+        self._last = -1
         self._where = ""
 
     def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None:
-        self._framed, self.written, self._where = -1, [], f"{task.suite}/{task.name} trial {trial}"
+        self._framed, self._last, self.written = -1, -1, []
+        self._where = f"{task.suite}/{task.name} trial {trial}"
         self._each("start", env, task, trial)
 
     def on_query(self, env: GdbenchEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None:
@@ -69,10 +71,13 @@ class RecordingHook:
         self._each("on_query", step, obs, actions)
 
     def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
+        self._last = step
         self._each("on_step", env, step, action, info)
         self._frame(env, step)
 
     def finish(self, env: GdbenchEnv, result: EpisodeResult) -> None:
+        if self._last >= 0:
+            self._frame(env, self._last, force=True)  # the final state is always in the recordings
         for rec in list(self.recorders):
             path = self._call(rec, "finish", result)
             if isinstance(path, Path):
@@ -80,10 +85,10 @@ class RecordingHook:
         self.recorders = []
 
     # ------------------------------------------------------------------ internals
-    def _frame(self, env: GdbenchEnv, step: int) -> None:
+    def _frame(self, env: GdbenchEnv, step: int, force: bool = False) -> None:
         if step <= self._framed:
             return
-        wanting = [r for r in self.recorders if r.wants_frame(step)]
+        wanting = [r for r in self.recorders if force or r.wants_frame(step)]
         if not wanting:
             return
         self._framed = step
