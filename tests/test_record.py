@@ -26,7 +26,8 @@ SETTLE = 10
 
 
 def gdbench(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GDBENCH_")}
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("GDBENCH_") and k not in ("DISPLAY", "WAYLAND_DISPLAY")}  # headless, as CI
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout, env=env, check=False,
                           cwd=REPO_DIR)
 
@@ -122,9 +123,10 @@ def test_replay_writes_the_recording_and_reproduces_the_episode(runs: tuple[Path
 
     plain, _ = runs
     out = tmp_path / "replay.rrd"
-    p = gdbench("replay", str(plain), "--task", TASK, "--trial", "1", "--out", str(out))
+    p = gdbench("replay", str(plain), "--task", TASK, "--trial", "1", "--out", str(out), "--open")
     assert p.returncode == 0, p.stdout + p.stderr
-    assert "identical to the stored episode" in p.stdout
+    assert "identical to the stored episode" in p.stdout and f"wrote {out}" in p.stdout
+    assert "no display" in p.stderr  # --open headless: the file is written, the viewer is not started
     ep = _episodes(plain)[1]
     table = rd.load_recording(str(out)).view(index="step", contents="/**").select().read_all()
     assert max(table.column("step").to_pylist()) == ep["steps"] - SETTLE

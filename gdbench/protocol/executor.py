@@ -13,6 +13,7 @@ is the same with or without it.
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 import traceback
 from collections import OrderedDict
 from collections.abc import Iterator
@@ -20,8 +21,12 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gdbench.protocol.results import EpisodeError, EpisodeResult
+
+if TYPE_CHECKING:
+    from gdbench.record.hook import RecordingHook
 
 
 @dataclass(frozen=True)
@@ -42,13 +47,20 @@ class Job:
     video_max: int = 5  # videos kept per task (the lowest trials)
     record: str = "none"  # none | rerun
 
-    def recorder(self):  # -> RecordingHook | None
-        """The recording hook of this job's episode (``None`` when nothing is recorded)."""
+    def recorder(self) -> RecordingHook | None:
+        """The recording hook of this job's episode (``None`` when nothing is recorded, or when the
+        recorders cannot be made: then a warning, and the episode runs unrecorded)."""
         if (self.video == "none" and self.record == "none") or self.run_dir is None:
             return None
-        from gdbench.record.hook import make_hook
+        try:
+            from gdbench.record.hook import make_hook
 
-        return make_hook(self.run_dir, self.suite, self.task, self.trial, self.video, self.video_max, self.record)
+            return make_hook(self.run_dir, self.suite, self.task, self.trial, self.video, self.video_max,
+                             self.record)
+        except Exception as e:  # noqa: BLE001 - recording never costs a result
+            print(f"gdbench: warning: no recording for {self.suite}/{self.task} trial {self.trial}: "
+                  f"{type(e).__name__}: {e}", file=sys.stderr, flush=True)
+            return None
 
 
 class _Worker:
