@@ -185,7 +185,7 @@ class _Exploding:
         self.aborted = True
 
 
-def test_a_failing_recorder_keeps_the_result_and_the_other_recordings(tmp_path: Path,
+def test_a_failing_recorder_keeps_the_result_and_the_others_record_depth(tmp_path: Path,
                                                                       capfd: pytest.CaptureFixture[str]) -> None:
     from gdbench.policies.baselines import NoopPolicy
     from gdbench.protocol.episode import run_episode
@@ -196,7 +196,7 @@ def test_a_failing_recorder_keeps_the_result_and_the_other_recordings(tmp_path: 
     from gdbench.suites.spec import load_suite
 
     task = load_suite(SUITE).task(TASK)
-    env = GdbenchEnv(task, init_states=load_task_states(task), cameras=())
+    env = GdbenchEnv(task, init_states=load_task_states(task), cameras=(), depth=True)  # a policy asking depth
     try:
         plain = run_episode(env, NoopPolicy(), task, 0, "noop")
         bad = _Exploding()
@@ -209,3 +209,8 @@ def test_a_failing_recorder_keeps_the_result_and_the_other_recordings(tmp_path: 
     assert bad.aborted and hook.written == [tmp_path / "ok.rrd"] and (tmp_path / "ok.rrd").stat().st_size > 0
     err = capfd.readouterr().err
     assert "_Exploding failed in on_step" in err and "No space left on device" in err and "result is kept" in err
+    import rerun.dataframe as rd
+
+    table = rd.load_recording(str(tmp_path / "ok.rrd")).view(index="step", contents="/depth/**").select().read_all()
+    depth = [v for v in table.column("/depth/agentview:ImageBuffer").to_pylist() if v is not None]
+    assert len(depth) == _frames(recorded.steps) and "/depth/robot0_eye_in_hand:DepthMeter" in table.column_names
