@@ -156,7 +156,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
     try:
         req = probe.requirements
-        check_policy_fits(req)
+        check_policy_fits(req, suite.family)
         batch = batch or 1
         if batch > 1 and not supports_batching(probe):
             raise click.UsageError(f"--batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "

@@ -69,18 +69,21 @@ class TaskInfo:
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     seed: int = 0  # per-episode policy seed, derived from (policy seed, suite, task, trial)
     trial: int = -1  # the frozen trial the episode starts from (-1: not a protocol trial)
+    env: str = ""  # the external env of the task (Meta-World: "reach-v3"); "" for gdbench's own scenes
+    action_dim: int = 7  # the suite's action size (7 for the Panda suites, 4 for Meta-World)
 
     def to_wire(self) -> dict[str, Any]:
         """A plain dict (strings, numbers, lists) for sending the task to a policy server."""
         return {"suite": self.suite, "task": self.task, "instruction": self.instruction,
                 "goal": [list(g) for g in self.goal], "objects": self.objects, "seed": self.seed,
-                "trial": self.trial}
+                "trial": self.trial, "env": self.env, "action_dim": self.action_dim}
 
     @classmethod
     def from_wire(cls, d: dict[str, Any]) -> TaskInfo:
         return cls(str(d["suite"]), str(d["task"]), str(d["instruction"]),
                    tuple(tuple(str(x) for x in g) for g in d.get("goal", ())),  # type: ignore[misc]
-                   dict(d.get("objects", {})), int(d.get("seed", 0)), int(d.get("trial", -1)))
+                   dict(d.get("objects", {})), int(d.get("seed", 0)), int(d.get("trial", -1)),
+                   str(d.get("env", "")), int(d.get("action_dim", 7)))
 
 
 @runtime_checkable

@@ -28,16 +28,18 @@ class RandomPolicy:
             raise ValueError(f"chunk must be >= replan_every (5), got {chunk}")
         self.chunk = int(chunk)
         self.rng = np.random.default_rng(seed)
+        self.action_dim = 7
 
     def reset(self, task: TaskInfo) -> None:
         self.rng = np.random.default_rng(task.seed)
+        self.action_dim = task.action_dim
 
     def act(self, obs: dict[str, Any]) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, (self.chunk, 7))
+        return self.rng.uniform(-1.0, 1.0, (self.chunk, self.action_dim))
 
     def act_batch(self, obs: list[dict[str, Any]], tasks: list[TaskInfo], states: list[Any]) -> list[np.ndarray]:
         """Batched form: each episode draws from its own generator (kept in ``states``)."""
-        return [st.uniform(-1.0, 1.0, (self.chunk, 7)) for st in states]
+        return [st.uniform(-1.0, 1.0, (self.chunk, t.action_dim)) for st, t in zip(states, tasks, strict=True)]
 
     def batch_state(self, task: TaskInfo) -> Any:
         return np.random.default_rng(task.seed)
@@ -52,12 +54,14 @@ class NoopPolicy:
     def __init__(self, chunk: int = 5) -> None:
         self.requirements = Requirements(cameras=(), privileged=False, replan_every=min(5, int(chunk)))
         self.chunk = int(chunk)
+        self.action = NOOP_ACTION
 
     def reset(self, task: TaskInfo) -> None:
-        pass
+        # the Panda's gripper is held open (-1); other robots (Meta-World's Sawyer) get zeros
+        self.action = NOOP_ACTION if task.action_dim == 7 else np.zeros(task.action_dim)
 
     def act(self, obs: dict[str, Any]) -> np.ndarray:
-        return np.tile(NOOP_ACTION, (self.chunk, 1))
+        return np.tile(self.action, (self.chunk, 1))
 
     def close(self) -> None:
         pass

@@ -27,6 +27,7 @@ ADAPTERS: dict[str, str] = {
     "noop": "gdbench.policies.baselines:NoopPolicy",
     "replay": "gdbench.policies.baselines:ReplayPolicy",
     "remote": "gdbench.policies.remote:RemotePolicy",
+    "metaworld_expert": "gdbench.policies.metaworld_expert:MetaWorldExpert",
     "python": "",  # params["factory"] = "module:callable"
 }
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

@@ -26,11 +26,10 @@ from gdbench.policies.base import Policy, PolicyError, Requirements, TaskInfo, c
 from gdbench.policies.conventions import get_convention
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 from gdbench.seeding import policy_episode_seed
-from gdbench.sim.env import CAMERAS, GdbenchEnv
+from gdbench.sim.env import GdbenchEnv
 from gdbench.suites.spec import TaskSpec
 
-NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])
-STATE_DIM = 8  # eef position 3, eef axis-angle 3, gripper qpos 2
+NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])  # the Panda's settle action (envs may define their own noop_action)
 
 
 def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
@@ -59,7 +58,10 @@ def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
             },
         }
     goal = tuple((p.name, p.subject, p.target, p.region) for p in task.goal)
-    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial)
+    from gdbench.suites.registry import family_limits
+
+    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial, task.env,
+                    family_limits(task.family)[2])
 
 
 class _Frames:
@@ -184,7 +186,7 @@ def episode_steps(
         where = "simulator"
         try:
             for _ in range(task.settle_steps):
-                _, done, _, info = env.advance(NOOP)
+                _, done, _, info = env.advance(getattr(env, "noop_action", NOOP))
             t = 0  # policy step counter (after settling)
             while not done:
                 if not chunk:
@@ -284,13 +286,16 @@ def _resume(gen: Generator[Request, tuple[Any, float], EpisodeResult], reply: tu
     return next(gen) if reply is None else gen.send(reply)
 
 
-def check_policy_fits(req: Requirements) -> None:
+def check_policy_fits(req: Requirements, family: str = "libero") -> None:
     """Refuse a policy whose convention, cameras or state this suite family's robot cannot give.
 
     (The LIBERO-style suites: a Panda with cameras ``agentview`` and ``robot0_eye_in_hand`` and an
-    8-D state.)
+    8-D state; Meta-World: a Sawyer with seven cameras and a 39-D state.)
     """
-    get_convention(req.convention).check(req, CAMERAS, STATE_DIM)
+    from gdbench.suites.registry import family_limits
+
+    cameras, state_dim, _ = family_limits(family)
+    get_convention(req.convention).check(req, cameras, state_dim)
 
 
 def supports_batching(policy: Any) -> bool:

@@ -71,8 +71,8 @@ class _Worker:
 
     def envs_for(self, job: Job, n: int = 1) -> tuple[list, object]:
         """``n`` envs of the job's task (built once, kept for the two most recent tasks)."""
-        from gdbench.sim.env import GdbenchEnv
         from gdbench.suites.init_states import load_task_states
+        from gdbench.suites.registry import build_env
         from gdbench.suites.spec import load_suite
 
         key = (job.suite, job.task)
@@ -91,8 +91,8 @@ class _Worker:
             req = self.policy_for(job).requirements
             states = load_task_states(task, Path(job.suites_root) if job.suites_root else None)  # type: ignore[arg-type]
             while len(envs) < n:
-                envs.append(GdbenchEnv(task, init_states=states, cameras=req.cameras,  # type: ignore[arg-type]
-                                       image_size=req.image_size, depth=req.depth, privileged=True))
+                envs.append(build_env(task, init_states=states, cameras=req.cameras,  # type: ignore[arg-type]
+                                      image_size=req.image_size, depth=req.depth, privileged=True))
         return envs[:n], task
 
     def policy_for(self, job: Job):

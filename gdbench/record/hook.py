@@ -93,7 +93,8 @@ class RecordingHook:
             return
         self._framed = step
         try:
-            views = env.render_views(VIEW_CAMERAS, self.size, depth=any(r.depth for r in wanting))
+            cameras = getattr(env, "view_cameras", VIEW_CAMERAS)  # Meta-World has its own cameras
+            views = env.render_views(cameras, self.size, depth=any(r.depth for r in wanting))
         except Exception:  # noqa: BLE001 - a render failure ends the recordings, never the episode
             for rec in wanting:
                 self._drop(rec, "render")

@@ -8,7 +8,7 @@ Timeline ``step`` (policy control steps after the settle steps). Entities:
   that asks for depth)
 - ``world/eef`` (point, every step) and ``world/eef_trajectory`` (the path so far as a line strip,
   every 2nd step and at the end): the end effector in 3D (world frame, metres)
-- ``action/<dx|dy|dz|rx|ry|rz|gripper>``: the executed action, one scalar each, every step (sent
+- ``action/<dx|dy|dz|rx|ry|rz|gripper>`` (Meta-World: ``dx|dy|dz|gripper``): the executed action, one scalar each, every step (sent
   as columns when the episode ends: one chunk per entity, not one per step)
 - ``action_chunk``: the policy's whole chunk (tensor ``chunk x 7``) at each query step
 - ``subgoals/<predicate>``: 1 or 0 every step (as columns, like the actions)
@@ -38,6 +38,7 @@ APPLICATION_ID = "gdbench"
 TIMELINE = "step"
 JPEG_QUALITY = 90  # camera images are stored as JPEG (about 10x smaller than raw RGB)
 ACTION_NAMES = ("dx", "dy", "dz", "rx", "ry", "rz", "gripper")
+ACTION_NAMES_4 = ("dx", "dy", "dz", "gripper")  # Meta-World's Sawyer
 
 
 def entity_name(text: str) -> str:
@@ -99,7 +100,7 @@ class RerunRecorder:
 
         self.step = step
         self.steps.append(step)
-        self.actions.append(np.asarray(action, dtype=np.float64).reshape(len(ACTION_NAMES)))
+        self.actions.append(np.asarray(action, dtype=np.float64).reshape(-1))
         for text, held in info["subgoals"].items():
             self.subgoals.setdefault(entity_name(text), []).append(1.0 if held else 0.0)
         self._log_eef(env, strip=step % 2 == 0)
@@ -107,7 +108,7 @@ class RerunRecorder:
     def _log_eef(self, env: GdbenchEnv, strip: bool = True) -> None:
         import rerun as rr
 
-        pos, _ = env.scene.eef_pose()
+        pos = env.eef_position()
         self.trajectory.append(np.asarray(pos, dtype=np.float32).copy())
         self.rec.set_time_sequence(TIMELINE, self.step)
         self.rec.log("world/eef", rr.Points3D([self.trajectory[-1]], radii=0.01, colors=[255, 60, 60]))
@@ -122,7 +123,9 @@ class RerunRecorder:
             return
         index = [rr.TimeSequenceColumn(TIMELINE, self.steps)]
         acts = np.stack(self.actions)
-        for i, name in enumerate(ACTION_NAMES):
+        names = ACTION_NAMES if acts.shape[1] == len(ACTION_NAMES) else ACTION_NAMES_4 if acts.shape[1] == 4 \
+            else tuple(f"a{i}" for i in range(acts.shape[1]))
+        for i, name in enumerate(names):
             rr.send_columns(f"action/{name}", index, rr.Scalar.columns(scalar=acts[:, i]), recording=self.rec)
         for name, values in self.subgoals.items():
             if len(values) == len(self.steps):

@@ -39,7 +39,7 @@ def compose_frame(views: dict[str, np.ndarray], instruction: str, status: str, o
     """One BGR video frame: upright agent view | wrist view, text bands above and below."""
     tiles = [cv2.resize(np.ascontiguousarray(views[k][::-1]), None, fx=SCALE, fy=SCALE,
                         interpolation=cv2.INTER_NEAREST)
-             for k in ("agentview_image", "robot0_eye_in_hand_image") if k in views]
+             for k in views if k.endswith("_image")]  # the env's view cameras, in order
     body = np.concatenate(tiles, axis=1)
     h, w = body.shape[:2]
     frame = np.zeros((h + 2 * BAND, w, 3), np.uint8)

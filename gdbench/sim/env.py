@@ -240,6 +240,10 @@ class GdbenchEnv(gym.Env):
                 out[f"{cam}_depth"] = r.depth(self.scene.mj_data, cam)
         return out
 
+    def eef_position(self) -> np.ndarray:
+        """The end-effector's world position (for recorders)."""
+        return np.asarray(self.scene.eef_pose()[0], dtype=np.float64)
+
     def state_hash(self) -> str:
         """Hash of the current full integration state (for determinism checks)."""
         return state_hash(self.scene.get_state())

@@ -35,9 +35,16 @@ def manifest_path(suite: str, root: Path | None = None) -> Path:
 
 
 def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarray]:
-    """Sample the ``task.trials`` frozen states of a task (builds the scene unless ``env`` is given)."""
+    """Sample the ``task.trials`` frozen states of a task (builds the scene unless ``env`` is given).
+
+    Meta-World tasks freeze the package's configuration vector (``rand_vec``) of each trial."""
     from gdbench.sim.env import GdbenchEnv
 
+    if task.family == "metaworld":
+        from gdbench.suites.metaworld import generate_rand_vecs
+
+        seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
+        return generate_rand_vecs(task.env, [int(s) for s in seeds]), seeds
     own = env is None
     env = env or GdbenchEnv(task, cameras=())
     try:

@@ -70,6 +70,8 @@ class TaskSpec:
     settle_steps: int
     trials: int
     group: str = ""  # the suite's report group this task belongs to ("" when the suite has none)
+    family: str = "libero"  # "libero" (procedural robosuite scenes) or "metaworld"
+    env: str = ""  # the external env this task wraps (Meta-World: "reach-v3")
 
     @property
     def env_id(self) -> str:
@@ -95,6 +97,7 @@ class SuiteSpec:
     trials: int
     tasks: tuple[TaskSpec, ...]
     groups: tuple[str, ...] = ()  # report groups in table order (RoboCasa: Pick&Place, Doors/Drawers, Others)
+    family: str = "libero"
 
     def task(self, name: str) -> TaskSpec:
         for t in self.tasks:
@@ -233,8 +236,8 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     ctx = _Ctx(path)
     _check_keys(ctx, data, {"suite", "fixtures", "tasks"}, "", None)
     suite = _get(ctx, data, "suite", dict, "")
-    _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups"},
-                "suite.", None)
+    _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups",
+                             "family"}, "suite.", None)
     name = _get(ctx, suite, "name", str, "suite.")
     if not _NAME.match(name):
         raise ctx.err(f"suite name {name!r} must be lower_snake_case", None, "suite.name")
@@ -251,6 +254,12 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
             raise ctx.err(f"must be positive, got {v}", None, f"suite.{key}")
     if settle < 0:
         raise ctx.err(f"must be zero or positive, got {settle}", None, "suite.settle_steps")
+    family = _get(ctx, suite, "family", str, "suite.", default="libero")
+    if family not in FAMILIES:
+        raise ctx.err(f"unknown family {family!r}{did_you_mean(family, FAMILIES)}; valid: {', '.join(FAMILIES)}",
+                      None, "suite.family")
+    if family == "metaworld":
+        return _parse_metaworld(ctx, data, path, name, version, description, max_steps, settle, trials, groups)
     fixtures = _fixtures(ctx, _get(ctx, data, "fixtures", dict, "", default={}), None, "fixtures.")
     raw_tasks = _get(ctx, data, "tasks", list, "")
     if not raw_tasks:
@@ -319,6 +328,48 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
         tasks.append(TaskSpec(name, version, i, tname, instruction, (*task_fixtures.values(), *objects),
                               tuple(goal), tmax, settle, trials, group))
     return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups))
+
+
+FAMILIES = ("libero", "metaworld")
+
+
+def _parse_metaworld(ctx: _Ctx, data: dict[str, Any], path: Path, name: str, version: str, description: str,
+                     max_steps: int, settle: int, trials: int, groups: list[str]) -> SuiteSpec:
+    """A Meta-World suite: tasks name a Meta-World env (``env = "reach-v3"``) and an instruction."""
+    from gdbench.suites.metaworld import env_names
+
+    _check_keys(ctx, data, {"suite", "tasks"}, "", None)
+    known = env_names()
+    tasks: list[TaskSpec] = []
+    seen: set[str] = set()
+    for i, t in enumerate(_get(ctx, data, "tasks", list, "")):
+        label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
+        if not isinstance(t, dict):
+            raise ctx.err("expected a table", label, "tasks")
+        _check_keys(ctx, t, {"name", "instruction", "env", "max_steps", "group"}, "", label)
+        tname = _get(ctx, t, "name", str, "", label)
+        if not _NAME.match(tname):
+            raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
+        if tname in seen:
+            raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")
+        seen.add(tname)
+        env = _get(ctx, t, "env", str, "", tname)
+        if env not in known:
+            raise ctx.err(f"unknown Meta-World env {env!r}{did_you_mean(env, known)}; valid: {choices_text(known, 8)}",
+                          tname, "env")
+        instruction = _get(ctx, t, "instruction", str, "", tname)
+        if not instruction.strip():
+            raise ctx.err("empty instruction", tname, "instruction")
+        group = _get(ctx, t, "group", str, "", tname, default="")
+        if (groups and group not in groups) or (group and not groups):
+            raise ctx.err(f"group {group!r} is not one of the suite's groups {groups}", tname, "group")
+        tmax = _get(ctx, t, "max_steps", int, "", tname, default=max_steps)
+        tasks.append(TaskSpec(name, version, i, tname, instruction, (), (), tmax, settle, trials, group,
+                              "metaworld", env))
+    if not tasks:
+        raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
+    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups),
+                     "metaworld")
 
 
 def _objects(ctx: _Ctx, table: dict[str, Any], task: str, fixtures: dict[str, ObjectSpec]) -> list[ObjectSpec]:
