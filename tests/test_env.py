@@ -46,7 +46,8 @@ def test_check_env(env_id: str) -> None:
     suite = _suite_of(env_id)
     if not _has_states(suite):
         pytest.skip(f"{suite} has no frozen init states yet")
-    wrapped = gym.make(env_id, cameras=BOTH, image_size=32)
+    cams = BOTH if load_suite(suite).family == "libero" else ("corner", "gripperPOV")  # Meta-World's cameras
+    wrapped = gym.make(env_id, cameras=cams, image_size=32)
     env = wrapped.unwrapped
     try:
         assert env.num_trials == 50
@@ -58,8 +59,8 @@ def test_check_env(env_id: str) -> None:
         assert not other, other
         obs, info = env.reset(options={"trial": 0})
         assert env.observation_space.contains(obs)
-        assert obs["agentview_image"].shape == (32, 32, 3)
-        assert obs["robot0_eye_in_hand_image"].shape == (32, 32, 3)
+        for cam in cams:
+            assert obs[f"{cam}_image"].shape == (32, 32, 3)
         assert info["trial"] == 0
     finally:
         wrapped.close()

@@ -145,6 +145,7 @@ class MetaWorldTaskEnv(gym.Env):
         self._init_hash = ""
 
     # ------------------------------------------------------------------ set-up
+    @property
     def num_trials(self) -> int:
         return 0 if self.init_states is None else len(self.init_states)
 
