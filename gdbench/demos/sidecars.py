@@ -1,0 +1,137 @@
+"""Depth, optical-flow and pseudo scene-flow sidecars for demonstrations (GaussianDream, app. C).
+
+For consecutive frames ``t`` and ``t+1`` of one camera:
+
+- **depth target**: the simulator's depth (metres). The paper uses Depth Anything V2 pseudo
+  depth and allows simulator depth; :func:`depth_targets` takes an optional ``pseudo_depth``
+  callable for a model whose weights are on disk.
+- **2D optical flow** ``t -> t+1``: OpenCV's Farneback (:func:`optical_flow`; a RAFT callable can
+  be passed instead when its weights are on disk).
+- **pseudo 3D scene flow**: pixel ``p`` at depth ``D_t(p)`` back-projects (with the intrinsics)
+  to ``X_t``; the flowed pixel ``p' = p + f(p)`` samples the next depth ``D_{t+1}(p')``
+  (bilinear) and back-projects to ``X_{t+1}``; the scene flow is ``X_{t+1} - X_t`` in the
+  camera frame of ``t`` (:func:`scene_flow`, camera assumed static between the two frames, as
+  for the agent view; a moving camera's extrinsics can be passed to express both in the world).
+- **validity mask**: invalid where the flowed pixel leaves the image, where either depth is not
+  finite or not positive, or outside ``[near, far]``; invalid vectors are zeroed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+DEPTH_RANGE = (0.05, 10.0)  # metres: valid depths for the scene-flow mask
+
+
+def to_gray(rgb: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+
+
+def optical_flow(rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
+    """Dense Farneback flow ``rgb0 -> rgb1`` in pixels, ``(H, W, 2)`` (x, y) float32."""
+    import cv2
+
+    return cv2.calcOpticalFlowFarneback(to_gray(rgb0), to_gray(rgb1), None, pyr_scale=0.5, levels=3, winsize=15,
+                                        iterations=3, poly_n=5, poly_sigma=1.2, flags=0).astype(np.float32)
+
+
+def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
+    """The pinhole matrix of a MuJoCo camera (vertical field of view ``fovy``, square pixels)."""
+    f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2)
+    return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+
+
+def backproject(depth: np.ndarray, K: np.ndarray, u: np.ndarray | None = None,
+                v: np.ndarray | None = None) -> np.ndarray:
+    """Camera-frame points (x right, y down, z forward) of depths at pixels ``(u, v)``
+    (default: every pixel), ``(..., 3)``."""
+    d = depth[..., 0] if depth.ndim == 3 else depth
+    if u is None or v is None:
+        v, u = np.mgrid[0:d.shape[0], 0:d.shape[1]].astype(np.float64)
+    z = np.asarray(d, dtype=np.float64)
+    x = (u - K[0, 2]) / K[0, 0] * z
+    y = (v - K[1, 2]) / K[1, 1] * z
+    return np.stack([x, y, z], axis=-1)
+
+
+def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``img`` (H, W) sampled at real pixel coordinates (clamped inside; callers mask outside)."""
+    h, w = img.shape
+    u = np.clip(u, 0, w - 1)
+    v = np.clip(v, 0, h - 1)
+    u0, v0 = np.floor(u).astype(int), np.floor(v).astype(int)
+    u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
+    a, b = u - u0, v - v0
+    return ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u1] + (1 - a) * b * img[v1, u0]
+            + a * b * img[v1, u1])
+
+
+def scene_flow(depth0: np.ndarray, depth1: np.ndarray, flow: np.ndarray, K: np.ndarray,
+               depth_range: tuple[float, float] = DEPTH_RANGE,
+               cam0_to_world: np.ndarray | None = None, cam1_to_world: np.ndarray | None = None,
+               raw_rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Pseudo 3D scene flow ``(H, W, 3)`` (metres) and its validity mask ``(H, W)`` bool.
+
+    With both extrinsics (camera-to-world 4x4, OpenCV axes) the flow is expressed in the world
+    frame, so a moving camera (the wrist view) does not count as scene motion. ``raw_rows``: the
+    maps are in robosuite's raw row order (bottom row first, as gdbench renders and stores them);
+    the intrinsics apply to the upright image, so rows are counted from the bottom."""
+    d0 = depth0[..., 0] if depth0.ndim == 3 else depth0
+    d1 = depth1[..., 0] if depth1.ndim == 3 else depth1
+    h, w = d0.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    u1, v1 = u + flow[..., 0], v + flow[..., 1]
+    inside = (u1 >= 0) & (u1 <= w - 1) & (v1 >= 0) & (v1 <= h - 1)
+    z1 = bilinear(np.where(np.isfinite(d1), d1, 0.0), u1, v1)
+    near, far = depth_range
+    ok0 = np.isfinite(d0) & (d0 > 0) & (d0 >= near) & (d0 <= far)
+    ok1 = np.isfinite(z1) & (z1 > 0) & (z1 >= near) & (z1 <= far)
+    mask = inside & ok0 & ok1
+    vv0, vv1 = ((h - 1) - v, (h - 1) - v1) if raw_rows else (v, v1)
+    x0 = backproject(np.where(ok0, d0, 0.0), K, u, vv0)
+    x1 = backproject(np.where(ok1, z1, 0.0), K, u1, vv1)
+    if cam0_to_world is not None and cam1_to_world is not None:
+        x0 = x0 @ cam0_to_world[:3, :3].T + cam0_to_world[:3, 3]
+        x1 = x1 @ cam1_to_world[:3, :3].T + cam1_to_world[:3, 3]
+    sf = np.where(mask[..., None], x1 - x0, 0.0).astype(np.float32)
+    return sf, mask
+
+
+def depth_targets(depth: np.ndarray, rgb: np.ndarray | None = None,
+                  pseudo_depth: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """The depth target of each frame: simulator depth, or a pseudo-depth model's output."""
+    if pseudo_depth is not None:
+        if rgb is None:
+            raise ValueError("a pseudo-depth model needs the RGB frames")
+        return np.stack([np.asarray(pseudo_depth(f), dtype=np.float32).reshape(depth.shape[1:]) for f in rgb])
+    return np.asarray(depth, dtype=np.float32)
+
+
+def episode_sidecars(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray,
+                     extrinsics: np.ndarray | None = None, flow_fn: Callable | None = None,
+                     depth_range: tuple[float, float] = DEPTH_RANGE, raw_rows: bool = False) -> dict[str, np.ndarray]:
+    """Sidecars of one camera over an episode: ``flow`` (T-1, H, W, 2), ``scene_flow``
+    (T-1, H, W, 3), ``mask`` (T-1, H, W) bool, ``depth`` (T, H, W, 1)."""
+    flow_fn = flow_fn or optical_flow
+    flows, sflows, masks = [], [], []
+    for t in range(len(rgb) - 1):
+        f = flow_fn(rgb[t], rgb[t + 1])
+        e0 = e1 = None
+        if extrinsics is not None:
+            e0, e1 = extrinsics[t], extrinsics[t + 1]
+        sf, m = scene_flow(depth[t], depth[t + 1], f, K, depth_range, e0, e1, raw_rows)
+        flows.append(np.where(m[..., None], f, 0.0).astype(np.float32))
+        sflows.append(sf)
+        masks.append(m)
+    h, w = rgb.shape[1:3]
+    empty = (0, h, w)
+    return {
+        "flow": np.stack(flows) if flows else np.zeros((*empty, 2), np.float32),
+        "scene_flow": np.stack(sflows) if sflows else np.zeros((*empty, 3), np.float32),
+        "mask": np.stack(masks) if masks else np.zeros(empty, bool),
+        "depth": depth_targets(depth),
+    }
