@@ -347,6 +347,51 @@ def replay(run_ref: str, task_name: str, trial: int, out: str | None, open_viewe
             subprocess.Popen([viewer, str(rrd)], start_new_session=True)
 
 
+# ---------------------------------------------------------------------------- demos
+
+
+@cli.command()
+@click.option("--suite", "suite_name", required=True, help="Suite whose tasks to demonstrate.")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
+@click.option("--episodes", type=int, default=50, show_default=True, callback=_positive,
+              help="Successful demos per task.")
+@click.option("--image-size", type=int, default=128, show_default=True, callback=_positive, help="Render size.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for <suite>/<task>.hdf5.")
+def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int, out: str) -> None:
+    """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
+    the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file."""
+    from tqdm import tqdm
+
+    from gdbench.demos.record import record_task_demos
+    from gdbench.suites.spec import load_suite
+
+    suite = load_suite(suite_name)
+    specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
+    bar = tqdm(total=episodes * len(specs), unit="demo", dynamic_ncols=True, file=sys.stderr)
+    for t in specs:
+        path = record_task_demos(t, episodes, Path(out), size=image_size, progress=bar.update)
+        bar.write(f"{t.name}: {path}")
+    bar.close()
+
+
+@cli.command()
+@click.argument("demo_dir", type=click.Path(exists=True))
+def sidecars(demo_dir: str) -> None:
+    """Depth, optical-flow and pseudo scene-flow sidecars of every demo file under DEMO_DIR."""
+    from tqdm import tqdm
+
+    from gdbench.demos.sidecars import write_sidecars
+
+    root = Path(demo_dir)
+    files = [root] if root.is_file() else sorted(p for p in root.rglob("*.hdf5") if not p.name.endswith(".sidecars.hdf5"))
+    if not files:
+        raise click.BadParameter(f"no demo files (*.hdf5) under {demo_dir}; record some with `gdbench demos`")
+    bar = tqdm(unit="demo", dynamic_ncols=True, file=sys.stderr)
+    for f in files:
+        bar.write(f"{f.name}: {write_sidecars(f, progress=bar.update)}")
+    bar.close()
+
+
 # ---------------------------------------------------------------------------- serve
 
 

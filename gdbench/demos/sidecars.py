@@ -19,6 +19,7 @@ For consecutive frames ``t`` and ``t+1`` of one camera:
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -135,3 +136,43 @@ def episode_sidecars(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray,
         "mask": np.stack(masks) if masks else np.zeros(empty, bool),
         "depth": depth_targets(depth),
     }
+
+
+def write_sidecars(demo_file: Path, out: Path | None = None, progress: Callable[[int], None] | None = None,
+                   depth_range: tuple[float, float] = DEPTH_RANGE) -> Path:
+    """Compute the sidecars of every demo in a ``gdbench demos`` file into ``<task>.sidecars.hdf5``:
+    ``<demo>/<camera>/{flow, scene_flow, mask, intrinsics}`` (float16 flows, world-frame scene flow,
+    raw row order like the demo's images; the depth target is the demo's simulator depth, named in
+    the ``depth_target`` attribute), attrs camera, episode, task. Demos already done are skipped."""
+    import h5py
+
+    out = out or demo_file.with_suffix(".sidecars.hdf5")
+    with h5py.File(demo_file, "r") as src, h5py.File(out, "a") as dst:
+        data = src["data"]
+        dst.attrs.update({"task": data.attrs.get("task", ""), "suite": data.attrs.get("suite", ""),
+                          "flow": "OpenCV Farneback (t -> t+1)", "depth": "simulator depth (metres)",
+                          "scene_flow": "world frame, metres", "depth_range": list(depth_range),
+                          "orientation": "raw: bottom row first, as the demo images"})
+        for name in sorted(k for k in data if k.startswith("demo_")):
+            if name in dst:
+                continue
+            demo = data[name]
+            g = dst.create_group(f"{name}.partial")
+            for cam in demo["cameras"]:
+                key = "eye_in_hand" if cam == "robot0_eye_in_hand" else cam
+                rgb, depth = demo[f"obs/{key}_rgb"][()], demo[f"obs/{key}_depth"][()]
+                K, ext = demo[f"cameras/{cam}/intrinsics"][()], demo[f"cameras/{cam}/extrinsics"][()]
+                sc = episode_sidecars(rgb, depth, K, ext, depth_range=depth_range, raw_rows=True)
+                c = g.create_group(cam)
+                for k in ("flow", "scene_flow"):  # float16: ~3 significant digits, half the size
+                    c.create_dataset(k, data=sc[k].astype(np.float16), compression="gzip", compression_opts=4)
+                c.create_dataset("mask", data=sc["mask"], compression="gzip", compression_opts=4)
+                c.create_dataset("intrinsics", data=K)
+                # the depth target is the simulator depth already in the demo file (not copied)
+                c.attrs.update({"camera": cam, "episode": name, "task": data.attrs.get("task", ""),
+                                "depth_target": f"{demo_file.name}:data/{name}/obs/{key}_depth"})
+            dst.move(f"{name}.partial", name)  # complete demos only
+            dst.flush()
+            if progress is not None:
+                progress(1)
+    return out

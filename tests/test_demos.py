@@ -1,0 +1,76 @@
+"""`gdbench demos` and `gdbench sidecars` on a real scene: layout, separation from the frozen
+trials, resuming, the demo replaying to success, and the sidecars of a real episode."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from gdbench.demos.record import record_task_demos
+from gdbench.paths import REPO_DIR
+from gdbench.sim.env import GdbenchEnv
+from gdbench.sim.scene import state_hash
+from gdbench.suites.init_states import load_task_states
+from gdbench.suites.spec import load_suite
+
+TASK = load_suite("libero_spatial").task("on_stove")
+
+
+def test_demos_layout_resume_and_replay(tmp_path: Path) -> None:
+    path = record_task_demos(TASK, 1, tmp_path, size=64)
+    assert path == tmp_path / "libero_spatial" / "on_stove.hdf5"
+    with h5py.File(path) as f:
+        d = f["data/demo_0"]
+        t = d.attrs["num_samples"]
+        assert d["actions"].shape == (t, 7) and d["states"].shape[0] == t and d["rewards"][-1] == 1.0
+        assert d["obs/agentview_rgb"].shape == (t, 64, 64, 3) and d["obs/agentview_rgb"].dtype == np.uint8
+        assert d["obs/eye_in_hand_depth"].shape == (t, 64, 64, 1)
+        assert d["cameras/agentview/intrinsics"].shape == (3, 3)
+        wrist = d["cameras/robot0_eye_in_hand/extrinsics"][()]
+        assert wrist.shape == (t, 4, 4) and not np.allclose(wrist[0], wrist[-1])  # the wrist camera moves
+        assert f["data"].attrs["instruction"] == TASK.instruction
+        first_actions = d["actions"][()]
+        init = d.attrs["init_state_hash"]
+    assert init not in {state_hash(s) for s in load_task_states(TASK)}  # never an evaluation scene
+    record_task_demos(TASK, 2, tmp_path, size=64)  # resumes: one more demo, the first untouched
+    with h5py.File(path) as f:
+        assert sorted(f["data"]) == ["demo_0", "demo_1"]
+        np.testing.assert_array_equal(f["data/demo_0/actions"][()], first_actions)
+        assert f["data/demo_1"].attrs["seed"] != f["data/demo_0"].attrs["seed"]
+        state0 = f["data/demo_0/states"][0]
+    env = GdbenchEnv(TASK, cameras=())
+    try:
+        env.restore_trial({"state": state0})
+        for a in first_actions:
+            *_, info = env.advance(a)
+        assert info["success"]  # the recorded actions replay to success from the recorded state
+    finally:
+        env.close()
+
+
+def test_sidecars_command(tmp_path: Path) -> None:
+    record_task_demos(TASK, 1, tmp_path, size=64)
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "sidecars", str(tmp_path)], capture_output=True,
+                       text=True, cwd=REPO_DIR, timeout=300, check=False)
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "libero_spatial" / "on_stove.sidecars.hdf5"
+    with h5py.File(out) as f, h5py.File(tmp_path / "libero_spatial" / "on_stove.hdf5") as demos:
+        t = demos["data/demo_0"].attrs["num_samples"]
+        g = f["demo_0/agentview"]
+        assert g["flow"].shape == (t - 1, 64, 64, 2) and g["scene_flow"].shape == (t - 1, 64, 64, 3)
+        mask = g["mask"][()]
+        assert 0.5 < mask.mean() <= 1.0
+        sf = g["scene_flow"][()].astype(np.float32)
+        assert np.all(sf[~mask] == 0)
+        # the agent view is static and most of the scene too: the typical scene flow is tiny,
+        # but the arm moves, so some pixels move by centimetres
+        assert np.median(np.abs(sf[mask])) < 1e-3
+        assert np.percentile(np.linalg.norm(sf[mask], axis=-1), 99) > 2e-3
+        assert g.attrs["camera"] == "agentview" and g.attrs["task"] == "on_stove"
+    q = subprocess.run([sys.executable, "-m", "gdbench.cli", "sidecars", str(tmp_path / "nothing")],
+                       capture_output=True, text=True, cwd=REPO_DIR, timeout=60, check=False)
+    assert q.returncode == 2
