@@ -1,0 +1,1 @@
+"""Native models (PyTorch): GaussianDream. Imported only by the policies that use them."""
