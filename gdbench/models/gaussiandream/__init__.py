@@ -1,4 +1,13 @@
 """GaussianDream in PyTorch (seed paper, section 3 and appendices B-D), at configurable scale.
 
-Modules: :mod:`.renderer` (a differentiable 3D Gaussian renderer that runs on the CPU).
+- :mod:`.config`: every size as a field; ``small`` (CPU) and ``paper`` presets.
+- :mod:`.encoder`: multi-scale frame features pooled to the G x G grid.
+- :mod:`.temporal`: the GaussianDream queries and the Temporal Gaussian Evolution -> Z.
+- :mod:`.policy`: the multimodal prefix (+ Z) and the flow-matching action expert; without Z, the
+  base policy.
+- :mod:`.decoder`: the training-only Gaussian decoder and heads (static, depth, appearance,
+  velocity), depth unprojection.
+- :mod:`.renderer`: a differentiable Gaussian renderer (RGB, depth, alpha) for the CPU.
+
+Training (losses, stages, checkpoints), the policy adapter and ``ablate --train`` come next.
 """
