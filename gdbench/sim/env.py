@@ -49,6 +49,24 @@ def mat_to_quat(mat: np.ndarray) -> np.ndarray:
     return q
 
 
+def reset_options(options: dict[str, Any] | None, init_states: np.ndarray | None, env_id: str
+                  ) -> tuple[int | None, np.ndarray | None]:
+    """``reset`` options of every gdbench env: ``{"trial": i}`` (frozen init state i) or
+    ``{"state": s}``; returns (trial or None, the state to start from or None for a fresh one)."""
+    options = dict(options or {})
+    trial = options.pop("trial", None)
+    state = options.pop("state", None)
+    if options:
+        raise ValueError(f"unknown reset option(s) {sorted(options)}; valid options: trial, state")
+    if trial is None:
+        return None, state
+    if init_states is None:
+        raise ValueError(f"{env_id} has no frozen init states; reset without a trial")
+    if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or not 0 <= trial < len(init_states):
+        raise ValueError(f"trial must be an integer in [0, {len(init_states) - 1}], got {trial!r}")
+    return int(trial), init_states[int(trial)]
+
+
 class GdbenchEnv(gym.Env):
     """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
 
@@ -140,25 +158,9 @@ class GdbenchEnv(gym.Env):
 
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """:meth:`reset` without building an observation (no camera is rendered); returns ``info``."""
-        options = dict(options or {})
-        trial = options.pop("trial", None)
-        state = options.pop("state", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid options: trial, state")
-        if trial is not None:
-            if self.init_states is None:
-                raise ValueError(f"{self.task.env_id} has no frozen init states; reset without a trial")
-            if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or not (
-                0 <= trial < len(self.init_states)
-            ):
-                raise ValueError(f"trial must be an integer in [0, {len(self.init_states) - 1}], got {trial!r}")
-            state = self.init_states[int(trial)]
-            self._trial = int(trial)
-        elif state is None:
+        self._trial, state = reset_options(options, self.init_states, self.task.env_id)
+        if state is None:
             state = self.sample_state(self.np_random)
-            self._trial = None
-        else:
-            self._trial = None
         self.scene.restore(np.asarray(state, dtype=np.float64))
         self._init_hash = state_hash(state)
         self._steps = 0

@@ -166,23 +166,11 @@ class MetaWorldTaskEnv(gym.Env):
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """Start a trial (``{"trial": i}``), a given configuration (``{"state": rand_vec}``) or a
         fresh one drawn from the env's seed; no camera is rendered. Returns ``info``."""
-        options = dict(options or {})
-        trial = options.pop("trial", None)
-        state = options.pop("state", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid options: trial, state")
-        if trial is not None:
-            if self.init_states is None:
-                raise ValueError(f"{self.task.env_id} has no frozen init states; reset without a trial")
-            if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or not (
-                    0 <= trial < len(self.init_states)):
-                raise ValueError(f"trial must be an integer in [0, {len(self.init_states) - 1}], got {trial!r}")
-            state = self.init_states[int(trial)]
-            self._trial = int(trial)
-        else:
-            if state is None:
-                state = sample_rand_vec(self.task.env, int(self.np_random.integers(2**31)))
-            self._trial = None
+        from gdbench.sim.env import reset_options
+
+        self._trial, state = reset_options(options, self.init_states, self.task.env_id)
+        if state is None:
+            state = sample_rand_vec(self.task.env, int(self.np_random.integers(2**31)))
         self._set_config(state)
         obs, _ = self.mw.reset()
         self._obs = np.asarray(obs, dtype=np.float64)

@@ -267,19 +267,7 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     tasks: list[TaskSpec] = []
     seen: set[str] = set()
     for i, t in enumerate(raw_tasks):
-        label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
-        if not isinstance(t, dict):
-            raise ctx.err("expected a table", label, "tasks")
-        _check_keys(ctx, t, {"name", "instruction", "goal", "objects", "fixtures", "max_steps", "group"}, "", label)
-        tname = _get(ctx, t, "name", str, "", label)
-        if not _NAME.match(tname):
-            raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
-        if tname in seen:
-            raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")
-        seen.add(tname)
-        instruction = _get(ctx, t, "instruction", str, "", tname)
-        if not instruction.strip():
-            raise ctx.err("empty instruction", tname, "instruction")
+        tname, instruction = _task_head(ctx, t, i, seen, {"goal", "objects", "fixtures"})
         task_fixtures = {f.name: f for f in fixtures}
         for f in _fixtures(ctx, _get(ctx, t, "fixtures", dict, "", tname, default={}), tname, "fixtures."):
             task_fixtures[f.name] = f
@@ -333,6 +321,25 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
 FAMILIES = ("libero", "metaworld")
 
 
+def _task_head(ctx: _Ctx, t: Any, i: int, seen: set[str], keys: set[str]) -> tuple[str, str]:
+    """A task table's name (lower_snake_case, unique in the suite) and instruction; ``keys`` are the
+    family's own keys besides name, instruction, max_steps and group."""
+    label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
+    if not isinstance(t, dict):
+        raise ctx.err("expected a table", label, "tasks")
+    _check_keys(ctx, t, {"name", "instruction", "max_steps", "group", *keys}, "", label)
+    tname = _get(ctx, t, "name", str, "", label)
+    if not _NAME.match(tname):
+        raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
+    if tname in seen:
+        raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")
+    seen.add(tname)
+    instruction = _get(ctx, t, "instruction", str, "", tname)
+    if not instruction.strip():
+        raise ctx.err("empty instruction", tname, "instruction")
+    return tname, instruction
+
+
 def _parse_metaworld(ctx: _Ctx, data: dict[str, Any], path: Path, name: str, version: str, description: str,
                      max_steps: int, settle: int, trials: int, groups: list[str]) -> SuiteSpec:
     """A Meta-World suite: tasks name a Meta-World env (``env = "reach-v3"``) and an instruction."""
@@ -343,23 +350,11 @@ def _parse_metaworld(ctx: _Ctx, data: dict[str, Any], path: Path, name: str, ver
     tasks: list[TaskSpec] = []
     seen: set[str] = set()
     for i, t in enumerate(_get(ctx, data, "tasks", list, "")):
-        label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
-        if not isinstance(t, dict):
-            raise ctx.err("expected a table", label, "tasks")
-        _check_keys(ctx, t, {"name", "instruction", "env", "max_steps", "group"}, "", label)
-        tname = _get(ctx, t, "name", str, "", label)
-        if not _NAME.match(tname):
-            raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
-        if tname in seen:
-            raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")
-        seen.add(tname)
+        tname, instruction = _task_head(ctx, t, i, seen, {"env"})
         env = _get(ctx, t, "env", str, "", tname)
         if env not in known:
             raise ctx.err(f"unknown Meta-World env {env!r}{did_you_mean(env, known)}; valid: {choices_text(known, 8)}",
                           tname, "env")
-        instruction = _get(ctx, t, "instruction", str, "", tname)
-        if not instruction.strip():
-            raise ctx.err("empty instruction", tname, "instruction")
         group = _get(ctx, t, "group", str, "", tname, default="")
         if (groups and group not in groups) or (group and not groups):
             raise ctx.err(f"group {group!r} is not one of the suite's groups {groups}", tname, "group")
