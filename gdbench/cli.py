@@ -1,4 +1,4 @@
-"""The ``gdbench`` command: run, replay, serve, report, list, plan, doctor.
+"""The ``gdbench`` command: run, serve, report, ablate, replay, demos, sidecars, list, plan, doctor.
 
 User mistakes (unknown names, bad values, malformed files, unwritable folders) print one
 paragraph naming the problem and the valid choices and exit with code 2, never a traceback.
@@ -52,7 +52,7 @@ class _Group(click.Group):
 @click.option("--policies-dir", type=click.Path(file_okay=False), envvar="GDBENCH_POLICIES_DIR",
               help="Folder of policy cards (default: the checkout's policies/).")
 def cli(suites_dir: str | None, policies_dir: str | None) -> None:
-    """gdbench: seeded, resumable evaluation of manipulation policies on LIBERO-style suites."""
+    """gdbench: seeded, resumable evaluation of manipulation policies on LIBERO-style and Meta-World suites."""
     for option, value, env in (("--suites-dir", suites_dir, "GDBENCH_SUITES_DIR"),
                                ("--policies-dir", policies_dir, "GDBENCH_POLICIES_DIR")):
         if value:
@@ -442,7 +442,7 @@ def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host
 
 @cli.group()
 def report() -> None:
-    """Tables (and later plots) from stored runs."""
+    """Tables, plots and paired comparisons from stored runs."""
 
 
 def _formats(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
@@ -607,7 +607,7 @@ def list_policies() -> None:
 
     for name in available_policies():
         c = load_card(name)
-        click.echo(f"{name:14s} adapter={c.adapter:10s} {c.description}")
+        click.echo(f"{name:16s} adapter={c.adapter:16s} {c.description}")
 
 
 # ---------------------------------------------------------------------------- plan
