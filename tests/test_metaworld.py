@@ -122,3 +122,13 @@ def test_suite_file_mistakes(tmp_path: Path) -> None:
     bad.write_text('[suite]\nname = "mw"\nversion = "1"\nfamily = "metaworl"\nmax_steps = 500\n')
     with pytest.raises(SuiteFileError, match="unknown family 'metaworl' \\(did you mean 'metaworld'\\?\\)"):
         load_suite(bad)
+
+
+def test_replay_of_a_metaworld_episode(tmp_path: Path) -> None:
+    p = gdbench("run", "--suite", "metaworld_mt10", "--task", "reach", "--policy", "metaworld-expert", "--trials", "1",
+                "--workers", "1", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in (tmp_path / "runs").iterdir() if d.is_dir()]
+    q = gdbench("replay", str(run_dir), "--task", "reach", "--trial", "0", "--out", str(tmp_path / "r.rrd"))
+    assert q.returncode == 0, q.stderr
+    assert "identical to the stored episode" in q.stdout and (tmp_path / "r.rrd").stat().st_size > 0

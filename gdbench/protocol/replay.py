@@ -44,8 +44,8 @@ def replay_episode(run_dir: str | Path, task_name: str, trial: int, out: str | P
     from gdbench.record.hook import RecordingHook, make_hook
     from gdbench.record.rerun_rec import RerunRecorder
     from gdbench.seeding import trial_seed
-    from gdbench.sim.env import GdbenchEnv
     from gdbench.suites.init_states import load_task_states
+    from gdbench.suites.registry import build_env
     from gdbench.suites.spec import load_suite
 
     store = RunStore.open(run_dir, repair=False)
@@ -66,8 +66,8 @@ def replay_episode(run_dir: str | Path, task_name: str, trial: int, out: str | P
     hook = make_hook(store.run_dir, suite.name, task_name, trial, video=video, video_max=trial + 1)
     recorders = (hook.recorders if hook else []) + [RerunRecorder(path)]
     hook = RecordingHook(recorders)
-    env = GdbenchEnv(task, init_states=load_task_states(task), cameras=(), privileged=True,
-                     depth=bool(cfg.get("observation", {}).get("depth", False)))
+    env = build_env(task, init_states=load_task_states(task), cameras=(), privileged=True,
+                    depth=bool(cfg.get("observation", {}).get("depth", False)))
     try:
         result = run_episode(env, policy, task, trial, str(cfg.get("policy", "replay")), int(cfg["policy_seed"]),
                              trial_seed(suite.name, task_name, trial), recorder=hook)
