@@ -67,6 +67,16 @@ def reset_options(options: dict[str, Any] | None, init_states: np.ndarray | None
     return int(trial), init_states[int(trial)]
 
 
+def checked_action(action: np.ndarray, size: int, layout: str) -> np.ndarray:
+    """The action as a finite float64 vector of ``size`` values (``layout`` names them in errors)."""
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    if a.shape != (size,):
+        raise ValueError(f"action must have {size} values ({layout}), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+    return a
+
+
 class GdbenchEnv(gym.Env):
     """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
 
@@ -186,11 +196,7 @@ class GdbenchEnv(gym.Env):
     # ------------------------------------------------------------------ fast path
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step without building an observation: (reward, terminated, truncated, info)."""
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (7,):
-            raise ValueError(f"action must have 7 values (dx dy dz, rx ry rz, gripper), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        a = checked_action(action, 7, "dx dy dz, rx ry rz, gripper")
         self.scene.control_step(np.clip(a, -1.0, 1.0))
         self._steps += 1
         truth = self._evaluate()
@@ -216,11 +222,7 @@ class GdbenchEnv(gym.Env):
                 priv[k] = np.concatenate([opos[i], oquat[i], [qpos[scene.part_qpos_adr[k]]]])
             priv["eef"] = np.concatenate([pos, quat])
             obs["privileged"] = priv
-        for cam in self.cameras if cameras is None else cameras:
-            r = self._renderer()
-            obs[f"{cam}_image"] = r.rgb(scene.mj_data, cam)
-            if self.depth:
-                obs[f"{cam}_depth"] = r.depth(scene.mj_data, cam)
+        obs.update(self.render_views(self.cameras if cameras is None else cameras, depth=self.depth))
         return obs
 
     def render_views(self, cameras: tuple[str, ...] = CAMERAS, image_size: int | None = None,

@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from gdbench.sim.env import checked_action, reset_options
 from gdbench.sim.scene import state_hash
 from gdbench.suites.errors import GdbenchError, UnknownNameError
 
@@ -166,8 +167,6 @@ class MetaWorldTaskEnv(gym.Env):
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """Start a trial (``{"trial": i}``), a given configuration (``{"state": rand_vec}``) or a
         fresh one drawn from the env's seed; no camera is rendered. Returns ``info``."""
-        from gdbench.sim.env import reset_options
-
         self._trial, state = reset_options(options, self.init_states, self.task.env_id)
         if state is None:
             state = sample_rand_vec(self.task.env, int(self.np_random.integers(2**31)))
@@ -199,11 +198,7 @@ class MetaWorldTaskEnv(gym.Env):
     # ------------------------------------------------------------------ fast path
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step: (reward, terminated on success, truncated at the budget, info)."""
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (ACTION_DIM,):
-            raise ValueError(f"action must have 4 values (dx dy dz, gripper), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        a = checked_action(action, ACTION_DIM, "dx dy dz, gripper")
         obs, reward, _, _, mw_info = self.mw.step(np.clip(a, -1.0, 1.0).astype(np.float32))
         self._obs = np.asarray(obs, dtype=np.float64)
         self._steps += 1
@@ -213,11 +208,7 @@ class MetaWorldTaskEnv(gym.Env):
 
     def observe(self, cameras: tuple[str, ...] | None = None) -> dict[str, Any]:
         obs: dict[str, Any] = {"state": self._obs.copy(), "instruction": self.task.instruction}
-        for cam in self.cameras if cameras is None else cameras:
-            r = self._renderer()
-            obs[f"{cam}_image"] = r.rgb(self.mw.data, cam)
-            if self.depth:
-                obs[f"{cam}_depth"] = r.depth(self.mw.data, cam)
+        obs.update(self.render_views(self.cameras if cameras is None else cameras, depth=self.depth))
         return obs
 
     def render_views(self, cameras: tuple[str, ...] = VIEW_CAMERAS, image_size: int | None = None,
