@@ -355,7 +355,8 @@ def replay(run_ref: str, task_name: str, trial: int, out: str | None, open_viewe
 @click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
 @click.option("--episodes", type=int, default=50, show_default=True, callback=_positive,
               help="Successful demos per task.")
-@click.option("--image-size", type=int, default=128, show_default=True, callback=_positive, help="Render size.")
+@click.option("--image-size", type=int, default=96, show_default=True, callback=_positive,
+              help="Render size (the small native model's input size, 96; it must match the model's).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for <suite>/<task>.hdf5.")
 def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int, out: str) -> None:
     """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
@@ -390,6 +391,88 @@ def sidecars(demo_dir: str) -> None:
     for f in files:
         bar.write(f"{f.name}: {write_sidecars(f, progress=bar.update)}")
     bar.close()
+
+
+# ---------------------------------------------------------------------------- train
+
+
+def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    from gdbench.models.gaussiandream.train import VARIANTS
+
+    if value not in VARIANTS:
+        raise click.BadParameter(f"unknown variant {value!r}; valid: {', '.join(VARIANTS)} (full: the whole "
+                                 f"objective; A-D: the paper's ablation rows; base: the policy without Z)")
+    return value
+
+
+@cli.command()
+@click.option("--data", "data_dir", required=True, type=click.Path(exists=True),
+              help="Demos folder (gdbench demos, with gdbench sidecars unless --variant base).")
+@click.option("--variant", default="full", show_default=True, callback=_train_variant,
+              help="full | A | B | C | D (the paper's ablation rows) | base (no Z, no Gaussian objective).")
+@click.option("--steps", type=int, default=3000, show_default=True, callback=_positive, help="Optimiser steps.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Checkpoint folder.")
+@click.option("--scale", type=click.Choice(["small", "paper"]), default="small", show_default=True,
+              help="Model sizes: small (a CPU) or the paper's.")
+@click.option("--resume", is_flag=True, help="Continue the checkpoint in --out exactly where it stopped.")
+@click.option("--batch", type=int, default=16, show_default=True, callback=_positive)
+@click.option("--lr", type=float, default=3e-4, show_default=True, help="Peak learning rate (AdamW).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--task", "tasks", multiple=True, help="Only these tasks' demo files (repeatable).")
+@click.option("--max-demos", type=int, callback=_positive, help="At most this many demos per task.")
+@click.option("--threads", type=int, default=1, show_default=True, callback=_positive, help="torch CPU threads.")
+@click.option("--checkpoint-every", type=int, default=200, show_default=True, callback=_positive)
+@click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
+              help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
+def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
+          seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int, checkpoint_every: int,
+          model_sets: tuple[str, ...]) -> None:
+    """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
+    import torch
+    from tqdm import tqdm
+
+    from gdbench.models.gaussiandream.config import GDConfig
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta
+    from gdbench.models.gaussiandream.train import train as run_training
+    from gdbench.policies.registry import parse_policy_args
+
+    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
+    bad = [a for a in model_sets if "=" not in a]
+    if bad:
+        raise click.BadParameter(f"{bad[0]!r}: expected FIELD=VALUE", param_hint="--set")
+    overrides = parse_policy_args(model_sets)
+    for k in overrides:
+        if k not in fields:
+            from gdbench.suites.errors import did_you_mean
+
+            raise click.BadParameter(f"unknown model field {k!r}{did_you_mean(k, sorted(fields))}; valid: "
+                                     f"{', '.join(sorted(fields))}", param_hint="--set")
+    try:
+        model_cfg = GDConfig.from_dict({**GDConfig.preset(scale).to_dict(), **overrides})
+    except (TypeError, ValueError) as e:
+        raise click.BadParameter(str(e), param_hint="--set") from None
+    torch.set_num_threads(threads)
+    cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed,
+                      render_batch=min(TrainConfig.render_batch, batch))
+    start = int(read_meta(Path(out))["step"]) if resume else 0
+    if resume:
+        steps = int(read_meta(Path(out))["train"]["steps"])
+    bar = tqdm(total=steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
+    t0 = time.perf_counter()
+
+    def progress(logs: dict[str, float]) -> None:
+        bar.update(1)
+        keys = ("stage", "loss", "action", "render", "depth", "flow", "render_future", "depth_future")
+        bar.set_postfix({k: (int(logs[k]) if k == "stage" else f"{logs[k]:.3f}") for k in keys if k in logs})
+
+    tr = run_training(Path(data_dir), Path(out), model_cfg, cfg, resume=resume,
+                      checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress)
+    bar.close()
+    dt = time.perf_counter() - t0
+    done = tr.step - start
+    click.echo(f"{out}: variant {tr.cfg.variant}, step {tr.step}, {len(tr.data)} samples from "
+               f"{len(tr.data.demos)} demos; {done} steps in {dt:.0f} s ({done * tr.cfg.batch / max(dt, 1e-9):.1f} "
+               f"samples/s)")
 
 
 # ---------------------------------------------------------------------------- serve

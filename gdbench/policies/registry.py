@@ -28,6 +28,7 @@ ADAPTERS: dict[str, str] = {
     "replay": "gdbench.policies.baselines:ReplayPolicy",
     "remote": "gdbench.policies.remote:RemotePolicy",
     "metaworld_expert": "gdbench.policies.metaworld_expert:MetaWorldExpert",
+    "gaussiandream_native": "gdbench.policies.native:NativeGaussianDream",
     "python": "",  # params["factory"] = "module:callable"
 }
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

@@ -16,7 +16,7 @@ from typing import Any
 class GDConfig:
     image_size: int = 96  # square input frames (the convention's images, resized)
     history: tuple[int, ...] = (10, 5, 0)  # context frame offsets, oldest first
-    grid: int = 8  # G: queries and pooled patches per side (paper 32)
+    grid: int = 6  # G: queries and pooled patches per side (paper 32; 96 px / stride 16 = 6)
     temporal_width: int = 96  # TGE width (paper 512)
     prefix_width: int = 128  # query / prefix width (paper 2048, the VLM's)
     layers: int = 2  # TGE blocks (paper 12)
@@ -29,9 +29,9 @@ class GDConfig:
     expert_width: int = 128  # the action expert (paper 1024)
     expert_layers: int = 2
     prompt_tokens: int = 48  # UTF-8 bytes of the instruction (a tokenizer that needs no download)
-    decoder_channels: tuple[int, ...] = (64, 48, 32)  # after each upsampling block (paper 512, 256, 128)
+    decoder_channels: tuple[int, ...] = (48, 32, 24)  # after each upsampling block (paper 512, 256, 128)
     horizons: int = 5  # future horizons t+1 .. t+5
-    velocity_scale: float = 0.05  # metres: tanh output scale of the velocity head
+    velocity_scale: float = 0.1  # metres at the last horizon: tanh scale of the velocity head (2 cm per step)
     use_prefix: bool = True  # False: the base policy without Z (the pi0.5-style row)
     denoise_steps: int = 10  # Euler steps at inference
     extra: dict[str, Any] = field(default_factory=dict)

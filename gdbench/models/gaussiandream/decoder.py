@@ -72,6 +72,8 @@ class GaussianDecoder(nn.Module):
         self.horizon = nn.Parameter(torch.zeros(cfg.horizons, c3, 1, 1))
         self.vel_res = nn.Sequential(nn.Conv2d(c3, c3, 3, 1, 1), _gn(c3), nn.GELU(), nn.Conv2d(c3, c3, 3, 1, 1), _gn(c3))
         self.vel_out = nn.Sequential(nn.Conv2d(c3, c3, 3, 1, 1), _gn(c3), nn.GELU(), nn.Conv2d(c3, 3, 1))
+        nn.init.zeros_(self.vel_out[-1].weight)  # start from a still scene (most pixels do not move)
+        nn.init.zeros_(self.vel_out[-1].bias)
 
     def feature_map(self, z: torch.Tensor) -> torch.Tensor:
         b, _, p = z.shape
@@ -83,10 +85,11 @@ class GaussianDecoder(nn.Module):
             maps.append(x)
         return self.fusion(maps)
 
-    def forward(self, z: torch.Tensor, rgb: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, z: torch.Tensor, rgb: torch.Tensor, horizons: int | None = None) -> dict[str, torch.Tensor]:
         """``z`` (B, G*G, P), ``rgb`` (B, 3, H, W) the current frame -> per-pixel Gaussian maps at 8G x 8G:
         quats (B, 4, S, S), scales (B, 3, S, S), opacity (B, 1, S, S), depth (B, 1, S, S), colour
-        (B, C, S, S) and velocity (B, horizons, 3, S, S) in metres."""
+        (B, C, S, S) and velocity (B, horizons, 3, S, S) in metres (only the first ``horizons``, when
+        given: the curriculum's active ones)."""
         f = self.feature_map(z)
         s = f.shape[-1]
         geo = self.static(f)
@@ -94,7 +97,7 @@ class GaussianDecoder(nn.Module):
         colour = torch.sigmoid(self.appearance(torch.cat([f, self.rgb_in(rgb_s)], dim=1)))
         base = self.vel_proj(f)
         vel = []
-        for d in range(self.cfg.horizons):
+        for d in range(self.cfg.horizons if horizons is None else min(horizons, self.cfg.horizons)):
             h = base + self.horizon[d]
             h = h + self.vel_res(h)
             alpha = (d + 1) / self.cfg.horizons

@@ -113,11 +113,13 @@ class GaussianDreamPolicyNet(nn.Module):
         return ((self.velocity(x, tau, prefix, mask) - (eps - actions)) ** 2).mean()
 
     @torch.no_grad()
-    def sample(self, prefix: torch.Tensor, mask: torch.Tensor, generator: torch.Generator | None = None
-               ) -> torch.Tensor:
-        """Euler integration from noise (tau = 1) to an action chunk (tau = 0): (B, chunk, action_dim)."""
+    def sample(self, prefix: torch.Tensor, mask: torch.Tensor, generator: torch.Generator | None = None,
+               noise: torch.Tensor | None = None) -> torch.Tensor:
+        """Euler integration from noise (tau = 1) to an action chunk (tau = 0): (B, chunk, action_dim).
+        ``noise`` (B, chunk, action_dim) the starting point, else drawn from ``generator``."""
         b = prefix.shape[0]
-        x = torch.randn((b, self.cfg.chunk, self.cfg.action_dim), generator=generator).to(prefix)
+        x = noise.to(prefix) if noise is not None else torch.randn(
+            (b, self.cfg.chunk, self.cfg.action_dim), generator=generator).to(prefix)
         steps = self.cfg.denoise_steps
         for i in range(steps):
             tau = torch.full((b,), 1.0 - i / steps, dtype=prefix.dtype, device=prefix.device)

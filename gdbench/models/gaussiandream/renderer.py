@@ -112,3 +112,57 @@ def _render_gsplat(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tenso
                                   cam.width, cam.height, render_mode="RGB+ED")
     a = alpha[0, ..., 0]
     return {"rgb": out[0, ..., :-1], "depth": out[0, ..., -1] * a, "alpha": a}  # ED is normalised by alpha
+
+
+def render_pixel_aligned(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, opacities: torch.Tensor,
+                         colors: torch.Tensor, K: torch.Tensor, radius: int = 3) -> dict[str, torch.Tensor]:
+    """Render pixel-aligned Gaussian maps (one Gaussian born on each pixel's ray) into their own
+    S x S image, each pixel compositing only the Gaussians born within ``radius`` map pixels of it.
+
+    ``means`` (B, 3, S, S) camera-frame centres (OpenCV axes), ``quats`` (B, 4, S, S), ``scales``
+    (B, 3, S, S), ``opacities`` (B, 1, S, S), ``colors`` (B, C, S, S), ``K`` (B, 3, 3) the S x S
+    image's intrinsics -> ``rgb`` (B, C, S, S), ``depth`` (B, S, S) composited, ``alpha`` (B, S, S).
+    The compositing is :func:`render_dense`'s, front to back per pixel; it equals the dense render
+    whenever every footprint (and, for moved Gaussians, every displacement) stays inside the
+    window, at a cost of ``(2 radius + 1)^2`` Gaussians per pixel instead of all ``S^2``: what lets
+    the decoder's full-resolution maps be rendered every training step on a CPU.
+    """
+    import torch.nn.functional as F
+
+    b, _, s, _ = means.shape
+    x, y = means[:, 0], means[:, 1]
+    z = means[:, 2].clamp_min(NEAR)
+    fx, fy = K[:, 0, 0, None, None], K[:, 1, 1, None, None]
+    cx, cy = K[:, 0, 2, None, None], K[:, 1, 2, None, None]
+    mu_u, mu_v = fx * x / z + cx, fy * y / z + cy
+    rot = quat_to_rotmat(quats.permute(0, 2, 3, 1).reshape(-1, 4))
+    m = rot * scales.permute(0, 2, 3, 1).reshape(-1, 1, 3)
+    cov = m @ m.transpose(1, 2)
+    zf, xf, yf = z.reshape(-1), x.reshape(-1), y.reshape(-1)
+    fxf, fyf = fx.expand(b, s, s).reshape(-1), fy.expand(b, s, s).reshape(-1)
+    zeros = torch.zeros_like(zf)
+    J = torch.stack([torch.stack([fxf / zf, zeros, -fxf * xf / zf**2], -1),
+                     torch.stack([zeros, fyf / zf, -fyf * yf / zf**2], -1)], dim=1)
+    cov2 = J @ cov @ J.transpose(1, 2) + LOW_PASS * torch.eye(2, dtype=means.dtype, device=means.device)
+    a, bb, c = cov2[:, 0, 0], cov2[:, 0, 1], cov2[:, 1, 1]
+    det = (a * c - bb * bb).clamp_min(1e-12)
+    inv = torch.stack([c / det, -bb / det, a / det], dim=1).reshape(b, s, s, 3).permute(0, 3, 1, 2)
+    visible = (means[:, 2:3] > NEAR).to(means.dtype)
+    nc = colors.shape[1]
+    attrs = torch.cat([mu_u[:, None], mu_v[:, None], inv, means[:, 2:3], opacities * visible, colors], dim=1)
+    k = 2 * radius + 1
+    win = F.unfold(attrs, k, padding=radius).reshape(b, attrs.shape[1], k * k, s * s)  # zero opacity outside
+    ys = torch.arange(s, dtype=means.dtype, device=means.device)
+    py, px = torch.meshgrid(ys, ys, indexing="ij")
+    wu, wv, ia, ib, ic, depth, op = win[:, :7].unbind(1)  # one backward for all (not a select each)
+    du = px.reshape(1, 1, -1) - wu  # (B, k*k, P)
+    dv = py.reshape(1, 1, -1) - wv
+    power = -0.5 * (du * du * ia + 2 * du * dv * ib + dv * dv * ic)
+    alpha = (op * torch.exp(power.clamp(max=0.0))).clamp(max=MAX_ALPHA)
+    order = torch.argsort(torch.where(op > 0, depth, torch.full_like(depth, float("inf"))), dim=1)
+    alpha, depth = torch.gather(alpha, 1, order), torch.gather(depth, 1, order)
+    col = torch.gather(win[:, 7:], 2, order[:, None].expand(-1, nc, -1, -1))
+    trans = torch.cumprod(torch.cat([torch.ones_like(alpha[:, :1]), 1 - alpha[:, :-1]], dim=1), dim=1)
+    w = alpha * trans  # (B, k*k, P)
+    return {"rgb": (w[:, None] * col).sum(2).reshape(b, nc, s, s), "depth": (w * depth).sum(1).reshape(b, s, s),
+            "alpha": w.sum(1).reshape(b, s, s)}
