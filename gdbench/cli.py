@@ -12,6 +12,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -232,9 +233,20 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
 @click.option("--workers", type=int, callback=_positive, help="Worker processes (default: all cores).")
 @click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
 @click.option("--report-only", is_flag=True, help="Only build the grid from the runs that exist.")
+@click.option("--train", "train_variants", is_flag=True,
+              help="Train every variant natively first (gdbench train on --data, the same seed and steps; the "
+                   "variant's switches pick the objective), then evaluate its checkpoint in-process.")
+@click.option("--data", "data_dir", type=click.Path(exists=True), help="With --train: the demos folder.")
+@click.option("--steps", type=int, default=3000, show_default=True, callback=_positive,
+              help="With --train: optimiser steps per variant.")
+@click.option("--threads", type=int, default=1, show_default=True, callback=_positive,
+              help="With --train: torch CPU threads.")
+@click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
+              help="With --train: override a model size of the small preset (JSON value).")
 @click.pass_context
 def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: tuple[str, ...], trials: int | None,
-           workers: int | None, out: str | None, report_only: bool) -> None:
+           workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
+           steps: int, threads: int, model_sets: tuple[str, ...]) -> None:
     """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
     from gdbench.paths import ablations_dir, reference_dir
     from gdbench.protocol.store import RunStore
@@ -256,6 +268,14 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
     spec = dataclasses.replace(spec, suites=tuple(suites) or spec.suites, tasks=tuple(tasks) or spec.tasks,
                                trials=trials or spec.trials)
     root = Path(out) if out else results_dir()
+    if train_variants and not report_only:
+        if not data_dir:
+            raise click.BadParameter("--train needs --data DIR (demos from gdbench demos + gdbench sidecars)",
+                                     param_hint="--data")
+        model_cfg = _model_config("small", model_sets)
+        spec = dataclasses.replace(spec, variants=tuple(
+            _train_ablation_variant(spec.name, v, Path(data_dir), root, steps, threads, model_cfg)
+            for v in spec.variants))
     run_dirs = []
     for v in spec.variants:
         for suite in spec.suites:
@@ -291,6 +311,37 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
             click.echo(f"wrote {out_dir / name}")
     except OSError as exc:
         raise ReportError(f"cannot write the grid to {out_dir}: {exc.strerror or exc}") from exc
+
+
+def _train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
+                            model_cfg: Any) -> Any:
+    """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
+    runs that checkpoint through the gaussiandream-native card."""
+    import torch
+    from tqdm import tqdm
+
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
+    from gdbench.models.gaussiandream.train import train as run_training
+    from gdbench.suites.errors import GdbenchError
+
+    torch.set_num_threads(threads)
+    ckpt = root / "checkpoints" / spec / v.name
+    cfg = TrainConfig(variant="full", steps=steps, seed=v.seed, switches=switches_for(v.on))
+    done = 0
+    if (ckpt / "checkpoint.json").is_file():
+        meta = read_meta(ckpt)
+        if int(meta["train"]["steps"]) != steps:
+            raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
+                               f"--steps {meta['train']['steps']} or delete it")
+        done = int(meta["step"])
+    if done < steps:
+        click.echo(f"== {spec}: training variant {v.name} ({', '.join(v.on) or 'no Gaussian objective'}) "
+                   f"-> {ckpt}")
+        bar = tqdm(total=steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
+        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0,
+                     progress=lambda logs: bar.update(1))
+        bar.close()
+    return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
 
 
 # ---------------------------------------------------------------------------- replay
@@ -405,6 +456,27 @@ def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> st
     return value
 
 
+def _model_config(scale: str, sets: tuple[str, ...]) -> Any:
+    """The preset's GDConfig with ``--set FIELD=VALUE`` overrides (usage errors name the field)."""
+    from gdbench.models.gaussiandream.config import GDConfig
+    from gdbench.policies.registry import parse_policy_args
+    from gdbench.suites.errors import did_you_mean
+
+    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
+    bad = [a for a in sets if "=" not in a]
+    if bad:
+        raise click.BadParameter(f"{bad[0]!r}: expected FIELD=VALUE", param_hint="--set")
+    overrides = parse_policy_args(sets)
+    for k in overrides:
+        if k not in fields:
+            raise click.BadParameter(f"unknown model field {k!r}{did_you_mean(k, sorted(fields))}; valid: "
+                                     f"{', '.join(sorted(fields))}", param_hint="--set")
+    try:
+        return GDConfig.from_dict({**GDConfig.preset(scale).to_dict(), **overrides})
+    except (TypeError, ValueError) as e:
+        raise click.BadParameter(str(e), param_hint="--set") from None
+
+
 @cli.command()
 @click.option("--data", "data_dir", required=True, type=click.Path(exists=True),
               help="Demos folder (gdbench demos, with gdbench sidecars unless --variant base).")
@@ -417,6 +489,8 @@ def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> st
 @click.option("--resume", is_flag=True, help="Continue the checkpoint in --out exactly where it stopped.")
 @click.option("--batch", type=int, default=16, show_default=True, callback=_positive)
 @click.option("--lr", type=float, default=3e-4, show_default=True, help="Peak learning rate (AdamW).")
+@click.option("--stage1-fraction", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.25, show_default=True,
+              help="Share of the steps in Stage I (Gaussian objective only, horizons growing 1..5).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--task", "tasks", multiple=True, help="Only these tasks' demo files (repeatable).")
 @click.option("--max-demos", type=int, callback=_positive, help="At most this many demos per task.")
@@ -425,34 +499,18 @@ def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> st
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
               help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
 def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
-          seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int, checkpoint_every: int,
+          stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int, checkpoint_every: int,
           model_sets: tuple[str, ...]) -> None:
     """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
     import torch
     from tqdm import tqdm
 
-    from gdbench.models.gaussiandream.config import GDConfig
     from gdbench.models.gaussiandream.train import TrainConfig, read_meta
     from gdbench.models.gaussiandream.train import train as run_training
-    from gdbench.policies.registry import parse_policy_args
 
-    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
-    bad = [a for a in model_sets if "=" not in a]
-    if bad:
-        raise click.BadParameter(f"{bad[0]!r}: expected FIELD=VALUE", param_hint="--set")
-    overrides = parse_policy_args(model_sets)
-    for k in overrides:
-        if k not in fields:
-            from gdbench.suites.errors import did_you_mean
-
-            raise click.BadParameter(f"unknown model field {k!r}{did_you_mean(k, sorted(fields))}; valid: "
-                                     f"{', '.join(sorted(fields))}", param_hint="--set")
-    try:
-        model_cfg = GDConfig.from_dict({**GDConfig.preset(scale).to_dict(), **overrides})
-    except (TypeError, ValueError) as e:
-        raise click.BadParameter(str(e), param_hint="--set") from None
+    model_cfg = _model_config(scale, model_sets)
     torch.set_num_threads(threads)
-    cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed,
+    cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed, stage1_fraction=stage1_fraction,
                       render_batch=min(TrainConfig.render_batch, batch))
     start = int(read_meta(Path(out))["step"]) if resume else 0
     if resume:

@@ -244,3 +244,41 @@ def test_missing_sidecars_is_a_clear_error(tmp_path: Path, demos: Path) -> None:
     with pytest.raises(Exception, match="no sidecars"):
         load_data(tmp_path, TINY, FAST)
     load_data(tmp_path, TINY, replace(FAST, variant="base"))  # the base policy needs none
+
+
+def test_ablate_trains_each_variant_and_writes_the_grid(demos: Path, tmp_path: Path) -> None:
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('''[ablation]
+name = "tiny"
+suites = ["libero_object"]
+switches = ["Current Reconstruction", "Future Prediction", "Rendering Branch", "Depth Branch"]
+tasks = ["alphabet_soup"]
+trials = 1
+
+[[variants]]
+name = "A"
+policy = "gaussiandream"
+on = ["Current Reconstruction"]
+
+[[variants]]
+name = "full"
+policy = "gaussiandream"
+on = ["Current Reconstruction", "Future Prediction", "Rendering Branch", "Depth Branch"]
+''')
+    tiny = [x for k, v in TINY.to_dict().items() if k != "extra" and v != getattr(GDConfig(), k)
+            for x in ("--set", f"{k}={json.dumps(v)}")]
+    out = tmp_path / "results"
+    args = ("ablate", "--spec", str(spec), "--train", "--data", str(demos), "--steps", "3", "--workers", "1",
+            "--out", str(out), *tiny)
+    p = _cli(*args)
+    assert p.returncode == 0, p.stderr
+    for v, on in (("A", {"current"}), ("full", {"current", "future", "render", "depth"})):
+        meta = json.loads((out / "checkpoints" / "tiny" / v / "checkpoint.json").read_text())
+        assert meta["step"] == 3 and {k for k, x in meta["train"]["switches"].items() if x} == on
+        run = json.loads((out / "runs" / f"ablate-tiny-{v}-libero_object" / "run.json").read_text())
+        assert run["config"]["policy_adapter"] == "gaussiandream_native"
+        assert run["config"]["policy_params"]["checkpoint"] == str(out / "checkpoints" / "tiny" / v)
+    grid = (out / "ablations" / "tiny" / "grid.md").read_text()
+    assert "|  | A | full |" in grid and "| Future Prediction | ✗ | ✓ |" in grid
+    p = _cli(*args[:7], "5", *args[8:])  # other steps than the checkpoints': refused, not retrained
+    assert p.returncode == 2 and "trained for 3 steps, not 5" in p.stderr, p.stderr

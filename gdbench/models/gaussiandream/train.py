@@ -48,6 +48,15 @@ SWITCH_NAMES = {"Current Reconstruction": "current", "Future Prediction": "futur
                 "Depth Branch": "depth"}
 
 
+def switches_for(on: tuple[str, ...] | list[str]) -> Switches:
+    """The training switches of an ablation variant whose ``on`` list names the paper's switches."""
+    unknown = [n for n in on if n not in SWITCH_NAMES]
+    if unknown:
+        raise DataError(f"switch(es) {unknown} have no training counterpart; gdbench train knows "
+                        f"{', '.join(SWITCH_NAMES)}")
+    return Switches(**{field: name in on for name, field in SWITCH_NAMES.items()})
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     variant: str = "full"
