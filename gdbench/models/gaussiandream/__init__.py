@@ -8,6 +8,8 @@
 - :mod:`.decoder`: the training-only Gaussian decoder and heads (static, depth, appearance,
   velocity), depth unprojection.
 - :mod:`.renderer`: a differentiable Gaussian renderer (RGB, depth, alpha) for the CPU.
+- :mod:`.data`: training samples from demos and sidecars; :mod:`.losses`: the Gaussian objective and
+  its ablation switches; :mod:`.train`: Stage I / II training and checkpoints (``gdbench train``).
 
-Training (losses, stages, checkpoints), the policy adapter and ``ablate --train`` come next.
+The inference adapter is :mod:`gdbench.policies.native` (card ``gaussiandream-native``).
 """

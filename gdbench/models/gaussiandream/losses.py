@@ -60,7 +60,7 @@ def _pool(x: torch.Tensor, size: int) -> torch.Tensor:
     return x if x.shape[-1] == size else F.adaptive_avg_pool2d(x, size)
 
 
-def _render(maps: dict[str, torch.Tensor], centres: torch.Tensor, K: torch.Tensor, size: int, radius: int
+def render_maps(maps: dict[str, torch.Tensor], centres: torch.Tensor, K: torch.Tensor, size: int, radius: int
             ) -> dict[str, torch.Tensor]:
     quats = F.normalize(_pool(maps["quats"], size), dim=1)
     return render_pixel_aligned(_pool(centres, size), quats, _pool(maps["scales"], size),
@@ -89,7 +89,7 @@ def gd_loss(maps: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], K_map
     Kr = K_render.expand(b, 3, 3)
     if sw.current:
         if sw.render:
-            cur = _render(maps, centres, Kr, r, radius)
+            cur = render_maps(maps, centres, Kr, r, radius)
             terms["render"] = wts.render * (cur["rgb"] - batch["rgb_r"]).abs().mean()
             if sw.depth:
                 terms["depth"] = wts.depth * ((_rendered_depth(cur) - batch["depth_r"]).abs().mean()
@@ -116,7 +116,7 @@ def gd_loss(maps: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], K_map
                 scale = p[rows].sum(1)  # unbiased for sum_D w_D (...)
                 moved = centres[rows] + vel[rows, pick]
                 sub = {k: v[rows] for k, v in maps.items()}
-                fut = _render(sub, moved, Kr[rows], r, radius)
+                fut = render_maps(sub, moved, Kr[rows], r, radius)
                 rgb_t = batch["rgb_fut"][rows, pick]
                 terms["render_future"] = wts.render_future * (
                     (fut["rgb"] - rgb_t).abs().mean(dim=(1, 2, 3)) * scale).sum() / b
