@@ -8,7 +8,8 @@ import math
 import pytest
 import torch
 
-from gdbench.models.gaussiandream.renderer import Camera, quat_to_rotmat, render_dense
+from gdbench.models.gaussiandream.decoder import unproject
+from gdbench.models.gaussiandream.renderer import Camera, quat_to_rotmat, render_dense, render_pixel_aligned
 
 torch.manual_seed(0)
 
@@ -97,3 +98,29 @@ def test_front_gaussian_hides_the_back_one() -> None:
     centre = out["rgb"][4, 4]
     assert centre[0] > 0.95 and centre[2] < 0.05
     assert out["depth"][4, 4] / out["alpha"][4, 4] == pytest.approx(1.0, abs=0.05)
+
+
+def test_pixel_aligned_window_render_equals_the_dense_render() -> None:
+    """Gaussians born on their pixels' rays (as the decoder's), small and slightly moved: the
+    windowed render equals the dense one (every footprint inside the window), and gradients flow."""
+    torch.manual_seed(0)
+    b, s = 2, 12
+    K = torch.tensor([[16.0, 0, 5.5], [0, 16.0, 5.5], [0, 0, 1]]).expand(b, 3, 3)
+    depth = 1.5 + 0.3 * torch.rand(b, 1, s, s)
+    centres = unproject(depth, K, s).reshape(b, s, s, 3).permute(0, 3, 1, 2) + 0.005 * torch.randn(b, 3, s, s)
+    centres.requires_grad_(True)
+    quats, scales = torch.randn(b, 4, s, s), torch.rand(b, 3, s, s) * 0.02 + 0.01
+    opac, colours = torch.rand(b, 1, s, s) * 0.9, torch.rand(b, 3, s, s)
+    out = render_pixel_aligned(centres, quats, scales, opac, colours, K, radius=4)
+    for i in range(b):
+        flat = [x[i].reshape(x.shape[1], -1).T for x in (centres, quats, scales, opac, colours)]
+        ref = render_dense(flat[0], flat[1], flat[2], flat[3][:, 0], flat[4], Camera(K[i], torch.eye(4), s, s))
+        torch.testing.assert_close(out["rgb"][i], ref["rgb"].permute(2, 0, 1), atol=1e-5, rtol=0)
+        torch.testing.assert_close(out["depth"][i], ref["depth"], atol=1e-5, rtol=0)
+        torch.testing.assert_close(out["alpha"][i], ref["alpha"], atol=1e-5, rtol=0)
+    out["depth"].sum().backward()
+    assert centres.grad is not None and torch.isfinite(centres.grad).all() and centres.grad.abs().sum() > 0
+    # a window too small to hold the footprints is what it says: it loses coverage
+    small = render_pixel_aligned(centres.detach(), quats, scales * 8, opac, colours, K, radius=0)
+    big = render_pixel_aligned(centres.detach(), quats, scales * 8, opac, colours, K, radius=4)
+    assert (small["alpha"] < big["alpha"] - 1e-3).any()
