@@ -5,7 +5,7 @@ queries and TGE, prefix transformer, Gaussian decoder) on the Gaussian objective
 the active horizons from 1 to all; Stage II adds the action loss: ``L = L_act + lambda_GD L_GD``.
 The base variant (no Z) has no Gaussian objective and trains the action loss throughout.
 AdamW with linear warmup then cosine decay, gradient clipping at 1.0, an EMA of the weights
-(0.999) that inference uses. Every random draw (batches, augmentation, flow-matching noise and
+(0.999, warmed up as ``min(0.999, (1 + step) / (10 + step))``) that inference uses. Every random draw (batches, augmentation, flow-matching noise and
 times, horizon picks) comes from generators seeded by the config and saved in the checkpoint, so
 ``--resume`` continues exactly: N steps in one go equal N/2, stop, resume, N/2.
 
@@ -203,10 +203,11 @@ class Trainer:
         loss.backward()
         logs["grad_norm"] = float(nn.utils.clip_grad_norm_(self.modules.parameters(), c.clip))
         self.opt.step()
-        with torch.no_grad():
+        decay = min(c.ema, (1 + step) / (10 + step))  # the usual warm-up, so short runs are not averaged
+        with torch.no_grad():                           # with their first, untrained weights
             for k, v in self.net.state_dict().items():
                 if v.dtype.is_floating_point:
-                    self.ema[k].mul_(c.ema).add_(v.detach(), alpha=1 - c.ema)
+                    self.ema[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
                 else:
                     self.ema[k].copy_(v)
         self.step += 1
