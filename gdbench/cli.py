@@ -499,8 +499,8 @@ def _model_config(scale: str, sets: tuple[str, ...]) -> Any:
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
               help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
 def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
-          stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int, checkpoint_every: int,
-          model_sets: tuple[str, ...]) -> None:
+          stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int,
+          checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
     """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
     import torch
     from tqdm import tqdm
@@ -516,9 +516,10 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
     if resume:
         steps = int(read_meta(Path(out))["train"]["steps"])
     bar = tqdm(total=steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
-    t0 = time.perf_counter()
+    stamps: list[float] = []  # after each step (the data loading before the first is not training)
 
     def progress(logs: dict[str, float]) -> None:
+        stamps.append(time.perf_counter())
         bar.update(1)
         keys = ("stage", "loss", "action", "render", "depth", "flow", "render_future", "depth_future")
         bar.set_postfix({k: (int(logs[k]) if k == "stage" else f"{logs[k]:.3f}") for k in keys if k in logs})
@@ -526,11 +527,12 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
     tr = run_training(Path(data_dir), Path(out), model_cfg, cfg, resume=resume,
                       checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress)
     bar.close()
-    dt = time.perf_counter() - t0
-    done = tr.step - start
+    rate = ""
+    if len(stamps) > 1:
+        dt = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
+        rate = f"; {dt:.2f} s per step, {tr.cfg.batch / dt:.1f} samples/s"
     click.echo(f"{out}: variant {tr.cfg.variant}, step {tr.step}, {len(tr.data)} samples from "
-               f"{len(tr.data.demos)} demos; {done} steps in {dt:.0f} s ({done * tr.cfg.batch / max(dt, 1e-9):.1f} "
-               f"samples/s)")
+               f"{len(tr.data.demos)} demos{rate}")
 
 
 # ---------------------------------------------------------------------------- serve
