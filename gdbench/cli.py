@@ -750,7 +750,7 @@ def list_policies() -> None:
 
     for name in available_policies():
         c = load_card(name)
-        click.echo(f"{name:16s} adapter={c.adapter:16s} {c.description}")
+        click.echo(f"{name:21s} adapter={c.adapter:21s} {c.description}")
 
 
 # ---------------------------------------------------------------------------- plan
