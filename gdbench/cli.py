@@ -495,12 +495,13 @@ def _model_config(scale: str, sets: tuple[str, ...]) -> Any:
 @click.option("--task", "tasks", multiple=True, help="Only these tasks' demo files (repeatable).")
 @click.option("--max-demos", type=int, callback=_positive, help="At most this many demos per task.")
 @click.option("--threads", type=int, default=1, show_default=True, callback=_positive, help="torch CPU threads.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda / cuda:N when torch sees a GPU.")
 @click.option("--checkpoint-every", type=int, default=200, show_default=True, callback=_positive)
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
               help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
 def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
           stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int,
-          checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
+          device: str, checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
     """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
     import torch
     from tqdm import tqdm
@@ -509,6 +510,10 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
     from gdbench.models.gaussiandream.train import train as run_training
 
     model_cfg = _model_config(scale, model_sets)
+    if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
+        raise click.BadParameter(f"{device!r} is not available here (torch {torch.__version__}, CUDA "
+                                 f"{'available' if torch.cuda.is_available() else 'not available'}); use cpu",
+                                 param_hint="--device")
     torch.set_num_threads(threads)
     cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed, stage1_fraction=stage1_fraction,
                       render_batch=min(TrainConfig.render_batch, batch))
@@ -525,7 +530,8 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
         bar.set_postfix({k: (int(logs[k]) if k == "stage" else f"{logs[k]:.3f}") for k in keys if k in logs})
 
     tr = run_training(Path(data_dir), Path(out), model_cfg, cfg, resume=resume,
-                      checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress)
+                      checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress,
+                      device=device)
     bar.close()
     rate = ""
     if len(stamps) > 1:

@@ -219,6 +219,9 @@ def test_train_and_run_from_the_command_line(demos: Path, tmp_path: Path) -> Non
     # the demos are 32 px, the small preset reads 96 px: a clear error, exit 2
     p = _cli("train", "--data", str(demos), "--steps", "4", "--out", str(tmp_path / "ck96"))
     assert p.returncode == 2 and "record demos with --image-size 96" in p.stderr, p.stderr
+    if not torch.cuda.is_available():
+        p = _cli(*base, "--device", "cuda", "--out", str(tmp_path / "gpu"))
+        assert p.returncode == 2 and "'cuda' is not available here" in p.stderr, p.stderr
     p = _cli("train", "--data", str(demos), "--set", "grdi=4", "--out", str(tmp_path / "x"))
     assert p.returncode == 2 and "unknown model field 'grdi'" in p.stderr, p.stderr
     p = _cli("train", "--data", str(demos), "--variant", "E", "--steps", "4", "--out", str(tmp_path / "x"))

@@ -101,7 +101,7 @@ def gd_loss(maps: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], K_map
                 terms["depth"] = wts.depth * (maps["depth"][:, 0] - batch["depth_m"]).abs().mean()
     if sw.future:
         hz = active_horizons
-        w = torch.tensor(wts.horizons[:hz], dtype=centres.dtype)
+        w = torch.tensor(wts.horizons[:hz], dtype=centres.dtype, device=centres.device)
         ok = batch["horizon_ok"][:, :hz].to(centres.dtype)  # (B, hz)
         vel = maps["velocity"][:, :hz]  # (B, hz, 3, M, M)
         mask = batch["flow_mask"][:, :hz, None].to(centres.dtype)
@@ -112,7 +112,7 @@ def gd_loss(maps: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], K_map
             has = p.sum(1) > 0
             if has.any():
                 rows = torch.nonzero(has)[:, 0]
-                pick = torch.multinomial(p[rows], 1, generator=generator)[:, 0]
+                pick = torch.multinomial(p[rows].cpu(), 1, generator=generator)[:, 0].to(p.device)
                 scale = p[rows].sum(1)  # unbiased for sum_D w_D (...)
                 moved = centres[rows] + vel[rows, pick]
                 sub = {k: v[rows] for k, v in maps.items()}

@@ -116,13 +116,15 @@ class TrainConfig:
 class Trainer:
     """The model, decoder, optimiser, EMA and generators of one training run."""
 
-    def __init__(self, model_cfg: GDConfig, cfg: TrainConfig, data: DemoData) -> None:
+    def __init__(self, model_cfg: GDConfig, cfg: TrainConfig, data: DemoData, device: str = "cpu") -> None:
         self.cfg, self.data = cfg, data
+        self.device = torch.device(device)
         self.model_cfg = replace(model_cfg, use_prefix=cfg.use_prefix)
         torch.manual_seed(cfg.seed)
         self.net = GaussianDreamPolicyNet(self.model_cfg)
         self.decoder = GaussianDecoder(self.model_cfg) if self.gd_on else None
         self.modules = nn.ModuleDict({"policy": self.net, **({"decoder": self.decoder} if self.decoder else {})})
+        self.modules.to(self.device)
         decay = [p for n, p in self.modules.named_parameters() if p.ndim >= 2]
         no_decay = [p for n, p in self.modules.named_parameters() if p.ndim < 2]
         self.opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay},
@@ -133,8 +135,10 @@ class Trainer:
         self.np_gen = np.random.default_rng(cfg.seed + 2)
         self.history: list[dict[str, float]] = []
         self.norm = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in data.norm.items()}
-        self.K_map = torch.as_tensor(data.K_map, dtype=torch.float32) if data.K_map is not None else None
-        self.K_render = torch.as_tensor(data.K_render, dtype=torch.float32) if data.K_render is not None else None
+        dev = self.device
+        self.K_map = None if data.K_map is None else torch.as_tensor(data.K_map, dtype=torch.float32, device=dev)
+        self.K_render = None if data.K_render is None else torch.as_tensor(data.K_render, dtype=torch.float32,
+                                                                           device=dev)
 
     @property
     def gd_on(self) -> bool:
@@ -168,7 +172,7 @@ class Trainer:
             for k in ("depth_r", "depth_m", "depth_fut", "flow3d", "flow_mask", "horizon_ok"):
                 out[k] = torch.from_numpy(np.ascontiguousarray(b[k]))
             out["flow3d"] = out["flow3d"].movedim(-1, -3)
-        return out
+        return {k: v.to(self.device) for k, v in out.items()}
 
     def train_step(self) -> dict[str, float]:
         c, mc = self.cfg, self.model_cfg
@@ -223,8 +227,9 @@ class Trainer:
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / ".partial"
         tmp.mkdir(exist_ok=True)
-        save_file({k: v.contiguous() for k, v in self.modules.state_dict().items()}, tmp / "model.safetensors")
-        save_file({k: v.contiguous() for k, v in self.ema.items()}, tmp / "ema.safetensors")
+        save_file({k: v.detach().cpu().contiguous() for k, v in self.modules.state_dict().items()},
+                  tmp / "model.safetensors")
+        save_file({k: v.cpu().contiguous() for k, v in self.ema.items()}, tmp / "ema.safetensors")
         names = {id(p): n for n, p in self.modules.named_parameters()}
         opt: dict[str, torch.Tensor] = {}
         steps: dict[str, float] = {}
@@ -232,8 +237,8 @@ class Trainer:
             for p in group["params"]:
                 st = self.opt.state.get(p)
                 if st:
-                    opt[f"{names[id(p)]}.exp_avg"] = st["exp_avg"].contiguous()
-                    opt[f"{names[id(p)]}.exp_avg_sq"] = st["exp_avg_sq"].contiguous()
+                    opt[f"{names[id(p)]}.exp_avg"] = st["exp_avg"].cpu().contiguous()
+                    opt[f"{names[id(p)]}.exp_avg_sq"] = st["exp_avg_sq"].cpu().contiguous()
                     steps[names[id(p)]] = float(st["step"])
         save_file(opt, tmp / "optimizer.safetensors")
         meta = {"format": "gdbench-gaussiandream/1", "model": self.model_cfg.to_dict(), "train": self.cfg.to_dict(),
@@ -253,9 +258,10 @@ class Trainer:
         from safetensors.torch import load_file
 
         meta = read_meta(ckpt)
-        self.modules.load_state_dict(load_file(ckpt / "model.safetensors"))
-        self.ema = load_file(ckpt / "ema.safetensors")
-        opt = load_file(ckpt / "optimizer.safetensors")
+        dev = str(self.device)
+        self.modules.load_state_dict(load_file(ckpt / "model.safetensors", device=dev))
+        self.ema = load_file(ckpt / "ema.safetensors", device=dev)
+        opt = load_file(ckpt / "optimizer.safetensors", device=dev)
         for n, p in self.modules.named_parameters():
             if f"{n}.exp_avg" in opt:
                 self.opt.state[p] = {"step": torch.tensor(meta["optimizer_steps"][n]),
@@ -293,15 +299,16 @@ def load_data(data_dir: Path, model_cfg: GDConfig, cfg: TrainConfig, tasks: tupl
 
 def train(data_dir: Path, out: Path, model_cfg: GDConfig, cfg: TrainConfig, resume: bool = False,
           checkpoint_every: int = 200, tasks: tuple[str, ...] = (), max_demos: int | None = None,
-          progress: Callable[[dict[str, float]], None] | None = None) -> Trainer:
-    """Train (or resume) into ``out``; a checkpoint every ``checkpoint_every`` steps and at the end."""
+          progress: Callable[[dict[str, float]], None] | None = None, device: str = "cpu") -> Trainer:
+    """Train (or resume) into ``out``; a checkpoint every ``checkpoint_every`` steps and at the end.
+    ``device``: ``cpu`` or a CUDA device (the paper's scale); the random draws stay on the CPU."""
     if resume:
         meta = read_meta(out)
         model_cfg, cfg = GDConfig.from_dict(meta["model"]), TrainConfig.from_dict(meta["train"])
     elif (out / "checkpoint.json").exists():
         raise DataError(f"{out} already holds a checkpoint; pass --resume to continue it or choose another --out")
     data = load_data(data_dir, model_cfg, cfg, tasks, max_demos)
-    tr = Trainer(model_cfg, cfg, data)
+    tr = Trainer(model_cfg, cfg, data, device)
     if resume:
         tr.load(out)
     while tr.step < cfg.steps:
