@@ -174,6 +174,15 @@ def test_resume_is_exact_and_the_checkpoint_round_trips(demos: Path, tmp_path: P
         assert torch.equal(v, resumed.ema[k]), k
     with pytest.raises(Exception, match="already holds a checkpoint"):
         train(demos, tmp_path / "straight", TINY, FAST)
+    # a save interrupted between its files is detected, not resumed from mixed steps
+    import shutil
+
+    mixed = tmp_path / "mixed"
+    shutil.copytree(tmp_path / "resumed", mixed)
+    tr.save(tmp_path / "early")  # step 3
+    shutil.copy(tmp_path / "early" / "ema.safetensors", mixed / "ema.safetensors")
+    with pytest.raises(Exception, match="ema.safetensors is from step 3, checkpoint.json from step 8"):
+        train(demos, mixed, TINY, FAST, resume=True)
 
     # golden outputs: the EMA network's actions, computed in memory, equal the loaded policy's
     ckpt = tmp_path / "straight"

@@ -44,6 +44,7 @@ VARIANTS: dict[str, tuple[bool, Switches]] = {
     "D": (True, Switches(current=True, future=True, render=True, depth=False)),
     "base": (False, Switches(False, False, False, False)),
 }
+WEIGHT_FILES = ("model.safetensors", "ema.safetensors", "optimizer.safetensors")
 SWITCH_NAMES = {"Current Reconstruction": "current", "Future Prediction": "future", "Rendering Branch": "render",
                 "Depth Branch": "depth"}
 
@@ -209,11 +210,11 @@ class Trainer:
         self.opt.step()
         decay = min(c.ema, (1 + step) / (10 + step))  # the usual warm-up, so short runs are not averaged
         with torch.no_grad():                           # with their first, untrained weights
-            for k, v in self.net.state_dict().items():
+            for name, v in self.net.state_dict().items():
                 if v.dtype.is_floating_point:
-                    self.ema[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
+                    self.ema[name].mul_(decay).add_(v.detach(), alpha=1 - decay)
                 else:
-                    self.ema[k].copy_(v)
+                    self.ema[name].copy_(v)
         self.step += 1
         logs.update({"step": float(self.step), "loss": float(loss.detach()), "lr": self.lr_at(step),
                      "stage": 1.0 if stage1 else 2.0})
@@ -227,9 +228,10 @@ class Trainer:
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / ".partial"
         tmp.mkdir(exist_ok=True)
+        stamp = {"step": str(self.step)}  # checked against checkpoint.json when loading
         save_file({k: v.detach().cpu().contiguous() for k, v in self.modules.state_dict().items()},
-                  tmp / "model.safetensors")
-        save_file({k: v.cpu().contiguous() for k, v in self.ema.items()}, tmp / "ema.safetensors")
+                  tmp / "model.safetensors", metadata=stamp)
+        save_file({k: v.cpu().contiguous() for k, v in self.ema.items()}, tmp / "ema.safetensors", metadata=stamp)
         names = {id(p): n for n, p in self.modules.named_parameters()}
         opt: dict[str, torch.Tensor] = {}
         steps: dict[str, float] = {}
@@ -240,24 +242,35 @@ class Trainer:
                     opt[f"{names[id(p)]}.exp_avg"] = st["exp_avg"].cpu().contiguous()
                     opt[f"{names[id(p)]}.exp_avg_sq"] = st["exp_avg_sq"].cpu().contiguous()
                     steps[names[id(p)]] = float(st["step"])
-        save_file(opt, tmp / "optimizer.safetensors")
+        save_file(opt, tmp / "optimizer.safetensors", metadata=stamp)
         meta = {"format": "gdbench-gaussiandream/1", "model": self.model_cfg.to_dict(), "train": self.cfg.to_dict(),
                 "step": self.step, "norm": {k: v.tolist() for k, v in self.norm.items()},
                 "intrinsics": {"map": None if self.K_map is None else self.K_map.tolist(),
                                "render": None if self.K_render is None else self.K_render.tolist()},
                 "generators": {"torch": base64.b64encode(self.torch_gen.get_state().numpy().tobytes()).decode(),
                                "numpy": self.np_gen.bit_generator.state},
-                "optimizer_steps": steps, "data": self.data.sources, "history": self.history,
+                "optimizer_steps": steps, "data": self.data.sources, "samples": len(self.data),
+                "history": self.history,
                 "saved": time.strftime("%Y-%m-%dT%H:%M:%S")}
         (tmp / "checkpoint.json").write_text(json.dumps(meta, indent=1, default=_jsonable))
-        for f in tmp.iterdir():
-            f.replace(out / f.name)  # each file whole; checkpoint.json (the step) last written, read first
+        for name in (*WEIGHT_FILES, "checkpoint.json"):  # each file whole, the step last
+            (tmp / name).replace(out / name)
         tmp.rmdir()
 
     def load(self, ckpt: Path) -> None:
+        from safetensors import safe_open
         from safetensors.torch import load_file
 
         meta = read_meta(ckpt)
+        for name in WEIGHT_FILES:
+            with safe_open(str(ckpt / name), framework="pt") as sf:
+                step = (sf.metadata() or {}).get("step")
+            if step != str(meta["step"]):
+                raise DataError(f"{ckpt}: {name} is from step {step}, checkpoint.json from step {meta['step']} "
+                                f"(interrupted while saving); delete the folder or restore a complete copy")
+        if int(meta.get("samples", len(self.data))) != len(self.data):
+            raise DataError(f"{ckpt} was trained on {meta['samples']} samples ({', '.join(meta['data'])}); "
+                            f"--data now gives {len(self.data)}: resuming exactly needs the same demos")
         dev = str(self.device)
         self.modules.load_state_dict(load_file(ckpt / "model.safetensors", device=dev))
         self.ema = load_file(ckpt / "ema.safetensors", device=dev)
