@@ -9,7 +9,10 @@ through the ``gdbench`` convention: the agent view at the model's history offset
 view in robosuite's raw orientation at the model's image size (the demos' size), the 8-D state
 and the instruction; it answers a chunk of actions, de-normalised with the training statistics.
 Each episode's flow-matching noise comes from its own generator seeded by the episode seed, so a
-run's numbers do not depend on the worker count or the batch.
+run's numbers do not depend on the worker count. With ``gdbench run --batch K`` the K episodes of
+a block share one forward pass, whose floating-point rounding can differ from one episode at a
+time by about 1e-6; the blocks are fixed by the plan, so a run is reproduced by the same
+``--batch`` (``run.json`` records it), and runs to be compared trial by trial should share it.
 """
 
 from __future__ import annotations
