@@ -186,10 +186,14 @@ def test_resume_is_exact_and_the_checkpoint_round_trips(demos: Path, tmp_path: P
 
     # golden outputs: the EMA network's actions, computed in memory, equal the loaded policy's
     ckpt = tmp_path / "straight"
+    from safetensors import safe_open
+
+    with safe_open(str(ckpt / "model.safetensors"), framework="pt") as sf:
+        assert any(k.startswith("decoder.") for k in sf.keys())  # noqa: SIM118  (a decoder was trained...)
     policy = NativeGaussianDream(str(ckpt), seed=0)
-    assert not hasattr(policy, "decoder")
     n_inference = sum(p.numel() for p in policy.net.parameters())
-    assert n_inference == sum(p.numel() for p in straight.net.parameters())  # the decoder's weights unread
+    assert n_inference == sum(p.numel() for p in straight.net.parameters())  # ...and is not built at inference
+    assert not any("decoder" in name for name, _ in policy.net.named_modules())
     rng = np.random.default_rng(1)
     obs = {"agentview_image": rng.integers(0, 255, (3, 32, 32, 3), dtype=np.uint8),
            "robot0_eye_in_hand_image": rng.integers(0, 255, (3, 32, 32, 3), dtype=np.uint8),

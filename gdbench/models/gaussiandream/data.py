@@ -20,13 +20,14 @@ Everything is held in memory at reduced resolution (uint8 images, float16 maps).
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gdbench.demos.sidecars import DEPTH_RANGE, bilinear
+from gdbench.demos.sidecars import DEPTH_RANGE, backproject, bilinear
 from gdbench.suites.errors import GdbenchError
 
 
@@ -94,7 +95,7 @@ class DemoData:
             side = f.with_suffix(".sidecars.hdf5")
             if with_targets and not side.is_file():
                 raise DataError(f"{f}: no sidecars ({side.name}); compute them with `gdbench sidecars {f.parent}`")
-            with h5py.File(f, "r") as src, (h5py.File(side, "r") if with_targets else _NoFile()) as sc:
+            with h5py.File(f, "r") as src, (h5py.File(side, "r") if with_targets else nullcontext()) as sc:
                 data = src["data"]
                 names = sorted((k for k in data if k.startswith("demo_")), key=lambda k: int(k.split("_")[1]))
                 for name in names[:max_demos]:
@@ -222,16 +223,7 @@ def chained_scene_flow(d: Demo, t: int, horizon: int, K: np.ndarray, max_flow: f
     z1 = bilinear(d.depth_m[t + horizon].astype(np.float64), pu, pv)
     near, far = depth_range
     ok &= (z0 >= near) & (z0 <= far) & (z1 >= near) & (z1 <= far)
-    x0 = np.stack([(u - K[0, 2]) / K[0, 0] * z0, (v - K[1, 2]) / K[1, 1] * z0, z0], axis=-1)
-    x1 = np.stack([(pu - K[0, 2]) / K[0, 0] * z1, (pv - K[1, 2]) / K[1, 1] * z1, z1], axis=-1)
-    f3d = x1 - x0
+    f3d = backproject(z1, K, pu, pv) - backproject(z0, K, u, v)
     ok &= np.abs(f3d).max(axis=-1) <= max_flow
     return np.where(ok[..., None], f3d, 0.0).astype(np.float32), ok
 
-
-class _NoFile:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None

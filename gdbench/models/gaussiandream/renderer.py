@@ -47,6 +47,20 @@ def quat_to_rotmat(q: torch.Tensor) -> torch.Tensor:
     ], dim=-1).reshape(*q.shape[:-1], 3, 3)
 
 
+def _conic(x: torch.Tensor, y: torch.Tensor, z: torch.Tensor, fx: torch.Tensor, fy: torch.Tensor,
+           cov_cam: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The inverse of each projected 2D covariance (EWA: ``J cov J^T`` plus the low-pass term) as
+    its entries ``(inv00, inv01, inv11)``, for camera-frame centres ``x, y, z`` (N,) (``z`` already
+    clamped to the near plane) and camera-frame covariances (N, 3, 3)."""
+    zeros = torch.zeros_like(z)
+    J = torch.stack([torch.stack([fx / z, zeros, -fx * x / z**2], -1),
+                     torch.stack([zeros, fy / z, -fy * y / z**2], -1)], dim=1)  # (N, 2, 3)
+    cov2 = J @ cov_cam @ J.transpose(1, 2) + LOW_PASS * torch.eye(2, dtype=z.dtype, device=z.device)
+    a, b, c = cov2[:, 0, 0], cov2[:, 0, 1], cov2[:, 1, 1]
+    det = (a * c - b * b).clamp_min(1e-12)
+    return c / det, -b / det, a / det
+
+
 def project(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, cam: Camera
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Image-plane centres (N, 2), inverse 2D covariances (N, 2, 2) and depths (N,)."""
@@ -59,13 +73,8 @@ def project(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, cam:
     m = rot * scales[:, None, :]  # R S
     cov_world = m @ m.transpose(1, 2)
     cov_cam = R @ cov_world @ R.T
-    zeros = torch.zeros_like(z)
-    J = torch.stack([torch.stack([fx / z, zeros, -fx * pc[:, 0] / z**2], -1),
-                     torch.stack([zeros, fy / z, -fy * pc[:, 1] / z**2], -1)], dim=1)  # (N, 2, 3)
-    cov2 = J @ cov_cam @ J.transpose(1, 2) + LOW_PASS * torch.eye(2, dtype=means.dtype, device=means.device)
-    a, b, c = cov2[:, 0, 0], cov2[:, 0, 1], cov2[:, 1, 1]
-    det = (a * c - b * b).clamp_min(1e-12)
-    inv = torch.stack([torch.stack([c, -b], -1), torch.stack([-b, a], -1)], dim=1) / det[:, None, None]
+    i00, i01, i11 = _conic(pc[:, 0], pc[:, 1], z, fx, fy, cov_cam)
+    inv = torch.stack([torch.stack([i00, i01], -1), torch.stack([i01, i11], -1)], dim=1)
     return mu, inv, pc[:, 2]
 
 
@@ -138,15 +147,9 @@ def render_pixel_aligned(means: torch.Tensor, quats: torch.Tensor, scales: torch
     rot = quat_to_rotmat(quats.permute(0, 2, 3, 1).reshape(-1, 4))
     m = rot * scales.permute(0, 2, 3, 1).reshape(-1, 1, 3)
     cov = m @ m.transpose(1, 2)
-    zf, xf, yf = z.reshape(-1), x.reshape(-1), y.reshape(-1)
-    fxf, fyf = fx.expand(b, s, s).reshape(-1), fy.expand(b, s, s).reshape(-1)
-    zeros = torch.zeros_like(zf)
-    J = torch.stack([torch.stack([fxf / zf, zeros, -fxf * xf / zf**2], -1),
-                     torch.stack([zeros, fyf / zf, -fyf * yf / zf**2], -1)], dim=1)
-    cov2 = J @ cov @ J.transpose(1, 2) + LOW_PASS * torch.eye(2, dtype=means.dtype, device=means.device)
-    a, bb, c = cov2[:, 0, 0], cov2[:, 0, 1], cov2[:, 1, 1]
-    det = (a * c - bb * bb).clamp_min(1e-12)
-    inv = torch.stack([c / det, -bb / det, a / det], dim=1).reshape(b, s, s, 3).permute(0, 3, 1, 2)
+    conic = _conic(x.reshape(-1), y.reshape(-1), z.reshape(-1), fx.expand(b, s, s).reshape(-1),
+                   fy.expand(b, s, s).reshape(-1), cov)
+    inv = torch.stack(conic, dim=1).reshape(b, s, s, 3).permute(0, 3, 1, 2)
     visible = (means[:, 2:3] > NEAR).to(means.dtype)
     nc = colors.shape[1]
     attrs = torch.cat([mu_u[:, None], mu_v[:, None], inv, means[:, 2:3], opacities * visible, colors], dim=1)
