@@ -7,6 +7,10 @@ way, carry the object (servoing the *object's* position, not the hand's, onto th
 lower, release, retreat. A failed grasp (the object did not come up) is retried. Bowls are
 pinched by the rim on the side facing the robot (or the freest side); boxes, cans and bottles
 across their narrow axis.
+
+In the kitchens (a 12-D PandaOmron action) the base stands still: the arm's 6-D delta and the
+gripper go into RoboCasa's action layout, "home" is where the hand starts, and ``Away`` goals
+are met last by taking the hand back towards home and up.
 """
 
 from __future__ import annotations
@@ -56,9 +60,16 @@ class ScriptedExpert:
     # ------------------------------------------------------------------ protocol
     def reset(self, task: TaskInfo) -> None:
         for g in task.goal:
-            if g[0] not in ("On", "In", *JOINT_SKILLS):
+            if g[0] not in ("On", "In", "Away", *JOINT_SKILLS):
                 raise ValueError(f"the scripted expert has no skill for predicate {g[0]!r} (task {task.task})")
+        if task.action_dim not in (7, 12):
+            raise ValueError(f"the scripted expert drives the Panda (7-D) or the PandaOmron (12-D), not a "
+                             f"{task.action_dim}-D action (task {task.task})")
+        self.away = any(g[0] == "Away" for g in task.goal)
+        task = TaskInfo(task.suite, task.task, task.instruction, tuple(g for g in task.goal if g[0] != "Away"),
+                        task.objects, task.seed, task.trial, task.env, task.action_dim)
         self.task = task
+        self.home = np.asarray(HOME, dtype=np.float64)
         self.rng = np.random.default_rng(task.seed)
         self.goal_index = 0
         self.phase = "approach"
@@ -76,12 +87,16 @@ class ScriptedExpert:
         eef = np.asarray(priv["eef"], dtype=np.float64)
         pos, rot = eef[:3], quat_to_mat(eef[3:])
         if self.r0 is None:
+            if self.task.action_dim == 12:
+                self.home = pos.copy()  # a mobile robot's hand starts where its stand puts it
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.r0 = TOP_DOWN.copy()
             self.axis0 = math.atan2(TOP_DOWN[1, 0], TOP_DOWN[0, 0])
         self.rot = rot
         if self.goal_index >= len(self.task.goal):
-            target, r_des, grip = pos, rot, OPEN
+            # done: hold, or (Away goals) take the hand back towards home and up
+            target = self.home + np.array([-0.08, 0.0, 0.12]) if self.away else pos
+            r_des, grip = rot, OPEN
         elif self.task.goal[self.goal_index][0] in JOINT_SKILLS:
             target, r_des, grip = self._step_joint(priv, pos, rot)
         else:
@@ -91,7 +106,10 @@ class ScriptedExpert:
         action = self._servo(pos, rot, target, r_des, grip)
         if self.noise > 0:
             action[:6] += self.rng.normal(0.0, self.noise, 6)
-        return np.clip(action, -1.0, 1.0)[None]
+        action = np.clip(action, -1.0, 1.0)
+        if self.task.action_dim == 12:  # base still (arm mode), torso held
+            action = np.concatenate([[0.0, 0.0, 0.0, 0.0, -1.0], action])
+        return action[None]
 
     # ------------------------------------------------------------------ control
     def _servo(self, pos: np.ndarray, rot: np.ndarray, target: np.ndarray, r_des: np.ndarray,
@@ -109,10 +127,10 @@ class ScriptedExpert:
 
     def _toward_home(self, pos: np.ndarray) -> np.ndarray:
         """Towards the hand's home (in front of the robot, 20 cm above the table), never lower."""
-        return np.array([HOME[0], HOME[1], max(HOME[2], pos[2])])
+        return np.array([self.home[0], self.home[1], max(self.home[2], pos[2])])
 
     def _far_from_home(self, pos: np.ndarray) -> bool:
-        return bool(np.linalg.norm(pos[:2] - np.asarray(HOME[:2])) > 0.08)
+        return bool(np.linalg.norm(pos[:2] - self.home[:2]) > 0.08)
 
     def _obj(self, priv: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(priv[name], dtype=np.float64)

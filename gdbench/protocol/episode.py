@@ -33,7 +33,9 @@ NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])  # the Panda's settle action (envs may
 
 
 def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
-    """The :class:`TaskInfo` of a task (goal and object geometry, for policies)."""
+    """The :class:`TaskInfo` of a task (goal and object geometry, for policies); a kitchen task's
+    trial is told about the kitchen scene it is set in (its object and instruction)."""
+    task = task.for_trial(trial)
     objects: dict[str, dict[str, Any]] = {}
     for o in task.objects:
         m = o.model()
@@ -52,7 +54,9 @@ def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
                         for k, r in m.regions.items()},
             "parts": {
                 p.name: {"joint": p.joint, "axis": list(p.axis), "handle": list(p.handle), "handle_axis": p.handle_axis,
-                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos),
+                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos), "limits": list(p.limits),
+                         "on_range": None if p.on_range is None else list(p.on_range),
+                         "sets": None if p.sets is None else list(p.sets),
                          "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in p.regions.items()}}
                 for p in m.parts
             },

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 from robosuite.models.objects import CompositeObject
-from robosuite.utils.mjcf_utils import array_to_string, new_body, new_geom, new_joint
+from robosuite.utils.mjcf_utils import array_to_string, new_body, new_element, new_geom, new_joint
 
 from gdbench.sim.objects import Geom, ObjectModel, Part
 
@@ -51,10 +51,14 @@ class ArticulatedObject(CompositeObject):
         root = super()._get_object_subtree()
         for part in self._model_parts:
             body = new_body(name=part.name, pos=array_to_string(part.pos))
+            spring = {"stiffness": str(part.stiffness), "springref": str(part.closed)} if part.stiffness else {}
             body.append(new_joint(name=f"{part.name}_joint", type=part.joint, axis=array_to_string(part.axis),
                                   range=array_to_string(part.limits), limited="true",
                                   damping=str(part.damping), frictionloss=str(part.frictionloss),
-                                  armature="0.01"))
+                                  armature="0.01", **spring))
+            if part.mass > 0:
+                body.append(new_element("inertial", None, pos="0 0 0", mass=str(part.mass),
+                                        diaginertia="1e-5 1e-5 1e-5"))
             for i, g in enumerate(part.geoms):
                 for el in self._geom_elements(part, i, g):
                     body.append(el)

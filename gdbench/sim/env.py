@@ -33,7 +33,7 @@ from gymnasium import spaces
 from gdbench.geometry import quat_to_axis_angle
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.placement import sample_poses
-from gdbench.sim.predicates import BoundJointState, BoundRelation, Snapshot
+from gdbench.sim.predicates import AWAY_OBJECT, AWAY_PART, BoundAway, BoundJointState, BoundRelation, Snapshot
 from gdbench.sim.scene import SceneObject, TableScene, state_hash
 
 if TYPE_CHECKING:
@@ -81,6 +81,10 @@ class GdbenchEnv(gym.Env):
     """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    available_cameras: ClassVar[tuple[str, ...]] = CAMERAS
+    action_dim: ClassVar[int] = 7
+    action_layout: ClassVar[str] = "dx dy dz, rx ry rz, gripper"
+    state_dim: ClassVar[int] = 8
 
     def __init__(
         self,
@@ -92,9 +96,9 @@ class GdbenchEnv(gym.Env):
         privileged: bool = True,
         render_mode: str | None = None,
     ) -> None:
-        unknown = [c for c in cameras if c not in CAMERAS]
+        unknown = [c for c in cameras if c not in self.available_cameras]
         if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
+            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(self.available_cameras)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; valid: rgb_array or None")
         self.task = task
@@ -104,8 +108,7 @@ class GdbenchEnv(gym.Env):
         self.depth = bool(depth)
         self.privileged = bool(privileged)
         self.render_mode = render_mode
-        objs = tuple(SceneObject(o.name, o.model(), o.fixed_pose) for o in task.objects)
-        self.scene = TableScene(objs)
+        self.scene = self._make_scene(task)
         self.object_names = [o.name for o in task.objects]
         self.goal = [self._bind(p) for p in task.goal]
         self.max_episode_steps = task.settle_steps + task.max_steps
@@ -118,9 +121,9 @@ class GdbenchEnv(gym.Env):
                     f"state has {self.scene.state_size()} values (regenerate with `gdbench plan --write`)"
                 )
         self.init_states = init_states
-        self.action_space = spaces.Box(-1.0, 1.0, (7,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), dtype=np.float32)
         obs: dict[str, spaces.Space] = {
-            "state": spaces.Box(-np.inf, np.inf, (8,), dtype=np.float64),
+            "state": spaces.Box(-np.inf, np.inf, (self.state_dim,), dtype=np.float64),
             "instruction": spaces.Text(max_length=512, min_length=1, charset=INSTRUCTION_CHARSET),
         }
         if self.privileged:
@@ -139,12 +142,19 @@ class GdbenchEnv(gym.Env):
         self._init_hash = ""
 
     # ------------------------------------------------------------------ set-up
-    def _bind(self, p: Any) -> BoundRelation | BoundJointState:
+    def _make_scene(self, task: TaskSpec) -> TableScene:
+        """The robosuite scene of ``task`` (built once; trials restore states into it)."""
+        return TableScene(tuple(SceneObject(o.name, o.model(), o.fixed_pose) for o in task.objects))
+
+    def _bind(self, p: Any) -> BoundRelation | BoundJointState | BoundAway:
         scene = self.scene
+        if p.name == "Away":
+            key = f"{p.subject}.{p.region}" if p.region else p.subject
+            return BoundAway(p, scene.frame_index[key], AWAY_PART if p.region else AWAY_OBJECT)
         if p.is_joint:
             part = self.task.object(p.subject).model().part(p.region)
             adr = scene.part_qpos_adr[f"{p.subject}.{p.region}"]
-            return BoundJointState(p, adr, part.closed, part.opened)
+            return BoundJointState(p, adr, part.closed, part.opened, part.on_range)
         part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
         frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
         idx = scene.object_index
@@ -196,8 +206,8 @@ class GdbenchEnv(gym.Env):
     # ------------------------------------------------------------------ fast path
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step without building an observation: (reward, terminated, truncated, info)."""
-        a = checked_action(action, 7, "dx dy dz, rx ry rz, gripper")
-        self.scene.control_step(np.clip(a, -1.0, 1.0))
+        a = checked_action(action, self.action_dim, self.action_layout)
+        self._control(np.clip(a, -1.0, 1.0))
         self._steps += 1
         truth = self._evaluate()
         success = all(truth.values())
@@ -209,10 +219,7 @@ class GdbenchEnv(gym.Env):
         scene = self.scene
         pos, rot = scene.eef_pose()
         quat = mat_to_quat(rot)
-        obs: dict[str, Any] = {
-            "state": np.concatenate([pos, quat_to_axis_angle(quat), scene.gripper_qpos()]),
-            "instruction": self.task.instruction,
-        }
+        obs: dict[str, Any] = {"state": self._robot_state(), "instruction": self.task.instruction}
         if self.privileged:
             opos, oquat = scene.frame_poses()
             priv = {n: np.concatenate([opos[i], oquat[i]]) for i, n in enumerate(self.object_names)}
@@ -232,9 +239,9 @@ class GdbenchEnv(gym.Env):
         Returns ``<camera>_image`` (uint8, raw orientation) and, with ``depth``, ``<camera>_depth``
         (metres). Reads the simulation state only; physics is never touched (used by recorders).
         """
-        unknown = [c for c in cameras if c not in CAMERAS]
+        unknown = [c for c in cameras if c not in self.available_cameras]
         if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
+            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(self.available_cameras)}")
         hw = self.image_hw if image_size is None else (int(image_size), int(image_size))
         r = self._renderer(hw)
         out: dict[str, np.ndarray] = {}
@@ -261,6 +268,15 @@ class GdbenchEnv(gym.Env):
         return self._init_hash
 
     # ------------------------------------------------------------------ internals
+    def _control(self, action: np.ndarray) -> None:
+        """Apply one (checked, clipped) action for one control step."""
+        self.scene.control_step(action)
+
+    def _robot_state(self) -> np.ndarray:
+        """The ``state`` vector: eef position, eef axis-angle, gripper finger positions (LIBERO's 8-D)."""
+        pos, rot = self.scene.eef_pose()
+        return np.concatenate([pos, quat_to_axis_angle(mat_to_quat(rot)), self.scene.gripper_qpos()])
+
     def _renderer(self, hw: tuple[int, int] | None = None) -> CameraRenderer:
         hw = hw or self.image_hw
         r = self._renderers.get(hw)
@@ -270,7 +286,7 @@ class GdbenchEnv(gym.Env):
 
     def _evaluate(self) -> dict[str, bool]:
         pos, quat = self.scene.frame_poses()
-        snap = Snapshot(pos, quat, self.scene.contact_pairs(), self.scene.mj_data.qpos)
+        snap = Snapshot(pos, quat, self.scene.contact_pairs(), self.scene.mj_data.qpos, self.scene.eef_pose()[0])
         return {b.predicate.text: b.holds(snap) for b in self.goal}
 
     def _info(self, truth: dict[str, bool]) -> dict[str, Any]:

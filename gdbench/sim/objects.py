@@ -81,6 +81,14 @@ class Part:
     damping: float = 2.0
     frictionloss: float = 0.5
     regions: dict[str, Region] = field(default_factory=dict)
+    # RoboCasa-style absolute thresholds: the joint positions at which the part counts as on (a stove
+    # knob between 0.35 and 2 pi - 0.35 rad, a faucet handle between 0.40 and pi); None: past half travel
+    on_range: tuple[float, float] | None = None
+    stiffness: float = 0.0  # a spring pulling the joint back to ``closed`` (push buttons)
+    # a push button's effect: when pressed past half its travel, the part named here is set to this
+    # joint position (a latched power state, e.g. ("power", 0.01) for start and ("power", 0.0) for stop)
+    sets: tuple[str, float] | None = None
+    mass: float = 0.0  # explicit mass for a part without collision geometry (a power indicator)
 
     def openness(self, q: float) -> float:
         """Joint value mapped to 0 (closed) .. 1 (open)."""
@@ -808,3 +816,12 @@ CATALOGUE["microwave"] = microwave
 CATALOGUE["desk_caddy"] = desk_caddy
 CATALOGUE["two_burner_stove"] = two_burner_stove
 CATALOGUE["plate"] = _plate_with_sides
+
+
+def _register_kitchen() -> None:
+    from gdbench.sim.kitchen import KITCHEN_CATALOGUE
+
+    CATALOGUE.update(KITCHEN_CATALOGUE)
+
+
+_register_kitchen()

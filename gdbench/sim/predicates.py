@@ -14,7 +14,13 @@ The region may belong to a moving part (``In(bowl, drawer_cabinet.top_drawer)``:
 
 * ``Open(x.part)`` / ``Close(x.part)``: the joint is within 10% of its open end / 5% of its closed end;
 * ``TurnOn(x.part)`` / ``TurnOff(x.part)``: a knob or switch past half its travel / within 10%
-  of off.
+  of off; for a part with RoboCasa-style absolute thresholds (``Part.on_range``: a stove knob,
+  a faucet handle), on is the joint inside that range and off outside it.
+
+The hand's distance (RoboCasa's "gripper far from the object"):
+
+* ``Away(a)`` / ``Away(x.part)``: the grip site is more than 25 cm from object ``a``'s centre, or
+  more than 15 cm from the part's frame (a push button).
 
 Everything reads only simulator state: contacts, body poses and joint positions.
 """
@@ -33,9 +39,11 @@ TABLE = -2  # the table's index in contact pairs (objects are 0.., the robot and
 RELATIONS = {"On": "top", "In": "inside"}
 # joint predicate -> (compare "ge"/"le", threshold on openness 0 = closed .. 1 = open)
 JOINT_STATES = {"Open": ("ge", 0.9), "Close": ("le", 0.05), "TurnOn": ("ge", 0.5), "TurnOff": ("le", 0.1)}
-PREDICATES = (*RELATIONS, *JOINT_STATES)
+AWAY_OBJECT, AWAY_PART = 0.25, 0.15  # metres (RoboCasa: gripper_obj_far th=0.25, button far th=0.15)
+PREDICATES = (*RELATIONS, *JOINT_STATES, "Away")
 _BINARY = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w.]+)\s*,\s*([\w.]+)\s*\)\s*$")
 _UNARY = re.compile(r"^\s*([A-Za-z_]+)\s*\(\s*([\w]+)\.([\w]+)\s*\)\s*$")
+_AWAY = re.compile(r"^\s*Away\s*\(\s*([\w]+)(?:\.([\w]+))?\s*\)\s*$")
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,8 @@ class Predicate:
 
     @property
     def text(self) -> str:
+        if self.name == "Away":
+            return f"Away({self.subject}.{self.region})" if self.region else f"Away({self.subject})"
         if self.is_joint:
             return f"{self.name}({self.subject}.{self.region})"
         return f"{self.name}({self.subject}, {self.target}.{self.region})"
@@ -65,7 +75,11 @@ def _unknown(name: str, text: str) -> ValueError:
 
 
 def parse_predicate(text: str) -> Predicate:
-    """Parse ``On(a, b[.region])``, ``In(...)`` or ``Open(fixture.part)`` etc.; ValueError with the reason."""
+    """Parse ``On(a, b[.region])``, ``In(...)``, ``Open(fixture.part)`` etc. or ``Away(a[.part])``;
+    ValueError with the reason."""
+    m = _AWAY.match(text)
+    if m:
+        return Predicate("Away", m.group(1), "", m.group(2) or "")
     m = _BINARY.match(text)
     if m:
         name, subject, target = m.groups()
@@ -100,6 +114,7 @@ class Snapshot:
     quat: np.ndarray
     contacts: set[tuple[int, int]]
     qpos: np.ndarray
+    eef: np.ndarray | None = None  # the grip site's world position
 
 
 @dataclass(frozen=True)
@@ -136,11 +151,30 @@ class BoundJointState:
     qpos_adr: int
     closed: float
     opened: float
+    on_range: tuple[float, float] | None = None
 
     def openness(self, s: Snapshot) -> float:
         return float((s.qpos[self.qpos_adr] - self.closed) / (self.opened - self.closed))
 
     def holds(self, s: Snapshot) -> bool:
+        if self.on_range is not None and self.predicate.name in ("TurnOn", "TurnOff"):
+            q = float(s.qpos[self.qpos_adr])
+            on = self.on_range[0] <= q <= self.on_range[1]
+            return on if self.predicate.name == "TurnOn" else not on
         op, threshold = JOINT_STATES[self.predicate.name]
         x = self.openness(s)
         return x >= threshold if op == "ge" else x <= threshold
+
+
+@dataclass(frozen=True)
+class BoundAway:
+    """``Away`` resolved to a frame index and a distance."""
+
+    predicate: Predicate
+    frame: int
+    distance: float
+
+    def holds(self, s: Snapshot) -> bool:
+        if s.eef is None:
+            raise ValueError("Away needs the grip site's position in the snapshot")
+        return bool(np.linalg.norm(s.eef - s.pos[self.frame]) > self.distance)

@@ -1,7 +1,10 @@
 """The robosuite scene of one task: a table, a Panda with OSC_POSE, procedural objects and fixtures.
 
-:class:`TableScene` is the only class in gdbench that inherits from robosuite. It is built once
-per task; trials are restored with :meth:`TableScene.restore`, which writes MuJoCo's full
+:class:`TableScene` is the only class in gdbench that inherits from robosuite. Its
+:class:`Arena` says what the task happens on: LIBERO's table with a fixed Panda (the default),
+or a RoboCasa-style kitchen counter run (base cabinets, backsplash, floor, in a
+:class:`KitchenStyle`) with the mobile PandaOmron, whose base joints are part of the state.
+It is built once per task (a kitchen task: once per kitchen scene); trials are restored with :meth:`TableScene.restore`, which writes MuJoCo's full
 integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, actuator state, warm-start
 accelerations, controls, applied forces, mocap) after ``mj_resetData`` and re-seeds the
 controllers' goals from it, so that the same actions reproduce the same rollout bit for bit in
@@ -12,14 +15,14 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
-from robosuite.utils.mjcf_utils import array_to_string
+from robosuite.utils.mjcf_utils import array_to_string, new_element, new_geom
 
 from gdbench.sim.builder import to_mujoco_object
 from gdbench.sim.objects import ObjectModel
@@ -28,6 +31,49 @@ from gdbench.sim.predicates import TABLE
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 TABLE_TOP_Z = 0.8
 TABLE_FULL_SIZE = (0.8, 1.0, 0.05)
+RGB = tuple[float, float, float]
+# the mobile base's joints (PandaOmron): forward (x), side (y), yaw, in the order of the state
+BASE_JOINTS = ("mobilebase0_joint_mobile_forward", "mobilebase0_joint_mobile_side", "mobilebase0_joint_mobile_yaw")
+# robot-mounted kitchen cameras (RoboCasa's names): position and look-at point in the base frame
+BASE_CAMERAS = {
+    "robot0_agentview_left": ((-0.25, 0.55, 1.75), (0.60, -0.12, 0.88), 60.0),
+    "robot0_agentview_right": ((-0.25, -0.55, 1.75), (0.60, 0.12, 0.88), 60.0),
+}
+
+
+@dataclass(frozen=True)
+class KitchenStyle:
+    """Colours and textures of a kitchen: counter top, cabinet fronts, handles, floor (a two-colour
+    procedural texture, MuJoCo's ``builtin`` checker/gradient), walls. ``palette`` maps a fixture
+    colour (an RGBA of the fixture library) to this style's colour, so fixtures take the style too."""
+
+    name: str
+    counter: RGB
+    cabinet: RGB
+    handle: RGB
+    floor: tuple[RGB, RGB]
+    floor_builtin: str = "checker"
+    wall: RGB = (0.85, 0.85, 0.82)
+    palette: dict[tuple[float, float, float, float], tuple[float, float, float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Arena:
+    """What a scene stands on and which robot works there.
+
+    ``robot`` is ``"Panda"`` (fixed base, OSC_POSE; the LIBERO table) or ``"PandaOmron"`` (mobile
+    base + torso lift + Panda arm with robosuite's BASIC composite controller). A ``kitchen`` style
+    turns the table into a counter run: top at ``top_z``, base cabinets under it, a backsplash wall
+    behind it, the style's floor.
+    """
+
+    robot: str = "Panda"
+    top_z: float = TABLE_TOP_Z
+    full_size: tuple[float, float, float] = TABLE_FULL_SIZE
+    kitchen: KitchenStyle | None = None
+
+
+TABLE_ARENA = Arena()
 
 
 @dataclass(frozen=True)
@@ -71,11 +117,22 @@ def _aim_camera(arena: TableArena, name: str, pos: tuple[float, float, float],
 class TableScene(ManipulationEnv):
     """A Panda at a table with the given objects; physics only (gdbench renders and observes itself)."""
 
-    def __init__(self, objects: tuple[SceneObject, ...], control_freq: int = 20) -> None:
+    def __init__(self, objects: tuple[SceneObject, ...], control_freq: int = 20, arena: Arena = TABLE_ARENA) -> None:
         self.scene_objects = objects
         self.object_index = {o.name: i for i, o in enumerate(objects)}
+        self.arena = arena
+        if arena.robot not in ("Panda", "PandaOmron"):
+            raise ValueError(f"unknown robot {arena.robot!r}; valid: Panda, PandaOmron")
+        controller = None
+        if arena.robot == "PandaOmron":
+            from robosuite.controllers import load_composite_controller_config
+
+            controller = load_composite_controller_config(controller="BASIC", robot="PandaOmron")
+            for part in ("left", "head", "legs"):  # parts PandaOmron does not have (robosuite would warn)
+                controller["body_parts"].pop(part, None)
         super().__init__(
-            robots="Panda",
+            robots=arena.robot,
+            controller_configs=controller,
             gripper_types="default",
             initialization_noise={"magnitude": 0.0, "type": "gaussian"},
             use_camera_obs=False,
@@ -93,18 +150,23 @@ class TableScene(ManipulationEnv):
     def _load_model(self) -> None:
         super()._load_model()
         robot = self.robots[0]
-        robot.robot_model.set_base_xpos(robot.robot_model.base_xpos_offset["table"](TABLE_FULL_SIZE[0]))
-        arena = TableArena(table_full_size=TABLE_FULL_SIZE, table_friction=(1.0, 0.005, 0.0001),
-                           table_offset=(0, 0, TABLE_TOP_Z))
+        spec = self.arena
+        robot.robot_model.set_base_xpos(robot.robot_model.base_xpos_offset["table"](spec.full_size[0]))
+        arena = TableArena(table_full_size=spec.full_size, table_friction=(1.0, 0.005, 0.0001),
+                           table_offset=(0, 0, spec.top_z), has_legs=spec.kitchen is None)
         arena.set_origin([0, 0, 0])
         _aim_camera(arena, "agentview", AGENTVIEW_POS, AGENTVIEW_TARGET, AGENTVIEW_FOVY)
+        if spec.kitchen is not None:
+            _furnish_kitchen(arena, spec)
+        if spec.robot == "PandaOmron":
+            _mount_base_cameras(robot.robot_model)
         self._mj_objects = []
         for so in self.scene_objects:
             obj = to_mujoco_object(so.name, so.model)
             if so.fixed_pose is not None:
                 x, y, yaw = so.fixed_pose
                 body = obj.get_obj()
-                body.set("pos", array_to_string([x, y, TABLE_TOP_Z - so.model.bottom]))
+                body.set("pos", array_to_string([x, y, spec.top_z - so.model.bottom]))
                 body.set("quat", array_to_string(yaw_quat(yaw)))
             self._mj_objects.append(obj)
         self.model = ManipulationTask(
@@ -154,6 +216,14 @@ class TableScene(ManipulationEnv):
         robot = self.robots[0]
         self.eef_site_id = int(robot.eef_site_id["right"])
         self.gripper_qpos_adr = np.array(robot._ref_gripper_joint_pos_indexes["right"])
+        self.base_qpos_adr = np.array([], dtype=np.int64)
+        self.base_body_id = -1
+        if self.arena.robot == "PandaOmron":
+            jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in BASE_JOINTS]
+            if min(jids) < 0:
+                raise RuntimeError(f"PandaOmron's base joints {BASE_JOINTS} are missing from the compiled model")
+            self.base_qpos_adr = m.jnt_qposadr[jids].astype(np.int64)
+            self.base_body_id = int(m.jnt_bodyid[jids[0]])
 
     def _setup_observables(self) -> OrderedDict:
         return OrderedDict()  # gdbench builds observations itself (see gdbench.sim.env)
@@ -220,14 +290,20 @@ class TableScene(ManipulationEnv):
         self.done = False
 
     def compose_state(self, poses: dict[str, tuple[np.ndarray, np.ndarray]],
-                      joints: dict[str, float] | None = None) -> np.ndarray:
+                      joints: dict[str, float] | None = None, base: tuple[float, float, float] | None = None
+                      ) -> np.ndarray:
         """The integration state with the robot at its home pose, free objects at ``poses`` (pos, wxyz)
-        and moving parts at ``joints`` (``"fixture.part"`` -> joint position; others at 0)."""
+        and moving parts at ``joints`` (``"fixture.part"`` -> joint position; others at 0); a mobile
+        robot's base moved by ``base`` (forward, side, yaw) from where the arena puts it."""
         self.reset()
         m, d = self.mj_model, self.mj_data
         qpos = d.qpos.copy()
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos
+        if base is not None:
+            if not len(self.base_qpos_adr):
+                raise ValueError(f"the {self.arena.robot} has no mobile base to place")
+            d.qpos[self.base_qpos_adr] = base
         for name, (pos, quat) in poses.items():
             a = self.free_qpos_adr[name]
             d.qpos[a : a + 3] = pos
@@ -269,6 +345,71 @@ class TableScene(ManipulationEnv):
 
     def gripper_qpos(self) -> np.ndarray:
         return self.mj_data.qpos[self.gripper_qpos_adr].copy()
+
+
+def _rgba(rgb: RGB) -> str:
+    return array_to_string([*rgb, 1.0])
+
+
+def _furnish_kitchen(arena: TableArena, spec: Arena) -> None:
+    """Turn the table arena into a kitchen counter run in ``spec.kitchen``'s style: a counter top,
+    base cabinets under it down to the floor (visual: doors, handles, a toe kick), a backsplash wall
+    behind it, a procedurally textured floor and plain walls. Only the counter top collides."""
+    style = spec.kitchen
+    assert style is not None
+    hx, hy, hz = (v / 2 for v in spec.full_size)
+    table = arena.worldbody.find("./body[@name='table']")
+    if table is None:
+        raise RuntimeError("the table arena has no body named 'table'")
+    top_vis = table.find("./geom[@name='table_visual']")
+    top_vis.attrib.pop("material", None)
+    top_vis.set("rgba", _rgba(style.counter))
+    # base cabinets: the table body sits at the top slab's centre; cabinets fill floor .. slab
+    cab_h = (spec.top_z - 2 * hz) / 2
+    cz = -hz - cab_h
+    vis = {"conaffinity": "0", "contype": "0", "group": "1"}
+    table.append(new_geom(name="kitchen_base_cabinets", type="box", size=[hx - 0.03, hy, cab_h - 0.05],
+                          pos=[0.03, 0, cz + 0.05], rgba=[*style.cabinet, 1.0], **vis))
+    table.append(new_geom(name="kitchen_toe_kick", type="box", size=[hx - 0.08, hy, 0.05],
+                          pos=[0.08, 0, cz - cab_h + 0.05], rgba=[0.12, 0.12, 0.12, 1.0], **vis))
+    n_doors = max(1, round(2 * hy / 0.5))
+    w = 2 * hy / n_doors
+    for k in range(n_doors):
+        y = -hy + w * (k + 0.5)
+        table.append(new_geom(name=f"kitchen_door_{k}", type="box", size=[0.008, w / 2 - 0.006, cab_h - 0.08],
+                              pos=[-hx + 0.022, y, cz + 0.06], rgba=[*(0.9 * c for c in style.cabinet), 1.0], **vis))
+        table.append(new_geom(name=f"kitchen_pull_{k}", type="box", size=[0.01, 0.05, 0.008],
+                              pos=[-hx + 0.005, y, cz + cab_h - 0.06], rgba=[*style.handle, 1.0], **vis))
+    # backsplash behind the counter, walls and floor in the style
+    arena.worldbody.append(new_geom(name="kitchen_backsplash", type="box", size=[0.01, hy, 0.6],
+                                    pos=[hx + 0.01, 0, spec.top_z + 0.6], rgba=[*style.wall, 1.0], **vis))
+    for g in arena.worldbody.findall("./geom"):
+        if g.get("name", "").startswith("wall_"):
+            g.attrib.pop("material", None)
+            g.set("rgba", _rgba(style.wall))
+    asset = arena.asset
+    (c1, c2) = style.floor
+    asset.append(new_element("texture", name="kitchen_floor_tex", type="2d", builtin=style.floor_builtin,
+                             rgb1=array_to_string(c1), rgb2=array_to_string(c2), width="256", height="256"))
+    asset.append(new_element("material", name="kitchen_floor_mat", texture="kitchen_floor_tex", texrepeat="6 6",
+                             texuniform="true", reflectance="0", shininess="0", specular="0"))
+    floor = arena.worldbody.find("./geom[@name='floor']")
+    floor.set("material", "kitchen_floor_mat")
+
+
+def _mount_base_cameras(robot_model) -> None:
+    """RoboCasa's two agent views, fixed to the mobile base (they move with it)."""
+    body = robot_model.worldbody.find(".//body[@name='mobilebase0_base']")
+    if body is None:
+        raise RuntimeError("PandaOmron's model has no body 'mobilebase0_base' to mount the agent views on")
+    for name, (pos, target, fovy) in BASE_CAMERAS.items():
+        p, t = np.asarray(pos), np.asarray(target)
+        z = (p - t) / np.linalg.norm(p - t)
+        x = np.cross([0.0, 0.0, 1.0], z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        body.append(new_element("camera", name=name, mode="fixed", pos=array_to_string(p),
+                                xyaxes=array_to_string(np.concatenate([x, y])), fovy=str(fovy)))
 
 
 def state_hash(state: np.ndarray) -> str:

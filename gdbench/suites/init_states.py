@@ -46,10 +46,19 @@ def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarr
         seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
         return generate_rand_vecs(task.env, [int(s) for s in seeds]), seeds
     own = env is None
-    env = env or GdbenchEnv(task, cameras=())
+    if env is None:
+        if task.family == "robocasa":
+            from gdbench.sim.kitchen_env import KitchenEnv
+
+            env = KitchenEnv(task, cameras=())
+        else:
+            env = GdbenchEnv(task, cameras=())
     try:
         seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
-        states = np.stack([env.sample_state(np.random.default_rng(int(s))) for s in seeds])
+        if task.family == "robocasa":  # each trial in its kitchen scene
+            states = np.stack([env.sample_state(np.random.default_rng(int(s)), trial=i) for i, s in enumerate(seeds)])
+        else:
+            states = np.stack([env.sample_state(np.random.default_rng(int(s))) for s in seeds])
     finally:
         if own:
             env.close()

@@ -3,7 +3,8 @@
 ``gymnasium.make("gdbench/libero_spatial-on_stove-v0")`` works after :func:`register_envs`
 (also run by Gymnasium itself through the ``gymnasium.envs`` plugin entry point). Keyword
 arguments of ``make`` go to the env (``cameras``, ``image_size``, ``depth``, ``privileged``,
-``render_mode``): :class:`gdbench.sim.env.GdbenchEnv`, or for a Meta-World suite
+``render_mode``): :class:`gdbench.sim.env.GdbenchEnv`, for a kitchen suite
+:class:`gdbench.sim.kitchen_env.KitchenEnv`, or for a Meta-World suite
 :class:`gdbench.suites.metaworld.MetaWorldTaskEnv`.
 """
 
@@ -24,6 +25,10 @@ def build_env(task: TaskSpec, init_states: Any = None, **kwargs: Any):
         from gdbench.suites.metaworld import MetaWorldTaskEnv
 
         return MetaWorldTaskEnv(task, init_states=init_states, **kwargs)
+    if task.family == "robocasa":
+        from gdbench.sim.kitchen_env import KitchenEnv
+
+        return KitchenEnv(task, init_states=init_states, **kwargs)
     from gdbench.sim.env import GdbenchEnv
 
     return GdbenchEnv(task, init_states=init_states, **kwargs)
@@ -35,6 +40,10 @@ def family_limits(family: str) -> tuple[tuple[str, ...], int, int]:
         from gdbench.suites import metaworld
 
         return metaworld.CAMERAS, metaworld.STATE_DIM, metaworld.ACTION_DIM
+    if family == "robocasa":
+        from gdbench.sim.kitchen_env import KitchenEnv
+
+        return KitchenEnv.available_cameras, KitchenEnv.state_dim, KitchenEnv.action_dim
     from gdbench.sim.env import CAMERAS
 
     return CAMERAS, 8, 7

@@ -70,8 +70,22 @@ class TaskSpec:
     settle_steps: int
     trials: int
     group: str = ""  # the suite's report group this task belongs to ("" when the suite has none)
-    family: str = "libero"  # "libero" (procedural robosuite scenes) or "metaworld"
+    family: str = "libero"  # "libero" (procedural robosuite scenes), "robocasa" (kitchens) or "metaworld"
     env: str = ""  # the external env this task wraps (Meta-World: "reach-v3")
+    # a kitchen task: the concrete task of each of the suite's kitchen scenes (trials split evenly
+    # between them, in order), and for a concrete one the scene it is set in
+    scenes: tuple[TaskSpec, ...] = ()
+    kitchen: Any = None  # gdbench.suites.kitchen.KitchenSetting of a concrete kitchen task
+
+    def scene_of(self, trial: int) -> int:
+        """The kitchen scene trial ``trial`` is set in (0 for a task with one scene)."""
+        if not self.scenes or trial < 0:
+            return 0
+        return min(len(self.scenes) - 1, trial * len(self.scenes) // self.trials)
+
+    def for_trial(self, trial: int) -> TaskSpec:
+        """The concrete task of ``trial`` (itself, except for a kitchen task: its scene's)."""
+        return self.scenes[self.scene_of(trial)] if self.scenes else self
 
     @property
     def env_id(self) -> str:
@@ -234,7 +248,6 @@ def _joints(ctx: _Ctx, table: Any, kind: str, task: str | None, field: str) -> t
 def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     """Validate a parsed suite file and build its :class:`SuiteSpec`."""
     ctx = _Ctx(path)
-    _check_keys(ctx, data, {"suite", "fixtures", "tasks"}, "", None)
     suite = _get(ctx, data, "suite", dict, "")
     _check_keys(ctx, suite, {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups",
                              "family"}, "suite.", None)
@@ -260,6 +273,11 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
                       None, "suite.family")
     if family == "metaworld":
         return _parse_metaworld(ctx, data, path, name, version, description, max_steps, settle, trials, groups)
+    if family == "robocasa":
+        from gdbench.suites.kitchen import parse_kitchen_suite
+
+        return parse_kitchen_suite(ctx, data, path, name, version, description, max_steps, settle, trials, groups)
+    _check_keys(ctx, data, {"suite", "fixtures", "tasks"}, "", None)
     fixtures = _fixtures(ctx, _get(ctx, data, "fixtures", dict, "", default={}), None, "fixtures.")
     raw_tasks = _get(ctx, data, "tasks", list, "")
     if not raw_tasks:
@@ -318,10 +336,12 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
     return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups))
 
 
-FAMILIES = ("libero", "metaworld")
+FAMILIES = ("libero", "robocasa", "metaworld")
+# RoboCasa's task names are CamelCase (PnPCounterToCab); gdbench's own are lower_snake_case
+_CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
 
 
-def _task_head(ctx: _Ctx, t: Any, i: int, seen: set[str], keys: set[str]) -> tuple[str, str]:
+def _task_head(ctx: _Ctx, t: Any, i: int, seen: set[str], keys: set[str], camel: bool = False) -> tuple[str, str]:
     """A task table's name (lower_snake_case, unique in the suite) and instruction; ``keys`` are the
     family's own keys besides name, instruction, max_steps and group."""
     label = t.get("name") if isinstance(t, dict) and isinstance(t.get("name"), str) else f"#{i}"
@@ -329,7 +349,10 @@ def _task_head(ctx: _Ctx, t: Any, i: int, seen: set[str], keys: set[str]) -> tup
         raise ctx.err("expected a table", label, "tasks")
     _check_keys(ctx, t, {"name", "instruction", "max_steps", "group", *keys}, "", label)
     tname = _get(ctx, t, "name", str, "", label)
-    if not _NAME.match(tname):
+    if camel:
+        if not _CAMEL.match(tname):
+            raise ctx.err(f"task name {tname!r} must be CamelCase like RoboCasa's (PnPCounterToCab)", label, "name")
+    elif not _NAME.match(tname):
         raise ctx.err(f"task name {tname!r} must be lower_snake_case", label, "name")
     if tname in seen:
         raise ctx.err("duplicate task name (each task of a suite needs its own name)", tname, "name")

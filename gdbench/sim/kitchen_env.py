@@ -1,0 +1,255 @@
+"""``KitchenEnv``: a RoboCasa-style kitchen task as a Gymnasium environment (PandaOmron).
+
+The task's kitchens (its :attr:`~gdbench.suites.spec.TaskSpec.scenes`) are built lazily, once
+each, and kept: trial ``i`` restores its frozen state into the scene it is set in
+(:meth:`TaskSpec.scene_of`). A fresh scene (``reset`` without a trial) uses the ``scene`` option
+(default 0).
+
+Observation (``spaces.Dict``):
+
+* ``state`` (16,) float64, RoboCasa's layout: the end effector's position (3) and quaternion (4,
+  x y z w as robosuite and RoboCasa datasets store them) in the mobile base's frame, the two
+  gripper finger positions (2), the base's world position (3) and quaternion (4, x y z w);
+* ``instruction`` (the object named per scene), ``privileged`` (as :class:`GdbenchEnv`, poses in
+  the world frame) and ``<camera>_image`` for ``robot0_agentview_left``, ``robot0_agentview_right``
+  (fixed to the base) and ``robot0_eye_in_hand``, in robosuite's raw orientation.
+
+Action: ``Box(-1, 1, (12,))`` in RoboCasa's order: base velocity (forward, side, yaw: 3), torso
+lift (1), base mode (1: > 0 drives the base and holds the arm, otherwise the arm moves and the base
+holds), end-effector position delta (3) and axis-angle rotation delta (3) (OSC_POSE in the base
+frame, the scales of the Panda suites), gripper (1: -1 open, +1 close). Push buttons latch their
+appliance's ``power`` part after each control step (see :mod:`gdbench.sim.kitchen`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import mujoco
+import numpy as np
+
+from gdbench.sim.cameras import CameraRenderer
+from gdbench.sim.env import GdbenchEnv, mat_to_quat, reset_options
+from gdbench.sim.objects import Geom, ObjectModel, Part
+from gdbench.sim.placement import DROP, footprint
+from gdbench.sim.scene import Arena, SceneObject, TableScene, state_hash
+
+if TYPE_CHECKING:
+    from gdbench.suites.spec import TaskSpec
+
+KITCHEN_CAMERAS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
+NOOP = np.array([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
+MAX_ATTEMPTS = 200
+
+
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    return np.array([wxyz[1], wxyz[2], wxyz[3], wxyz[0]])
+
+
+def restyle(model: ObjectModel, palette: dict) -> ObjectModel:
+    """``model`` with every geom colour found in ``palette`` replaced (a kitchen style's cabinets)."""
+    if not palette:
+        return model
+
+    def geoms(gs: tuple[Geom, ...]) -> tuple[Geom, ...]:
+        return tuple(Geom(g.type, g.size, g.pos, palette.get(g.rgba, g.rgba), g.yaw, g.collide) for g in gs)
+
+    parts = tuple(Part(p.name, p.joint, p.pos, p.axis, p.limits, p.closed, p.opened, geoms(p.geoms), p.handle,
+                       p.handle_axis, p.damping, p.frictionloss, p.regions, p.on_range, p.stiffness, p.sets, p.mass)
+                  for p in model.parts)
+    return ObjectModel(model.kind, geoms(model.geoms), model.half_size, model.fixture, model.density, model.friction,
+                       model.grasp, model.regions, model.description, parts)
+
+
+class KitchenEnv(GdbenchEnv):
+    """A kitchen task; see the module docstring for the spaces."""
+
+    available_cameras: ClassVar[tuple[str, ...]] = KITCHEN_CAMERAS
+    action_dim: ClassVar[int] = 12
+    action_layout: ClassVar[str] = "base 3, torso 1, base mode 1, eef position 3, eef rotation 3, gripper 1"
+    state_dim: ClassVar[int] = 16
+    noop_action = NOOP
+    view_cameras = ("robot0_agentview_left", "robot0_eye_in_hand")
+
+    def __init__(self, task: TaskSpec, init_states: np.ndarray | None = None,
+                 cameras: tuple[str, ...] | list[str] = KITCHEN_CAMERAS, image_size: int | tuple[int, int] = 128,
+                 depth: bool = False, privileged: bool = True, render_mode: str | None = None) -> None:
+        if not task.scenes:
+            raise ValueError(f"{task.suite}/{task.name} is not a kitchen task (it has no scenes)")
+        self.kitchen_task = task
+        self._built: dict[int, tuple[TableScene, Any, list]] = {}
+        self._scene_index = 0
+        super().__init__(task.scenes[0], init_states=None, cameras=cameras, image_size=image_size, depth=depth,
+                         privileged=privileged, render_mode=render_mode)
+        self._built[0] = (self.scene, self.task, self.goal)
+        if init_states is not None:
+            init_states = np.asarray(init_states, dtype=np.float64)
+            if init_states.ndim != 2 or init_states.shape[1] != self.scene.state_size():
+                raise ValueError(
+                    f"init states of {task.suite}/{task.name} have shape {init_states.shape}; this scene's "
+                    f"state has {self.scene.state_size()} values (regenerate with `gdbench plan --write`)")
+        self.init_states = init_states
+
+    # ------------------------------------------------------------------ scenes
+    def _make_scene(self, task: TaskSpec) -> TableScene:
+        k = task.kitchen
+        objs = tuple(SceneObject(o.name, restyle(o.model(), k.style.palette), o.fixed_pose) for o in task.objects)
+        depth, length, height = k.counter
+        return TableScene(objs, arena=Arena(robot="PandaOmron", top_z=height, full_size=(depth, length, 0.05),
+                                            kitchen=k.style))
+
+    def use_scene(self, index: int) -> None:
+        """Switch to kitchen scene ``index`` (built on first use, then kept)."""
+        n = len(self.kitchen_task.scenes)
+        if not 0 <= index < n:
+            raise ValueError(f"scene must be an integer in [0, {n - 1}], got {index!r}")
+        if index not in self._built:
+            task = self.kitchen_task.scenes[index]
+            self.task = task
+            self.scene = self._make_scene(task)
+            self.goal = [self._bind(p) for p in task.goal]
+            self._built[index] = (self.scene, self.task, self.goal)
+        self.scene, self.task, self.goal = self._built[index]
+        self._scene_index = index
+
+    @property
+    def scene_index(self) -> int:
+        return self._scene_index
+
+    def sample_state(self, rng: np.random.Generator, trial: int | None = None) -> np.ndarray:
+        """A fresh scene from ``rng``: the trial's kitchen (or the current one), the object at a
+        random spot of its region, the robot a few centimetres from its stand."""
+        if trial is not None:
+            self.use_scene(self.kitchen_task.scene_of(trial))
+        task, scene = self.task, self.scene
+        k = task.kitchen
+        poses = self._sample_objects(task, rng)
+        joints = {f"{o.name}.{part}": q for o in task.objects for part, q in o.joints}
+        base = (-k.back + float(rng.uniform(-k.jitter, k.jitter)), k.robot_y + float(rng.uniform(-k.jitter, k.jitter)), 0.0)
+        return scene.compose_state(poses, joints, base=base)
+
+    def _sample_objects(self, task: TaskSpec, rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        top = task.kitchen.counter[2]
+        fixtures = {o.name: o for o in task.objects if o.fixture}
+        placed = []
+        out = {}
+        for o in task.objects:
+            if o.fixture:
+                continue
+            m = o.model()
+            base, region_name = o.placement.on.split(".", 1)
+            f = fixtures[base]
+            fm = f.model()
+            region = fm.regions[region_name]
+            fx, fy, fyaw = f.fixed_pose
+            c, s = math.cos(fyaw), math.sin(fyaw)
+            xmin, xmax, ymin, ymax = m.xy_bounds
+            r = max(abs(xmin), abs(xmax), abs(ymin), abs(ymax))
+            room = (max(region.half[0] - r, 0.0) * 0.8, max(region.half[1] - r, 0.0) * 0.8)
+            for _ in range(MAX_ATTEMPTS):
+                lx = region.center[0] + float(rng.uniform(-room[0], room[0]))
+                ly = region.center[1] + float(rng.uniform(-room[1], room[1]))
+                lo, hi = o.placement.yaw
+                yaw = fyaw + (float(rng.uniform(lo, hi)) if hi > lo else lo)
+                x, y = fx + c * lx - s * ly, fy + s * lx + c * ly
+                fp = footprint(m, x, y, yaw)
+                if not any(fp.overlaps(other) for other in placed):
+                    break
+            else:
+                raise RuntimeError(f"no free spot for {o.name!r} in {o.placement.on} ({task.name})")
+            placed.append(fp)
+            floor = top + (0.0 if region.table else (-fm.bottom + region.center[2] - region.half[2]))
+            out[o.name] = (np.array([x, y, floor - m.bottom + DROP]),
+                           np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]))
+        return out
+
+    # ------------------------------------------------------------------ gymnasium API
+    def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
+        options = dict(options or {})
+        scene = options.pop("scene", None)
+        trial, state = reset_options(options, self.init_states, self.kitchen_task.env_id)
+        if trial is not None:
+            if scene is not None and scene != self.kitchen_task.scene_of(trial):
+                raise ValueError(f"trial {trial} is set in scene {self.kitchen_task.scene_of(trial)}, not {scene}")
+            self.use_scene(self.kitchen_task.scene_of(trial))
+        elif scene is not None:
+            if isinstance(scene, bool) or not isinstance(scene, (int, np.integer)):
+                raise ValueError(f"scene must be an integer, got {scene!r}")
+            self.use_scene(int(scene))
+        self._trial = trial
+        if state is None:
+            state = self.sample_state(self.np_random)
+        self.scene.restore(np.asarray(state, dtype=np.float64))
+        self._init_hash = state_hash(state)
+        self._steps = 0
+        return self._info(self._evaluate())
+
+    def _info(self, truth: dict[str, bool]) -> dict[str, Any]:
+        info = super()._info(truth)
+        info["scene"] = self.task.kitchen.scene
+        return info
+
+    # ------------------------------------------------------------------ robot
+    def _control(self, action: np.ndarray) -> None:
+        base, torso, mode = action[0:3], action[3:4], action[4]
+        arm = action[5:11].copy()
+        if mode > 0:
+            arm[:] = 0.0  # base mode: the arm holds its pose while the base drives
+        else:
+            base = np.zeros(3)
+        self.scene.control_step(np.concatenate([arm, torso, base, action[11:12]]))
+        self._latch_buttons()
+
+    def _latch_buttons(self) -> None:
+        scene = self.scene
+        d = scene.mj_data
+        changed = False
+        for o in self.task.objects:
+            for part in o.model().parts:
+                if part.sets is None:
+                    continue
+                q = d.qpos[scene.part_qpos_adr[f"{o.name}.{part.name}"]]
+                if part.openness(q) < 0.5:
+                    continue
+                target, value = part.sets
+                adr = scene.part_qpos_adr[f"{o.name}.{target}"]
+                if d.qpos[adr] != value:
+                    d.qpos[adr] = value
+                    d.qvel[scene.mj_model.jnt_dofadr[scene.mj_model.jnt_qposadr.tolist().index(adr)]] = 0.0
+                    changed = True
+        if changed:
+            mujoco.mj_kinematics(scene.mj_model, d)
+
+    def _robot_state(self) -> np.ndarray:
+        scene = self.scene
+        d = scene.mj_data
+        pos, rot = scene.eef_pose()
+        bpos = d.xpos[scene.base_body_id].copy()
+        brot = d.xmat[scene.base_body_id].reshape(3, 3)
+        rel_pos = brot.T @ (pos - bpos)
+        rel_quat = mat_to_quat(brot.T @ rot)
+        return np.concatenate([rel_pos, _xyzw(rel_quat), scene.gripper_qpos(), bpos,
+                               _xyzw(d.xquat[scene.base_body_id])])
+
+    # ------------------------------------------------------------------ rendering
+    def _renderer(self, hw: tuple[int, int] | None = None) -> CameraRenderer:
+        hw = hw or self.image_hw
+        key = (self._scene_index, hw)
+        r = self._renderers.get(key)  # type: ignore[call-overload]
+        if r is None:
+            r = self._renderers[key] = CameraRenderer(self.scene.mj_model, *hw)  # type: ignore[index]
+        return r
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return np.ascontiguousarray(self._renderer().rgb(self.scene.mj_data, "robot0_agentview_left")[::-1])
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+        for scene, _, _ in self._built.values():
+            scene.close()
+        self._built.clear()

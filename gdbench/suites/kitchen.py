@@ -1,0 +1,295 @@
+"""RoboCasa-style kitchen suites (``family = "robocasa"``): scenes, fixtures and tasks from TOML.
+
+A kitchen suite file declares, besides ``[suite]``:
+
+* ``[kitchen]``: the counter run (``counter_depth``, ``counter_length``, ``counter_height``);
+* ``[fixtures]``: name -> fixture kind, the same appliances and cabinets in every kitchen;
+* ``[[scenes]]``: the kitchens trials are set in (RoboCasa's evaluation layout x style pairs),
+  each with ``layout`` (fixture name -> position along the counter, metres, +y to the robot's
+  left; fixtures stand against the backsplash) and ``style`` (colours of counter, cabinets,
+  handles, walls, and a two-colour procedural floor texture);
+* ``[[tasks]]``: RoboCasa's task name (CamelCase) and group, a step budget, an instruction
+  template (``{obj}`` becomes the name of the object the scene uses), ``robot_at`` (the fixture
+  the robot starts in front of, ``robot_offset`` metres to its left), a goal, initial fixture
+  ``joints`` and ``objects``: ``obj = { kinds = [...], at = "fixture.region" }``.
+
+Trial ``i`` of a task is set in scene ``i * n_scenes // trials`` (ten per scene for 50 trials
+and five scenes); the object of scene ``s`` is ``kinds[s % len(kinds)]``, so a task's 50 trials
+see five object instances (one compiled scene per kitchen serves its ten trials). Within a scene
+every trial draws the object's spot in its region, its yaw and the robot's exact stand (a
+few centimetres) from the trial seed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gdbench.sim.objects import build_model
+from gdbench.sim.predicates import parse_predicate
+from gdbench.sim.scene import KitchenStyle
+from gdbench.suites.errors import choices_text, did_you_mean
+from gdbench.suites.spec import (
+    ObjectSpec,
+    Placement,
+    SuiteSpec,
+    TaskSpec,
+    _check_keys,
+    _get,
+    _kind,
+    _task_head,
+)
+
+FLOOR_TEXTURES = ("checker", "gradient")
+ROBOT_JITTER = 0.02  # metres: how far a trial's robot stand varies (forward and sideways)
+ROBOT_BACK = 0.12  # metres the robot stands back from robosuite's table stand (its hand clear of the fixtures)
+
+
+@dataclass(frozen=True)
+class KitchenSetting:
+    """The kitchen a concrete task is set in, and where the robot stands."""
+
+    scene: str
+    layout: int
+    style: KitchenStyle
+    counter: tuple[float, float, float]  # depth, length, height
+    robot_y: float  # where the robot's base stands along the counter (world y)
+    jitter: float = ROBOT_JITTER
+    back: float = ROBOT_BACK
+
+
+def _rgb(ctx: Any, v: Any, task: str | None, field: str) -> tuple[float, float, float]:
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 <= x <= 1 for x in v)):
+        raise ctx.err(f"expected an RGB colour [r, g, b] with values in 0..1, got {v!r}", task, field)
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _style(ctx: Any, t: Any, where: str) -> KitchenStyle:
+    if not isinstance(t, dict):
+        raise ctx.err("expected a table {counter = [r, g, b], cabinet = ..., handle = ..., floor = [[..], [..]]}",
+                      None, where)
+    _check_keys(ctx, t, {"name", "counter", "cabinet", "handle", "floor", "floor_texture", "wall"}, where + ".", None)
+    floor = t.get("floor")
+    if not isinstance(floor, list) or len(floor) != 2:
+        raise ctx.err(f"expected two colours [[r, g, b], [r, g, b]], got {floor!r}", None, where + ".floor")
+    texture = _get(ctx, t, "floor_texture", str, where + ".", default="checker")
+    if texture not in FLOOR_TEXTURES:
+        raise ctx.err(f"unknown floor texture {texture!r}; valid: {', '.join(FLOOR_TEXTURES)}", None,
+                      where + ".floor_texture")
+    from gdbench.sim.kitchen import CABINET, CABINET_DOOR, HANDLE
+
+    cabinet = _rgb(ctx, t.get("cabinet"), None, where + ".cabinet")
+    handle = _rgb(ctx, t.get("handle"), None, where + ".handle")
+    door = tuple(0.93 * c for c in cabinet)
+    return KitchenStyle(
+        name=_get(ctx, t, "name", str, where + ".", default=""),
+        counter=_rgb(ctx, t.get("counter"), None, where + ".counter"),
+        cabinet=cabinet, handle=handle,
+        floor=(_rgb(ctx, floor[0], None, where + ".floor[0]"), _rgb(ctx, floor[1], None, where + ".floor[1]")),
+        floor_builtin=texture,
+        wall=_rgb(ctx, t.get("wall", [0.85, 0.85, 0.82]), None, where + ".wall"),
+        palette={CABINET: (*cabinet, 1.0), CABINET_DOOR: (*door, 1.0), HANDLE: (*handle, 1.0)},
+    )
+
+
+def _number(ctx: Any, t: dict, key: str, where: str, task: str | None = None, default: Any = ...) -> float:
+    return float(_get(ctx, t, key, (int, float), where, task, default))
+
+
+def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, version: str, description: str,
+                        max_steps: int, settle: int, trials: int, groups: list[str]) -> SuiteSpec:
+    """A kitchen suite (see the module docstring); every mistake names the file, task and field."""
+    _check_keys(ctx, data, {"suite", "kitchen", "fixtures", "scenes", "tasks"}, "", None)
+    k = _get(ctx, data, "kitchen", dict, "")
+    _check_keys(ctx, k, {"counter_depth", "counter_length", "counter_height"}, "kitchen.", None)
+    counter = (_number(ctx, k, "counter_depth", "kitchen."), _number(ctx, k, "counter_length", "kitchen."),
+               _number(ctx, k, "counter_height", "kitchen."))
+    if min(counter) <= 0:
+        raise ctx.err(f"counter sizes must be positive, got {counter}", None, "kitchen")
+    kinds: dict[str, str] = {}
+    for fname, kind in _get(ctx, data, "fixtures", dict, "").items():
+        kinds[fname] = _kind(ctx, kind, None, f"fixtures.{fname}")
+        if not build_model(kind).fixture:
+            raise ctx.err(f"{kind!r} is a movable object, not a fixture", None, f"fixtures.{fname}")
+    raw_scenes = _get(ctx, data, "scenes", list, "")
+    if not raw_scenes:
+        raise ctx.err("a kitchen suite needs at least one [[scenes]] entry", None, "scenes")
+    if trials % len(raw_scenes):
+        raise ctx.err(f"{trials} trials do not split evenly over {len(raw_scenes)} scenes", None, "suite.trials")
+    scenes = []
+    for i, sc in enumerate(raw_scenes):
+        where = f"scenes[{i}]"
+        if not isinstance(sc, dict):
+            raise ctx.err("expected a table", None, where)
+        _check_keys(ctx, sc, {"name", "layout", "style", "positions"}, where + ".", None)
+        sname = _get(ctx, sc, "name", str, where + ".")
+        layout = _get(ctx, sc, "layout", int, where + ".")
+        style = _style(ctx, _get(ctx, sc, "style", dict, where + "."), where + ".style")
+        pos = _get(ctx, sc, "positions", dict, where + ".")
+        missing = [f for f in kinds if f not in pos]
+        if missing:
+            raise ctx.err(f"no position for fixture(s) {missing}; every scene places every fixture", None,
+                          where + ".positions")
+        poses: dict[str, tuple[float, float, float]] = {}
+        spans = []
+        for fname, y in pos.items():
+            if fname not in kinds:
+                raise ctx.err(f"unknown fixture {fname!r}{did_you_mean(fname, kinds)}; fixtures: {choices_text(kinds)}",
+                              None, f"{where}.positions.{fname}")
+            if not isinstance(y, (int, float)) or isinstance(y, bool):
+                raise ctx.err(f"expected a number (metres along the counter), got {y!r}", None,
+                              f"{where}.positions.{fname}")
+            m = build_model(kinds[fname])
+            hx, hy = m.half_size[0], m.half_size[1]
+            if abs(y) + hy > counter[1] / 2:
+                raise ctx.err(f"{fname} at y={y} sticks out of the {counter[1]} m counter", None,
+                              f"{where}.positions.{fname}")
+            poses[fname] = (counter[0] / 2 - hx - 0.01, float(y), 0.0)
+            spans.append((float(y) - hy, float(y) + hy, fname))
+        spans.sort()
+        for (lo1, hi1, a), (lo2, _, b) in itertools.pairwise(spans):
+            if lo2 < hi1 + 0.02:
+                raise ctx.err(f"fixtures {a} and {b} overlap (less than 2 cm apart)", None, where + ".positions")
+        scenes.append((sname, layout, style, poses))
+    raw_tasks = _get(ctx, data, "tasks", list, "")
+    if not raw_tasks:
+        raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
+    tasks = []
+    seen: set[str] = set()
+    for i, t in enumerate(raw_tasks):
+        tname, template = _task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "goal", "joints", "objects"},
+                                     camel=True)
+        robot_at = _get(ctx, t, "robot_at", str, "", tname)
+        if robot_at not in kinds:
+            raise ctx.err(f"unknown fixture {robot_at!r}{did_you_mean(robot_at, kinds)}; fixtures: {choices_text(kinds)}",
+                          tname, "robot_at")
+        offset = _number(ctx, t, "robot_offset", "", tname, default=0.0)
+        joints = _task_joints(ctx, _get(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
+        objects = _task_objects(ctx, _get(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
+        goal = _goal(ctx, _get(ctx, t, "goal", list, "", tname), kinds, objects, tname)
+        group = _get(ctx, t, "group", str, "", tname, default="")
+        if (groups and group not in groups) or (group and not groups):
+            raise ctx.err(f"group {group!r}{did_you_mean(group, groups)} is not one of the suite's groups "
+                          f"{', '.join(groups) or '(none declared)'}", tname, "group")
+        tmax = _get(ctx, t, "max_steps", int, "", tname, default=max_steps)
+        try:
+            template.format(**dict.fromkeys(objects, ""))
+        except (KeyError, IndexError, ValueError) as e:
+            raise ctx.err(f"the instruction template {template!r} names {e} which is not an object of the task "
+                          f"(objects: {choices_text(objects) or 'none'})", tname, "instruction") from None
+        concrete = []
+        for s_idx, (sname, layout, style, poses) in enumerate(scenes):
+            fixtures = tuple(ObjectSpec(f, kinds[f], fixed_pose=poses[f], joints=joints.get(f, ()))
+                             for f in kinds)
+            objs = []
+            names = {}
+            for oname, (okinds, at, yaw) in objects.items():
+                kind = okinds[s_idx % len(okinds)]
+                names[oname] = kind.replace("_", " ")
+                objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at)))
+            setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset)
+            concrete.append(TaskSpec(name, version, i, tname, template.format(**names), (*fixtures, *objs),
+                                     goal, tmax, settle, trials, group, "robocasa", kitchen=setting))
+        first = concrete[0]
+        tasks.append(TaskSpec(name, version, i, tname, template, first.objects, goal, tmax, settle, trials, group,
+                              "robocasa", scenes=tuple(concrete)))
+    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups),
+                     "robocasa")
+
+
+def _task_joints(ctx: Any, table: dict, kinds: dict[str, str], task: str) -> dict[str, tuple[tuple[str, float], ...]]:
+    out = {}
+    for fname, parts in table.items():
+        f = f"joints.{fname}"
+        if fname not in kinds:
+            raise ctx.err(f"unknown fixture {fname!r}{did_you_mean(fname, kinds)}; fixtures: {choices_text(kinds)}",
+                          task, f)
+        if not isinstance(parts, dict):
+            raise ctx.err("expected a table {part = joint position}", task, f)
+        model = build_model(kinds[fname])
+        vals = []
+        for part, q in parts.items():
+            names = [p.name for p in model.parts]
+            if part not in names:
+                raise ctx.err(f"{fname} ({kinds[fname]}) has no moving part {part!r}{did_you_mean(part, names)}; "
+                              f"its parts: {choices_text(names)}", task, f"{f}.{part}")
+            lo, hi = model.part(part).limits
+            if not isinstance(q, (int, float)) or isinstance(q, bool) or not lo <= q <= hi:
+                raise ctx.err(f"expected a joint position within [{lo}, {hi}], got {q!r}", task, f"{f}.{part}")
+            vals.append((part, float(q)))
+        out[fname] = tuple(vals)
+    return out
+
+
+def _task_objects(ctx: Any, table: dict, kinds: dict[str, str], task: str
+                  ) -> dict[str, tuple[tuple[str, ...], str, tuple[float, float]]]:
+    out = {}
+    for oname, spec in table.items():
+        f = f"objects.{oname}"
+        if oname in kinds:
+            raise ctx.err("an object cannot have a fixture's name", task, f)
+        if not isinstance(spec, dict):
+            raise ctx.err('expected a table {kinds = [...], at = "fixture.region"}', task, f)
+        _check_keys(ctx, spec, {"kinds", "at", "yaw"}, f + ".", task)
+        okinds = spec.get("kinds")
+        if not isinstance(okinds, list) or not okinds:
+            raise ctx.err(f"expected a non-empty list of object kinds, got {okinds!r}", task, f + ".kinds")
+        for j, kind in enumerate(okinds):
+            _kind(ctx, kind, task, f"{f}.kinds[{j}]")
+            if build_model(kind).fixture:
+                raise ctx.err(f"{kind!r} is a fixture, not a movable object", task, f"{f}.kinds[{j}]")
+        at = _get(ctx, spec, "at", str, f + ".", task)
+        base, _, region = at.partition(".")
+        if base not in kinds:
+            raise ctx.err(f"unknown fixture {base!r}{did_you_mean(base, kinds)}; fixtures: {choices_text(kinds)}",
+                          task, f + ".at")
+        regions = build_model(kinds[base]).regions
+        if region not in regions:
+            raise ctx.err(f"{base} ({kinds[base]}) has no region {region!r}{did_you_mean(region, regions)}; "
+                          f"its regions: {choices_text(regions)}", task, f + ".at")
+        yaw = spec.get("yaw", [-math.pi, math.pi])
+        if not isinstance(yaw, list) or len(yaw) != 2 or not all(isinstance(v, (int, float)) for v in yaw):
+            raise ctx.err(f"expected [low, high] in radians, got {yaw!r}", task, f + ".yaw")
+        out[oname] = (tuple(okinds), at, (float(yaw[0]), float(yaw[1])))
+    return out
+
+
+def _goal(ctx: Any, raw: list, kinds: dict[str, str], objects: dict, task: str) -> tuple:
+    if not raw:
+        raise ctx.err("a goal needs at least one predicate", task, "goal")
+    names = [*kinds, *objects]
+    goal = []
+    for j, g in enumerate(raw):
+        field = f"goal[{j}]"
+        if not isinstance(g, str):
+            raise ctx.err(f"expected a predicate string like 'In(obj, cab.inside)', got {g!r}", task, field)
+        try:
+            p = parse_predicate(g)
+        except ValueError as e:
+            raise ctx.err(str(e), task, field) from None
+        for n in (p.subject,) if not p.target else (p.subject, p.target):
+            if n not in names:
+                raise ctx.err(f"unknown object {n!r}{did_you_mean(n, names)} in goal {g!r}; objects of this task: "
+                              f"{choices_text(names)}", task, field)
+        if p.is_joint or (p.name == "Away" and p.region):
+            if p.subject not in kinds:
+                raise ctx.err(f"{p.subject!r} is not a fixture; {p.name} needs a fixture's part", task, field)
+            parts = [q.name for q in build_model(kinds[p.subject]).parts]
+            if p.region not in parts:
+                raise ctx.err(f"{p.subject!r} ({kinds[p.subject]}) has no moving part {p.region!r}"
+                              f"{did_you_mean(p.region, parts)}; its parts: {choices_text(parts)}", task, field)
+        elif p.name in ("On", "In"):
+            if p.subject not in objects:
+                raise ctx.err(f"the subject {p.subject!r} of {g!r} must be one of the task's objects", task, field)
+            if p.target not in kinds:
+                raise ctx.err(f"the target {p.target!r} of {g!r} must be a fixture", task, field)
+            regions = build_model(kinds[p.target]).regions
+            if p.region not in regions:
+                raise ctx.err(f"{p.target!r} ({kinds[p.target]}) has no region {p.region!r}"
+                              f"{did_you_mean(p.region, regions)}; its regions: {choices_text(regions)}", task, field)
+        goal.append(p)
+    return tuple(goal)
