@@ -46,7 +46,9 @@ def test_check_env(env_id: str) -> None:
     suite = _suite_of(env_id)
     if not _has_states(suite):
         pytest.skip(f"{suite} has no frozen init states yet")
-    cams = BOTH if load_suite(suite).family == "libero" else ("corner", "gripperPOV")  # Meta-World's cameras
+    family = load_suite(suite).family
+    cams = {"libero": BOTH, "robocasa": ("robot0_agentview_left", "robot0_eye_in_hand")}.get(
+        family, ("corner", "gripperPOV"))  # Meta-World's cameras
     wrapped = gym.make(env_id, cameras=cams, image_size=32)
     env = wrapped.unwrapped
     try:
