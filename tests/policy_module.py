@@ -43,4 +43,37 @@ class Linear:
 
 def make_linear(gain=0.5, chunk=10, history=[0]):
     return Linear(gain, chunk, history)
+
+
+class KitchenLinear(Linear):
+    """The same for the RoboCasa convention (three flipped 128 x 128 views, 16-D state, 12-D actions)."""
+
+    def __init__(self, gain=0.5, chunk=10, history=(0,)):
+        self.requirements = Requirements(
+            cameras=("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand"), image_size=128,
+            history=tuple(history), replan_every=5, convention="robocasa")
+        self.gain, self.chunk = gain, chunk
+
+    def _features(self, obs):
+        T = len(self.requirements.history)
+        img, right, wrist = obs["observation/image"], obs["observation/image_right"], obs["observation/wrist_image"]
+        want = (128, 128, 3) if T == 1 else (T, 128, 128, 3)
+        if img.shape != want or right.shape != (128, 128, 3) or wrist.shape != (128, 128, 3):
+            raise ValueError(f"unexpected images {img.shape}, right {right.shape}, wrist {wrist.shape}")
+        if obs["observation/state"].shape != (16,):
+            raise ValueError(f"unexpected state {obs['observation/state'].shape}")
+        return np.concatenate([obs["observation/state"], img.reshape(-1, 3).mean(0) / 255.0,
+                               right.reshape(-1, 3).mean(0) / 255.0, wrist.reshape(-1, 3).mean(0) / 255.0])
+
+    def act_batch(self, obs, tasks=None, states=None):
+        F = np.stack([self._features(o) for o in obs])
+        W = np.sin(np.arange(12 * F.shape[1], dtype=np.float64).reshape(12, F.shape[1]))
+        a = np.tanh(self.gain * (W[None] * F[:, None, :]).sum(-1))
+        a[:, 4] = -1.0  # arm mode
+        ramp = np.linspace(1.0, 0.5, self.chunk)[None, :, None]
+        return list(np.clip(ramp * a[:, None, :], -1.0, 1.0))
+
+
+def make_kitchen_linear(gain=0.5, chunk=10, history=[0]):
+    return KitchenLinear(gain, chunk, history)
 '''

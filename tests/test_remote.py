@@ -148,6 +148,27 @@ def test_remote_client_sends_the_history_stack(tmp_path: Path) -> None:
     assert obs_cfg["convention"]["orientation"].startswith("rot180")
 
 
+def test_kitchen_card_sends_robocasas_observation(tmp_path: Path) -> None:
+    """The GaussianDream H50 card (robocasa convention, history 10, 5, 0) against a served kitchen model."""
+    env = _env(tmp_path)
+    proc, port = start_server("--policy", "mypolicies:make_kitchen_linear", "--policy-arg", "history=[10, 5, 0]",
+                              "--port", "0", env=env)
+    try:
+        args = ["--suite", "robocasa_h50", "--task", "TurnOnStove", "--trials", "1", "--workers", "1"]
+        p_remote = gdbench("run", *args, "--policy", "gaussiandream-h50", "--policy-arg", f"port={port}",
+                           "--out", str(tmp_path / "remote"), env=env)
+        p_local = gdbench("run", *args, "--policy", "mypolicies:make_kitchen_linear", "--policy-arg",
+                          "history=[10, 5, 0]", "--out", str(tmp_path / "local"), env=env)
+    finally:
+        stop(proc)
+    assert p_remote.returncode == 0 and p_local.returncode == 0, p_remote.stderr + p_local.stderr
+    remote, local = _outcomes(tmp_path / "remote"), _outcomes(tmp_path / "local")
+    assert all(v[4] is None for v in remote.values()), remote  # the policy checked every image and the state
+    assert remote == local
+    obs_cfg = _run_json(tmp_path / "remote")["config"]["observation"]
+    assert obs_cfg["convention"]["name"] == "robocasa" and obs_cfg["convention"]["orientation"].startswith("flipud")
+
+
 def test_openpi_client_peer_receives_the_in_process_actions(tmp_path: Path, linear_obs: list[dict]) -> None:
     env = _env(tmp_path, GDBENCH_API_KEY=KEY)
     proc, port = start_server("--policy", "mypolicies:make_linear", "--port", "0", env=env)

@@ -162,6 +162,7 @@ class RemotePolicy:
     # ------------------------------------------------------------------ protocol
     def reset(self, task: TaskInfo) -> None:
         self._task, self._task_sent = task, False
+        self.action_dim = task.action_dim  # the suite's action size (a server's is only its default)
         if self._ws is None:
             self._connect()
 

@@ -73,6 +73,7 @@ class PolicyServer:
 
         policy: Policy | None = None
         prompt: str | None = None
+        dim = self.action_dim  # until a gdbench client says which suite's action it needs
         with self._lock:
             self._live.add(ws)
         try:
@@ -89,14 +90,16 @@ class PolicyServer:
                         raise WireError(f"expected a map of observations, got {type(obs).__name__}")
                     task = obs.pop(TASK_KEY, None)
                     if task is not None:
-                        policy.reset(TaskInfo.from_wire(task))
+                        info = TaskInfo.from_wire(task)
+                        dim = info.action_dim  # the client's suite decides the action size
+                        policy.reset(info)
                         prompt = str(obs.get("prompt", obs.get("instruction", "")))
                     else:
                         p = str(obs.get("prompt", obs.get("instruction", "")))
                         if p != prompt:  # a client that sends no task: a new prompt starts a new episode
                             policy.reset(TaskInfo("", "", p, ()))
                             prompt = p
-                    actions = check_actions(policy.act(obs), self.action_dim)
+                    actions = check_actions(policy.act(obs), dim)
                 except Exception as e:  # noqa: BLE001 - the client gets the error as a text frame
                     ws.send(f"gdbench serve: {type(e).__name__}: {e}\n{traceback.format_exc(limit=6)}")
                     continue
