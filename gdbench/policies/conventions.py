@@ -15,10 +15,12 @@ encodes every observation with it, and ``run.json`` records it.
   ``observation/state`` (8: eef position 3, eef axis-angle 3, gripper qpos 2); ``prompt``.
   With frame history (GaussianDream: offsets 10, 5, 0) ``observation/image`` is the
   ``T x H x W x 3`` stack, oldest first; the wrist image is always the current frame.
-- ``robocasa``: the RoboCasa-style kitchens' convention (PandaOmron, 16-D state, cameras
-  ``robot0_agentview_left`` / ``robot0_agentview_right`` / ``robot0_eye_in_hand``, flipped
-  vertically as RoboCasa datasets store them, 128 x 128). Declared here so cards can name it;
-  it can only be used on a suite whose robot provides those cameras and that state.
+- ``robocasa``: the RoboCasa-style kitchens' convention (``robocasa_h50``: PandaOmron, 16-D
+  state, cameras ``robot0_agentview_left`` as ``observation/image`` (the history stack when
+  asked), ``robot0_agentview_right`` as ``observation/image_right``, ``robot0_eye_in_hand`` as
+  ``observation/wrist_image``, flipped vertically as RoboCasa datasets store them, at the render
+  size (128 x 128 in the public client)); only a suite whose robot has those cameras and state
+  can serve it.
 """
 
 from __future__ import annotations
