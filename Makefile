@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup system venv test lint spatial object bench clean
+.PHONY: setup system venv test lint spatial object kitchen bench clean
 
 setup: system venv
 
@@ -40,6 +40,10 @@ spatial: setup
 
 object: setup
 	$(BIN)/gdbench run --suite libero_object --policy scripted
+	$(BIN)/gdbench report tables
+
+kitchen: setup
+	$(BIN)/gdbench run --suite robocasa_h50 --policy scripted
 	$(BIN)/gdbench report tables
 
 bench: venv
