@@ -201,23 +201,36 @@ class KitchenEnv(GdbenchEnv):
         self.scene.control_step(np.concatenate([arm, torso, base, action[11:12]]))
         self._latch_buttons()
 
+    def _buttons(self) -> list[tuple[int, float, float, int, int, float]]:
+        """This scene's push buttons: (button qpos address, its released and pressed positions, the
+        latched part's qpos and dof addresses, the value a press sets it to)."""
+        scene = self.scene
+        cached = getattr(scene, "_gdbench_buttons", None)
+        if cached is None:
+            m = scene.mj_model
+            cached = []
+            for o in self.task.objects:
+                for part in o.model().parts:
+                    if part.sets is None:
+                        continue
+                    target, value = part.sets
+                    adr = scene.part_qpos_adr[f"{o.name}.{target}"]
+                    jid = int(np.flatnonzero(m.jnt_qposadr == adr)[0])
+                    cached.append((scene.part_qpos_adr[f"{o.name}.{part.name}"], part.closed, part.opened,
+                                   adr, int(m.jnt_dofadr[jid]), value))
+            scene._gdbench_buttons = cached
+        return cached
+
     def _latch_buttons(self) -> None:
+        """A button pressed past half its travel sets its appliance's power part (and stops it there)."""
         scene = self.scene
         d = scene.mj_data
         changed = False
-        for o in self.task.objects:
-            for part in o.model().parts:
-                if part.sets is None:
-                    continue
-                q = d.qpos[scene.part_qpos_adr[f"{o.name}.{part.name}"]]
-                if part.openness(q) < 0.5:
-                    continue
-                target, value = part.sets
-                adr = scene.part_qpos_adr[f"{o.name}.{target}"]
-                if d.qpos[adr] != value:
-                    d.qpos[adr] = value
-                    d.qvel[scene.mj_model.jnt_dofadr[scene.mj_model.jnt_qposadr.tolist().index(adr)]] = 0.0
-                    changed = True
+        for button, released, pressed, adr, dof, value in self._buttons():
+            if (d.qpos[button] - released) / (pressed - released) >= 0.5 and d.qpos[adr] != value:
+                d.qpos[adr] = value
+                d.qvel[dof] = 0.0
+                changed = True
         if changed:
             mujoco.mj_kinematics(scene.mj_model, d)
 
