@@ -85,6 +85,7 @@ class GdbenchEnv(gym.Env):
     action_dim: ClassVar[int] = 7
     action_layout: ClassVar[str] = "dx dy dz, rx ry rz, gripper"
     state_dim: ClassVar[int] = 8
+    render_camera: ClassVar[str] = "agentview"  # what render() shows (upright)
 
     def __init__(
         self,
@@ -179,6 +180,10 @@ class GdbenchEnv(gym.Env):
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """:meth:`reset` without building an observation (no camera is rendered); returns ``info``."""
         self._trial, state = reset_options(options, self.init_states, self.task.env_id)
+        return self._start(state)
+
+    def _start(self, state: np.ndarray | None) -> dict[str, Any]:
+        """Restore ``state`` (a fresh scene from the env's RNG when None) and start an episode."""
         if state is None:
             state = self.sample_state(self.np_random)
         self.scene.restore(np.asarray(state, dtype=np.float64))
@@ -193,7 +198,7 @@ class GdbenchEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        return np.ascontiguousarray(self._renderer().rgb(self.scene.mj_data, "agentview")[::-1])
+        return np.ascontiguousarray(self._renderer().rgb(self.scene.mj_data, self.render_camera)[::-1])
 
     def close(self) -> None:
         for r in self._renderers.values():

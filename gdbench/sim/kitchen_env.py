@@ -33,7 +33,7 @@ from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.env import GdbenchEnv, mat_to_quat, reset_options
 from gdbench.sim.objects import Geom, ObjectModel, Part
 from gdbench.sim.placement import DROP, footprint
-from gdbench.sim.scene import Arena, SceneObject, TableScene, state_hash
+from gdbench.sim.scene import Arena, SceneObject, TableScene
 
 if TYPE_CHECKING:
     from gdbench.suites.spec import TaskSpec
@@ -69,6 +69,7 @@ class KitchenEnv(GdbenchEnv):
     action_dim: ClassVar[int] = 12
     action_layout: ClassVar[str] = "base 3, torso 1, base mode 1, eef position 3, eef rotation 3, gripper 1"
     state_dim: ClassVar[int] = 16
+    render_camera: ClassVar[str] = "robot0_agentview_left"
     noop_action = NOOP
     view_cameras = ("robot0_agentview_left", "robot0_eye_in_hand")
 
@@ -178,12 +179,7 @@ class KitchenEnv(GdbenchEnv):
                 raise ValueError(f"scene must be an integer, got {scene!r}")
             self.use_scene(int(scene))
         self._trial = trial
-        if state is None:
-            state = self.sample_state(self.np_random)
-        self.scene.restore(np.asarray(state, dtype=np.float64))
-        self._init_hash = state_hash(state)
-        self._steps = 0
-        return self._info(self._evaluate())
+        return self._start(state)
 
     def _info(self, truth: dict[str, bool]) -> dict[str, Any]:
         info = super()._info(truth)
@@ -254,15 +250,9 @@ class KitchenEnv(GdbenchEnv):
             r = self._renderers[key] = CameraRenderer(self.scene.mj_model, *hw)  # type: ignore[index]
         return r
 
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        return np.ascontiguousarray(self._renderer().rgb(self.scene.mj_data, "robot0_agentview_left")[::-1])
-
     def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
-        for scene, _, _ in self._built.values():
+        others = [scene for scene, _, _ in self._built.values() if scene is not self.scene]
+        super().close()  # the renderers and the current scene
+        for scene in others:
             scene.close()
         self._built.clear()

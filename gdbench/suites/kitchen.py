@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 from gdbench.sim.objects import build_model
-from gdbench.sim.predicates import parse_predicate
 from gdbench.sim.scene import KitchenStyle
 from gdbench.suites.errors import choices_text, did_you_mean
 from gdbench.suites.spec import (
@@ -40,6 +39,7 @@ from gdbench.suites.spec import (
     _check_keys,
     _get,
     _kind,
+    _predicate,
     _task_head,
 )
 
@@ -265,12 +265,7 @@ def _goal(ctx: Any, raw: list, kinds: dict[str, str], objects: dict, task: str) 
     goal = []
     for j, g in enumerate(raw):
         field = f"goal[{j}]"
-        if not isinstance(g, str):
-            raise ctx.err(f"expected a predicate string like 'In(obj, cab.inside)', got {g!r}", task, field)
-        try:
-            p = parse_predicate(g)
-        except ValueError as e:
-            raise ctx.err(str(e), task, field) from None
+        p = _predicate(ctx, g, task, field, "In(obj, cab.inside)")
         for n in (p.subject,) if not p.target else (p.subject, p.target):
             if n not in names:
                 raise ctx.err(f"unknown object {n!r}{did_you_mean(n, names)} in goal {g!r}; objects of this task: "

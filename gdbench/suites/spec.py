@@ -297,12 +297,7 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
         goal = []
         for j, g in enumerate(goal_raw):
             field = f"goal[{j}]"
-            if not isinstance(g, str):
-                raise ctx.err(f"expected a predicate string like 'On(a, b)', got {g!r}", tname, field)
-            try:
-                p = parse_predicate(g)
-            except ValueError as e:
-                raise ctx.err(str(e), tname, field) from None
+            p = _predicate(ctx, g, tname, field, "On(a, b)")
             for obj in (p.subject,) if p.is_joint else (p.subject, p.target):
                 if obj not in everything:
                     raise ctx.err(f"unknown object {obj!r}{did_you_mean(obj, everything)} in goal {g!r}; "
@@ -339,6 +334,16 @@ def parse_suite(data: dict[str, Any], path: Path) -> SuiteSpec:
 FAMILIES = ("libero", "robocasa", "metaworld")
 # RoboCasa's task names are CamelCase (PnPCounterToCab); gdbench's own are lower_snake_case
 _CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+
+
+def _predicate(ctx: _Ctx, g: Any, task: str, field: str, example: str) -> Predicate:
+    """One goal entry parsed (a string; a mistake is reported with the task and field)."""
+    if not isinstance(g, str):
+        raise ctx.err(f"expected a predicate string like {example!r}, got {g!r}", task, field)
+    try:
+        return parse_predicate(g)
+    except ValueError as e:
+        raise ctx.err(str(e), task, field) from None
 
 
 def _task_head(ctx: _Ctx, t: Any, i: int, seen: set[str], keys: set[str], camel: bool = False) -> tuple[str, str]:
