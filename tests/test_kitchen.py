@@ -244,3 +244,26 @@ def test_kitchen_rollouts_identical_across_processes() -> None:
         outs.append(dict(line.split() for line in out.splitlines() if line.startswith(("init ", "final "))))
     assert outs[0] == outs[1]
     assert outs[0]["init"] != outs[0]["final"]
+
+
+# one task of each group, in a later kitchen than the first: the scripted expert solves them by real
+# motions against the joints (the full 50-trial bars are measured by `gdbench run --suite robocasa_h50
+# --policy scripted`, reported in the closing note)
+EXPERT_CASES = [("CloseSingleDoor", 33), ("TurnOnStove", 41), ("TurnOffStove", 17)]
+
+
+@pytest.mark.parametrize("task, trial", EXPERT_CASES)
+def test_scripted_expert_solves_kitchen_tasks(task: str, trial: int) -> None:
+    from gdbench.policies.registry import load_card, make_policy
+    from gdbench.protocol.episode import run_episode
+
+    env = make_env(SUITE, task, cameras=())
+    policy = make_policy(load_card("scripted"))
+    try:
+        spec = load_suite(SUITE).task(task)
+        result = run_episode(env, policy, spec, trial, "scripted")
+        assert result.error is None, result.error
+        assert result.success, (task, trial, result.subgoals)
+        assert result.steps < spec.settle_steps + spec.max_steps
+    finally:
+        env.close()
