@@ -241,3 +241,30 @@ def test_render_rgb_array() -> None:
         make_env(SUITE, TASK, cameras=(), render_mode="human")
     with pytest.raises(ValueError, match="unknown camera"):
         make_env(SUITE, TASK, cameras=("frontview",))
+
+
+def test_renders_hide_robosuites_site_markers() -> None:
+    """robosuite's grip-site markers (a translucent green line, red dots) are not part of the scene a
+    policy sees: gdbench's renders equal renders of the same state with every site made invisible."""
+    import mujoco
+
+    from gdbench.sim.cameras import CameraRenderer
+
+    env = make_env(SUITE, TASK, cameras=("robot0_eye_in_hand",), image_size=64)
+    try:
+        env.reset(options={"trial": 0})
+        m, d = env.scene.mj_model, env.scene.mj_data
+        ours = env.observe()["robot0_eye_in_hand_image"]
+        shown = CameraRenderer(m, 64, 64)
+        shown.option.sitegroup[:] = 1
+        with_sites = shown.rgb(d, "robot0_eye_in_hand")
+        assert np.abs(with_sites.astype(int) - ours).max() > 30  # the markers are in view of the wrist camera
+        saved = m.site_rgba.copy()
+        m.site_rgba[:, 3] = 0.0
+        try:
+            np.testing.assert_array_equal(shown.rgb(d, "robot0_eye_in_hand"), ours)
+        finally:
+            m.site_rgba[:] = saved
+        shown.close()
+    finally:
+        env.close()

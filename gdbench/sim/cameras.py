@@ -7,7 +7,8 @@ rotation; policy observation conventions (``gdbench.policies``) apply that rotat
 
 Rendering is lazy and cheap: a renderer per resolution is created on first use; shadows,
 reflections, skybox and multisampling are switched off (they dominate render time with OSMesa),
-and collision geoms (group 0) are hidden so only visual geoms show.
+and collision geoms (group 0) and sites (robosuite's grip-site markers) are hidden so only visual
+geoms show.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class CameraRenderer:
         self._depth: mujoco.Renderer | None = None
         self.option = mujoco.MjvOption()
         self.option.geomgroup[0] = 0
+        self.option.sitegroup[:] = 0  # robosuite's grip-site markers (a green line, red dots) are not scenery
 
     def _prepare(self, r: mujoco.Renderer) -> None:
         flags = r.scene.flags
