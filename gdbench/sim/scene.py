@@ -384,9 +384,14 @@ def _furnish_kitchen(arena: TableArena, spec: Arena) -> None:
     arena.worldbody.append(new_geom(name="kitchen_backsplash", type="box", size=[0.01, hy, 0.6],
                                     pos=[hx + 0.01, 0, spec.top_z + 0.6], rgba=[*style.wall, 1.0], **vis))
     for g in arena.worldbody.findall("./geom"):
-        if g.get("name", "").startswith("wall_"):
+        name = g.get("name", "")
+        if name in ("wall_leftcorner_visual", "wall_rightcorner_visual", "wall_rear_visual"):
+            arena.worldbody.remove(g)  # the table arena's corner walls would stand between a camera and the run
+        elif name.startswith("wall_"):
             g.attrib.pop("material", None)
             g.set("rgba", _rgba(style.wall))
+            if name == "wall_front_visual":  # the kitchen's wall, right behind the backsplash
+                g.set("pos", array_to_string([hx + 0.03, 0.0, 1.5]))
     asset = arena.asset
     (c1, c2) = style.floor
     asset.append(new_element("texture", name="kitchen_floor_tex", type="2d", builtin=style.floor_builtin,
