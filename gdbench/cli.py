@@ -106,7 +106,9 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     """
     from tqdm import tqdm
 
+    from gdbench.policies.base import Requirements
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
+    from gdbench.policies.remote import DEFAULT_CAMERAS
     from gdbench.protocol.episode import check_policy_fits, supports_batching
     from gdbench.protocol.executor import Job, prune_task_videos, run_jobs
     from gdbench.protocol.store import RunStore, StoreError, new_run_id
@@ -154,6 +156,11 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
             raise click.BadParameter(f"--trials {n_trials}: {suite.name} has {t.trials} frozen trials per task",
                                      param_hint="--trials")
         load_task_states(t)  # fail now, not in a worker
+    if card.adapter == "remote" and card.params.get("convention") in DEFAULT_CAMERAS:
+        # a remote card says what it will ask for: refuse a suite that cannot give it before connecting
+        conv = card.params["convention"]
+        check_policy_fits(Requirements(cameras=tuple(card.params.get("cameras") or DEFAULT_CAMERAS[conv]),
+                                       convention=conv), suite.family)
     probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
     try:
         req = probe.requirements

@@ -246,7 +246,6 @@ def test_render_rgb_array() -> None:
 def test_renders_hide_robosuites_site_markers() -> None:
     """robosuite's grip-site markers (a translucent green line, red dots) are not part of the scene a
     policy sees: gdbench's renders equal renders of the same state with every site made invisible."""
-    import mujoco
 
     from gdbench.sim.cameras import CameraRenderer
 

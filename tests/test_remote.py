@@ -358,3 +358,14 @@ def test_not_a_protocol_server() -> None:
             RemotePolicy(convention="libero", port=port, retries=0)
     finally:
         srv.close()
+
+
+def test_card_for_another_robot_is_refused_before_connecting(tmp_path: Path) -> None:
+    """A LIBERO card on the kitchens (and the kitchen card on a table suite) is a usage error naming the
+    missing cameras, not a wait for a server that could never be served."""
+    for suite, task, card, missing in (("robocasa_h50", "OpenDrawer", "pi0", "agentview"),
+                                       ("libero_spatial", "on_stove", "gaussiandream-h50", "robot0_agentview_left")):
+        p = gdbench("run", "--suite", suite, "--task", task, "--policy", card, "--trials", "1",
+                    "--out", str(tmp_path), timeout=120)
+        assert p.returncode == 2, p.stdout + p.stderr
+        assert f"no camera(s) ['{missing}'" in p.stderr and "cannot reach" not in p.stderr
