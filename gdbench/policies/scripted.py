@@ -22,6 +22,7 @@ import numpy as np
 
 from gdbench.geometry import mat_to_axis_angle, quat_to_mat, rot_z
 from gdbench.policies.base import Requirements, TaskInfo
+from gdbench.policies.kitchen_skills import KitchenSkills
 
 POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
@@ -46,7 +47,7 @@ def _angle(r: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
 
 
-class ScriptedExpert:
+class ScriptedExpert(KitchenSkills):
     """Privileged scripted expert for pick-and-place goals (see module docstring)."""
 
     requirements = Requirements(cameras=(), privileged=True, replan_every=1)
@@ -98,7 +99,8 @@ class ScriptedExpert:
             target = self.home + np.array([-0.08, 0.0, 0.12]) if self.away else pos
             r_des, grip = rot, OPEN
         elif self.task.goal[self.goal_index][0] in JOINT_SKILLS:
-            target, r_des, grip = self._step_joint(priv, pos, rot)
+            kitchen = self._kitchen_joint(priv, pos, rot) if self.task.action_dim == 12 else None
+            target, r_des, grip = kitchen if kitchen is not None else self._step_joint(priv, pos, rot)
         else:
             target, yaw, grip = self._step_goal(priv, pos)
             # a yaw about the top-down hand, or (while turning between skills) a full orientation

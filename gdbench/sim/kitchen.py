@@ -95,7 +95,7 @@ def double_door_cabinet() -> ObjectModel:
 
 
 def drawer_chest() -> ObjectModel:
-    """A counter-top chest with one wide drawer (26 cm travel) above a fixed panel."""
+    """A counter-top chest with one wide drawer (18 cm travel) above a fixed panel."""
     hx, hy, hz, t = 0.17, 0.20, 0.11, 0.012
     geoms = [
         Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), CABINET),
@@ -112,12 +112,14 @@ def drawer_chest() -> ObjectModel:
     handle = (Geom("box", (0.008, 0.07, 0.008), (hxh, 0, 0.02), HANDLE),
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, 0.062, 0.02), HANDLE),
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, -0.062, 0.02), HANDLE))
-    drawer = Part(name="drawer", joint="slide", pos=(-0.012, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), limits=(0.0, 0.26),
-                  closed=0.0, opened=0.26, geoms=(*tray, front, *handle), handle=(hxh, 0.0, 0.02), handle_axis=1,
+    # 18 cm of travel: the PandaOmron's hand, level and pointing into the chest, cannot be drawn in
+    # closer than about 34 cm in front of its base, which a 26 cm pull would need (base jitter included)
+    drawer = Part(name="drawer", joint="slide", pos=(-0.012, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), limits=(0.0, 0.18),
+                  closed=0.0, opened=0.18, geoms=(*tray, front, *handle), handle=(hxh, 0.0, 0.02), handle_axis=1,
                   regions={"inside": Region((0, 0, 0.0), (ix, iy, height / 2 + 0.02))})
     return ObjectModel("drawer_chest", tuple(geoms), (hx, hy, hz), fixture=True,
                        regions={"top": Region((0, 0, hz), (hx, hy, 0))},
-                       description="counter-top chest with one wide drawer that pulls out 26 cm towards the robot",
+                       description="counter-top chest with one wide drawer that pulls out 18 cm towards the robot",
                        parts=(drawer,))
 
 
@@ -125,8 +127,9 @@ def kitchen_sink() -> ObjectModel:
     """A steel basin (36 x 48 cm, 14 cm deep) with a faucet behind it.
 
     ``spout``: the arm over the basin on a vertical hinge (0 = straight over the basin; turned to
-    the robot's right is positive). ``handle``: a lever beside the spout on a horizontal hinge;
-    lifting it turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
+    the robot's right is positive). ``handle``: a lever beside the spout on a horizontal hinge,
+    15 cm to the spout's left (a hand pinching it from above stays clear of the spout); lifting it
+    turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
     """
     hx, hy, hz = 0.22, 0.24, 0.17  # bounding box including the faucet column
     basin_x, bhx, depth, t = -0.05, 0.17, 0.14, 0.015
@@ -145,7 +148,7 @@ def kitchen_sink() -> ObjectModel:
         handle=(-0.15, 0.0, 0.0), handle_axis=0, damping=0.2, frictionloss=0.05, on_range=(0.6, 1.6),
     )
     handle = Part(
-        name="handle", joint="hinge", pos=(col_x, 0.075, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
+        name="handle", joint="hinge", pos=(col_x, 0.15, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
         closed=0.0, opened=0.9,
         geoms=(Geom("cylinder", (0.018, 0.02), (0, 0, 0), STEEL),
                Geom("box", (0.055, 0.009, 0.009), (-0.06, 0, 0.0), (0.85, 0.85, 0.88, 1.0))),
@@ -196,9 +199,17 @@ def cooktop() -> ObjectModel:
 
 def _button(name: str, pos: tuple[float, float, float], axis: tuple[float, float, float], sets: tuple[str, float],
             rgba: RGBA, size: tuple[float, float, float]) -> Part:
-    """A spring-loaded push button pressed along ``axis`` (1 cm travel)."""
+    """A spring-loaded push button pressed along ``axis`` (1 cm travel), ``pos`` its centre when it
+    rests on its panel. The cap stands 1.1 cm proud of the panel on a stem drawn only (a cap
+    touching the panel would be held by that contact and never travel)."""
+    gap = 0.011
+    depth = abs(sum(a * h for a, h in zip(axis, size)))
+    pos = tuple(p - gap * a for p, a in zip(pos, axis))
+    stem_size = tuple(h * 0.6 if abs(a) < 0.5 else gap / 2 for a, h in zip(axis, size))
+    stem_pos = tuple((depth + gap / 2) * a for a in axis)
     return Part(name=name, joint="slide", pos=pos, axis=axis, limits=(0.0, 0.01), closed=0.0, opened=0.01,
-                geoms=(Geom("box", size, (0, 0, 0), rgba),), handle=(0.0, 0.0, 0.0), handle_axis=1,
+                geoms=(Geom("box", size, (0, 0, 0), rgba), Geom("box", stem_size, stem_pos, rgba, collide=False)),
+                handle=(0.0, 0.0, 0.0), handle_axis=1,
                 damping=1.0, frictionloss=0.1, stiffness=300.0, sets=sets)
 
 
@@ -218,10 +229,13 @@ def kitchen_microwave() -> ObjectModel:
     panel_y = hy + pw
     geoms = [*m.geoms, Geom("box", (hx, pw, hz), (0, panel_y, 0), APPLIANCE)]
     fx = -hx - 0.006
+    # the buttons sit towards the panel's outer edge: a hand pressing them from above (20 cm wide
+    # along its fingers' closing) stays clear of the door's handle bar
+    by = panel_y + 0.025
     parts = (*m.parts,
-             _button("start_button", (fx, panel_y, 0.04), (1.0, 0.0, 0.0), ("power", 0.01), (0.1, 0.7, 0.2, 1.0),
+             _button("start_button", (fx, by, 0.04), (1.0, 0.0, 0.0), ("power", 0.01), (0.1, 0.7, 0.2, 1.0),
                      (0.006, 0.022, 0.018)),
-             _button("stop_button", (fx, panel_y, -0.06), (1.0, 0.0, 0.0), ("power", 0.0), (0.8, 0.15, 0.1, 1.0),
+             _button("stop_button", (fx, by, -0.06), (1.0, 0.0, 0.0), ("power", 0.0), (0.8, 0.15, 0.1, 1.0),
                      (0.006, 0.022, 0.018)),
              _power((-hx + 0.004, panel_y, 0.14), (-1.0, 0.0, 0.0)))
     # the bounding box grows to the panel's side: shift every frame so the origin stays at its centre
@@ -239,7 +253,8 @@ def kitchen_microwave() -> ObjectModel:
 
 def coffee_machine() -> ObjectModel:
     """An espresso machine: a body at the back, a spout arm 27 cm above the drip tray (the ``spot``
-    where a mug goes), a button on top of the body pressed downwards, a power lamp on the front."""
+    where a mug goes), a button on the body's front beside the arm, pressed towards the back, and
+    a power lamp on the front."""
     hx, hy, hz = 0.16, 0.12, 0.21
     body_x = 0.08
     geoms = [
@@ -248,16 +263,18 @@ def coffee_machine() -> ObjectModel:
         Geom("box", (0.05, 0.025, 0.02), (-0.05, 0, hz - 0.06), APPLIANCE),  # spout arm
         Geom("cylinder", (0.012, 0.02), (-0.07, 0, hz - 0.1), STEEL),
     ]
+    # the button is on the body's front above the spout arm, beside it (pressed towards the back):
+    # on the top, 24 cm behind the counter's edge and 43 cm up, it would be out of the arm's reach
     parts = (
-        _button("button", (body_x, 0.0, hz + 0.006), (0.0, 0.0, -1.0), ("power", 0.01), (0.85, 0.55, 0.1, 1.0),
-                (0.025, 0.025, 0.006)),
-        _power((0.0 - 0.004, 0.07, 0.06), (-1.0, 0.0, 0.0)),
+        _button("button", (-0.006, 0.08, hz - 0.03), (1.0, 0.0, 0.0), ("power", 0.01), (0.85, 0.55, 0.1, 1.0),
+                (0.006, 0.022, 0.018)),
+        _power((0.0 - 0.004, -0.07, 0.06), (-1.0, 0.0, 0.0)),
     )
     return ObjectModel(
         "coffee_machine", tuple(geoms), (hx, hy, hz), fixture=True,
         regions={"spot": Region((-0.07, 0, -hz + 0.016), (0.03, 0.03, 0.0)),
                  "counter": _counter_patch(hx, hy, hz, x=-0.08)},
-        description="espresso machine: mug spot under the spout, a start button on top",
+        description="espresso machine: mug spot under the spout, a start button on its front beside the spout arm",
         parts=parts,
     )
 

@@ -1,0 +1,267 @@
+"""Kitchen skills of the scripted expert (RoboCasa-style fixtures, the 12-D PandaOmron action).
+
+Only kitchen goals reach these (see :meth:`KitchenSkills._kitchen_joint`); the LIBERO table
+suites keep the skills of :mod:`gdbench.policies.scripted`. Every skill is a closed loop on the
+privileged state and moves the hand only: the simulator's joints move because the hand pushes or
+pulls them.
+
+* push buttons (a microwave's start/stop, a coffee machine's button): the closed fingers come in
+  front of (or above) the button and press it along its axis until the appliance's latched
+  ``power`` part shows the wanted state;
+* a lever on a horizontal hinge (the faucet handle): pinched from above across its width and
+  carried up (on) or down (off) along its arc;
+* a spout on a vertical hinge: the closed fingers push the arm's side along its arc;
+* hinged doors, opened: the handle bar is pinched from above and pulled out along the arc until
+  the door stands open far enough for the hand to reach behind it; then the door's inner face is
+  pushed round to (nearly) fully open.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from gdbench.geometry import quat_to_mat, rot_z
+
+OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
+
+
+def _wrap_half_pi(a: float) -> float:
+    while a > math.pi / 2:
+        a -= math.pi
+    while a <= -math.pi / 2:
+        a += math.pi
+    return a
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """``v`` turned by ``angle`` about the unit ``axis`` (Rodrigues)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return v * c + np.cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)
+
+
+def _angle(r: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
+
+
+def _rot_axis(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation matrix of ``angle`` about ``axis``."""
+    axis = axis / np.linalg.norm(axis)
+    return np.column_stack([_rotate(e, axis, angle) for e in np.eye(3)])
+
+
+class KitchenSkills:
+    """Mixin of :class:`~gdbench.policies.scripted.ScriptedExpert` with the kitchen-only skills."""
+
+    # ------------------------------------------------------------------ dispatch
+    def _kitchen_joint(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The kitchen skill for the current joint goal, or None where the table skills serve
+        (drawers, stove knobs, closing doors)."""
+        pred, fixture, _, part = self.task.goal[self.goal_index]
+        parts = self.task.objects[fixture]["parts"]
+        spec = parts[part]
+        want = spec["opened"] if pred in ("Open", "TurnOn") else spec["closed"]
+        buttons = [n for n, p in parts.items()
+                   if p["sets"] is not None and p["sets"][0] == part and abs(p["sets"][1] - want) < 1e-9]
+        if buttons:
+            return self._step_press(priv, pos, rot, fixture, buttons[0], part, pred)
+        if spec["joint"] != "hinge":
+            return None
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        axis = fr @ np.asarray(spec["axis"], dtype=np.float64)
+        if abs(axis[2]) < 0.5:
+            return self._step_lever(priv, pos, fixture, part, pred)
+        radius = math.hypot(spec["handle"][0], spec["handle"][1])
+        if radius > 0.05 and pred in ("TurnOn", "TurnOff"):
+            return self._step_spout(priv, pos, fixture, part, pred)
+        if radius > 0.05 and pred == "Open":
+            return self._step_door_open(priv, pos, fixture, part)
+        return None
+
+    def _joint_done(self, fixture: str, part: str, pred: str, q: float, margin: float) -> bool:
+        """The joint is ``margin`` past the goal's threshold (on ranges: RoboCasa's absolute ones)."""
+        spec = self.task.objects[fixture]["parts"][part]
+        rng = spec["on_range"]
+        if rng is not None and pred in ("TurnOn", "TurnOff"):
+            if pred == "TurnOn":
+                return rng[0] + margin <= q <= rng[1] - margin
+            return q < rng[0] - margin or q > rng[1] + margin
+        x = (q - spec["closed"]) / (spec["opened"] - spec["closed"])
+        thresholds = {"Open": 0.9, "Close": 0.05, "TurnOn": 0.5, "TurnOff": 0.1}
+        return x >= thresholds[pred] + margin if pred in ("Open", "TurnOn") else x <= thresholds[pred] - margin
+
+    def _next_goal(self) -> None:
+        self.goal_index += 1
+        self._enter("approach")
+
+    # ------------------------------------------------------------------ push buttons
+    def _step_press(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray, fixture: str, button: str,
+                    target: str, pred: str) -> tuple[np.ndarray, np.ndarray, float]:
+        """Press ``button`` with the closed fingers along its axis until ``target`` (the latched
+        power part) is in the goal's state; then back off along the axis."""
+        spec = self.task.objects[fixture]["parts"][button]
+        bpos, _, _ = self._part_frame(priv, fixture, button)
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        u = fr @ np.asarray(spec["axis"], dtype=np.float64)
+        u /= np.linalg.norm(u)
+        down = u[2] < -0.7
+        if down:
+            r_des = self.r0
+        elif bpos[2] > self.home[2] + 0.15:
+            # high up and far in (a coffee machine's front above its spout arm), out of reach of a level
+            # hand: from above, fingers side by side across the press, the hand pitched 35 degrees
+            # towards it so that the fingertips lead (the hand's body stands 2 cm proud of the fingers)
+            yaw = _wrap_half_pi(math.atan2(u[1], u[0]) + math.pi / 2 - self.axis0)
+            r_des = _rot_axis(np.array([-u[1], u[0], 0.0]), -math.radians(35.0)) @ rot_z(yaw) @ self.r0
+            fy = fr[:, 1]  # off the button's centre, away from the fixture's middle
+            side = 1.0 if float((bpos - np.asarray(priv[fixture][:3])) @ fy) >= 0 else -1.0
+            bpos = bpos + 0.03 * side * fy
+        else:
+            # the hand level, pointing along the press, fingers closing vertically: narrow sideways
+            # (a microwave's buttons are 8 cm from its door's handle bar, a cabinet may stand 3 cm
+            # beyond them); rolled so that the wrist stays inside its range on that side of the arm
+            lateral = float((bpos - self.home) @ np.array([-u[1], u[0], 0.0]))
+            x_h = np.array([0.0, 0.0, -1.0 if lateral >= 0 else 1.0])
+            r_des = np.column_stack([x_h, np.cross(u, x_h), u])
+        _, _, qt = self._part_frame(priv, fixture, target)
+        done = self._joint_done(fixture, target, pred, qt, 0.0)
+        pre = bpos - (0.08 if down else 0.07) * u
+        self.phase_steps += 1
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if self.phase_steps <= 40 and _angle(r_des @ rot.T) > 0.3:
+                return pos, r_des, CLOSE  # turn the wrist first, where the hand is
+            goal = pre.copy()
+            if down and np.linalg.norm(pre[:2] - pos[:2]) > 0.03:
+                goal[2] = max(pre[2] + 0.03, pos[2])  # over the appliance, never through it
+            if np.linalg.norm(pre - pos) < 0.012 or self.phase_steps > 90:
+                self._enter("press")
+            return goal, r_des, CLOSE
+        if self.phase == "press":
+            self.grasp["speed"] = 0.3
+            if done or self.phase_steps > 80:
+                self._enter("release_press")
+            return bpos + 0.015 * u, r_des, CLOSE
+        if self.phase == "release_press":
+            self.grasp["speed"] = 0.6
+            if self.phase_steps >= 12:
+                self._next_goal()
+            return pre - 0.02 * u, r_des, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")
+
+    # ------------------------------------------------------------------ pushing a part round its hinge
+    def _arc_push(self, pos: np.ndarray, hinge: np.ndarray, axis: np.ndarray, contact: np.ndarray, sign: float,
+                  done: bool, r_des: np.ndarray, surface: float, lead: float = 0.3, stand_off: float = 0.05,
+                  above: float = 0.06, max_push: int = 160) -> tuple[np.ndarray, np.ndarray, float]:
+        """Push ``contact`` (a point of a part, world) round ``axis`` through ``hinge`` in the
+        direction ``sign``, with the closed fingers: from above a point ``stand_off`` behind the
+        contact, down to it, then keep the hand on the arc a little ahead of the part (``lead``
+        rad; ``surface``: the distance from the grip site to the fingers' pushing face) until
+        ``done``; back off and up."""
+        rel = contact - hinge
+        t = sign * np.cross(axis, rel)
+        t /= max(np.linalg.norm(t), 1e-9)
+        pre = contact - (stand_off + surface) * t
+        self.phase_steps += 1
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            goal = pre + np.array([0.0, 0.0, above])
+            if np.linalg.norm(goal[:2] - pos[:2]) > 0.03:
+                goal[2] = max(goal[2], pos[2])
+            if done:
+                self._enter("back_off")
+            elif np.linalg.norm(goal - pos) < 0.015 or self.phase_steps > 100:
+                self._enter("down")
+            return goal, r_des, CLOSE
+        if self.phase == "down":
+            self.grasp["speed"] = 0.6
+            if np.linalg.norm(pre - pos) < 0.01 or self.phase_steps > 50:
+                self._enter("push")
+            return pre, r_des, CLOSE
+        if self.phase == "push":
+            self.grasp["speed"] = 0.4
+            if done or self.phase_steps > max_push:
+                self._enter("back_off")
+            ahead = hinge + _rotate(rel, axis, sign * lead)
+            return ahead - surface * t, r_des, CLOSE
+        if self.phase == "back_off":
+            self.grasp["speed"] = 0.6
+            if self.phase_steps >= 12:
+                self._next_goal()
+            return pos - 0.03 * t + np.array([0.0, 0.0, 0.03]), r_des, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")
+
+    def _step_lever(self, priv: dict[str, Any], pos: np.ndarray, fixture: str, part: str, pred: str
+                    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """A lever on a horizontal hinge (the faucet): pinched from above across its width near the
+        tip (the fingers close along the hinge axis, so the lever pivots between the pads), then
+        carried along its arc, up for on, down for off."""
+        spec = self.task.objects[fixture]["parts"][part]
+        hinge, prot, q = self._part_frame(priv, fixture, part)
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        axis = fr @ np.asarray(spec["axis"], dtype=np.float64)
+        axis /= np.linalg.norm(axis)
+        sign = 1.0 if pred == "TurnOn" else -1.0
+        done = self._joint_done(fixture, part, pred, q, 0.25 if sign > 0 else 0.2)
+        rel = prot @ (0.9 * np.asarray(spec["handle"], dtype=np.float64))
+        grip_pt = hinge + rel
+        r_des = rot_z(_wrap_half_pi(math.atan2(axis[1], axis[0]) - self.axis0)) @ self.r0
+        self.phase_steps += 1
+        above = grip_pt + np.array([0.0, 0.0, 0.07])
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if done:
+                self._enter("retreat_lever")
+            elif np.linalg.norm(above - pos) < 0.015 or self.phase_steps > 100:
+                self._enter("reach")
+            return above, r_des, OPEN
+        if self.phase == "reach":
+            self.grasp["speed"] = 0.5
+            if np.linalg.norm(grip_pt - pos) < 0.006 or self.phase_steps > 50:
+                self._enter("grip")
+            return grip_pt, r_des, OPEN
+        if self.phase == "grip":
+            if self.phase_steps >= 8:
+                self._enter("move")
+            return grip_pt, r_des, CLOSE
+        if self.phase == "move":
+            self.grasp["speed"] = 0.4
+            if done or self.phase_steps > 120:
+                self._enter("release_lever")
+            return hinge + _rotate(rel, axis, sign * 0.3), r_des, CLOSE
+        if self.phase == "release_lever":
+            if self.phase_steps >= 6:
+                self._enter("retreat_lever")
+            return pos, r_des, OPEN
+        if self.phase == "retreat_lever":
+            if self.phase_steps >= 10:
+                self._next_goal()
+            return pos + np.array([-0.02, 0.0, 0.06]), r_des, OPEN
+        raise AssertionError(f"unknown phase {self.phase}")
+
+    def _step_spout(self, priv: dict[str, Any], pos: np.ndarray, fixture: str, part: str, pred: str
+                    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """A spout on a vertical hinge: the closed fingers push the arm's side round."""
+        spec = self.task.objects[fixture]["parts"][part]
+        hinge, prot, q = self._part_frame(priv, fixture, part)
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        axis = fr @ np.asarray(spec["axis"], dtype=np.float64)
+        axis /= np.linalg.norm(axis)
+        # on: into the on range from below its start (turned the positive way), off: back
+        rng = spec["on_range"]
+        sign = 1.0 if (pred == "TurnOn") == (q < rng[0]) else -1.0
+        done = self._joint_done(fixture, part, pred, q, 0.25)
+        arm = prot @ np.asarray(spec["handle"], dtype=np.float64)
+        contact = hinge + 0.85 * arm
+        along = math.atan2(arm[1], arm[0])
+        r_des = rot_z(_wrap_half_pi(along - self.axis0)) @ self.r0
+        return self._arc_push(pos, hinge, axis, contact, sign, done, r_des, surface=0.012 + 0.015, lead=0.3,
+                              stand_off=0.03, above=0.05)
+
+    # ------------------------------------------------------------------ opening hinged doors
+    def _step_door_open(self, priv: dict[str, Any], pos: np.ndarray, fixture: str, part: str
+                        ) -> tuple[np.ndarray, np.ndarray, float]:
+        raise NotImplementedError
