@@ -155,7 +155,7 @@ class KitchenSkills:
     # ------------------------------------------------------------------ pushing a part round its hinge
     def _arc_push(self, pos: np.ndarray, hinge: np.ndarray, axis: np.ndarray, contact: np.ndarray, sign: float,
                   done: bool, r_des: np.ndarray, surface: float, lead: float = 0.3, stand_off: float = 0.05,
-                  above: float = 0.06, max_push: int = 160) -> tuple[np.ndarray, np.ndarray, float]:
+                  above: float = 0.06, max_push: int = 160, push_speed: float = 0.4) -> tuple[np.ndarray, np.ndarray, float]:
         """Push ``contact`` (a point of a part, world) round ``axis`` through ``hinge`` in the
         direction ``sign``, with the closed fingers: from above a point ``stand_off`` behind the
         contact, down to it, then keep the hand on the arc a little ahead of the part (``lead``
@@ -182,7 +182,7 @@ class KitchenSkills:
                 self._enter("push")
             return pre, r_des, CLOSE
         if self.phase == "push":
-            self.grasp["speed"] = 0.4
+            self.grasp["speed"] = push_speed
             if done or self.phase_steps > max_push:
                 self._enter("back_off")
             ahead = hinge + _rotate(rel, axis, sign * lead)
@@ -206,11 +206,20 @@ class KitchenSkills:
         axis /= np.linalg.norm(axis)
         sign = 1.0 if pred == "TurnOn" else -1.0
         done = self._joint_done(fixture, part, pred, q, 0.25 if sign > 0 else 0.2)
-        rel = prot @ (0.9 * np.asarray(spec["handle"], dtype=np.float64))
+        # near the tip: a lever standing up leans towards the hand, whose palm must clear it
+        rel = prot @ np.asarray(spec["handle"], dtype=np.float64)
         grip_pt = hinge + rel
+        if sign < 0:
+            # off: the lever stands up towards the robot, its tip at the edge of the arm's reach: pressed
+            # down near the tip by the closed fingers (closing along the lever, narrow across it)
+            along = math.atan2(rel[1], rel[0])
+            r_push = rot_z(_wrap_half_pi(along - self.axis0)) @ self.r0
+            contact = grip_pt + prot @ np.array([0.0, 0.0, 0.009])
+            return self._arc_push(pos, hinge, axis, contact, -1.0, done, r_push, surface=0.014, lead=0.35,
+                                  stand_off=0.0, above=0.04, push_speed=1.0)
         r_des = rot_z(_wrap_half_pi(math.atan2(axis[1], axis[0]) - self.axis0)) @ self.r0
         self.phase_steps += 1
-        above = grip_pt + np.array([0.0, 0.0, 0.07])
+        above = grip_pt + np.array([0.0, 0.0, 0.05])
         if self.phase == "approach":
             self.grasp["speed"] = 1.0
             if done:

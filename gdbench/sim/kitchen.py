@@ -128,8 +128,8 @@ def kitchen_sink() -> ObjectModel:
 
     ``spout``: the arm over the basin on a vertical hinge (0 = straight over the basin; turned to
     the robot's right is positive). ``handle``: a lever beside the spout on a horizontal hinge,
-    15 cm to the spout's left (a hand pinching it from above stays clear of the spout); lifting it
-    turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
+    15 cm to the spout's left and 4 cm in front of it (a hand pinching it from above stays clear of
+    the spout, and reaches it when it is up); lifting it turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
     """
     hx, hy, hz = 0.22, 0.24, 0.17  # bounding box including the faucet column
     basin_x, bhx, depth, t = -0.05, 0.17, 0.14, 0.015
@@ -148,7 +148,7 @@ def kitchen_sink() -> ObjectModel:
         handle=(-0.15, 0.0, 0.0), handle_axis=0, damping=0.2, frictionloss=0.05, on_range=(0.6, 1.6),
     )
     handle = Part(
-        name="handle", joint="hinge", pos=(col_x, 0.15, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
+        name="handle", joint="hinge", pos=(col_x - 0.04, 0.15, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
         closed=0.0, opened=0.9,
         geoms=(Geom("cylinder", (0.018, 0.02), (0, 0, 0), STEEL),
                Geom("box", (0.055, 0.009, 0.009), (-0.06, 0, 0.0), (0.85, 0.85, 0.88, 1.0))),
