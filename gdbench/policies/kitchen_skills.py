@@ -273,4 +273,93 @@ class KitchenSkills:
     # ------------------------------------------------------------------ opening hinged doors
     def _step_door_open(self, priv: dict[str, Any], pos: np.ndarray, fixture: str, part: str
                         ) -> tuple[np.ndarray, np.ndarray, float]:
-        raise NotImplementedError
+        """Open a door on a vertical hinge: pinch the top of its handle bar from above (fingers closing
+        along the door), pull it round the hinge (the hand turning with the door) until it stands
+        about 50 degrees open, let go, rise over the door's top edge to its inner side and push the
+        inner face near the top (the hand's body above the door) round until it is open."""
+        spec = self.task.objects[fixture]["parts"][part]
+        hinge, prot, q = self._part_frame(priv, fixture, part)
+        fr = quat_to_mat(np.asarray(priv[fixture][3:7], dtype=np.float64))
+        s = 1.0 if (fr @ np.asarray(spec["axis"], dtype=np.float64))[2] > 0 else -1.0
+        zaxis = np.array([0.0, 0.0, s])
+        side = 1.0 if spec["handle"][1] > 0 else -1.0
+        width = abs(spec["handle"][1]) + 0.035
+        top = float(priv[fixture][2]) + self.task.objects[fixture]["top"]
+        angle = q - spec["closed"]
+
+        def door(a: float) -> tuple[np.ndarray, np.ndarray]:
+            rr = fr @ rot_z(s * a)
+            return side * rr[:, 1], -rr[:, 0]  # along the door from the hinge, outer normal
+
+        d, n = door(angle)
+        done = self._joint_done(fixture, part, "Open", q, 0.03)
+        self.phase_steps += 1
+        yaw_door = math.atan2(d[1], d[0]) - self.axis0  # fingers closing along the door
+        prev = self.grasp.get("door_yaw", yaw_door)
+        self.grasp["door_yaw"] = prev + _wrap_half_pi(yaw_door - prev)
+        r_door = rot_z(self.grasp["door_yaw"]) @ self.r0
+        grip_pt = hinge + prot @ np.asarray(spec["handle"], dtype=np.float64) + np.array([0.0, 0.0, 0.05])
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if done:
+                self._enter("door_retreat")
+            elif angle > 0.7:
+                self._enter("door_rise")  # open far enough already: push it round
+            above = grip_pt + np.array([0.0, 0.0, 0.06])
+            if np.linalg.norm(above - pos) < 0.015 or self.phase_steps > 100:
+                self._enter("door_reach")
+            return above, r_door, OPEN
+        if self.phase == "door_reach":
+            self.grasp["speed"] = 0.5
+            if np.linalg.norm(grip_pt - pos) < 0.006 or self.phase_steps > 50:
+                self._enter("door_grip")
+            return grip_pt, r_door, OPEN
+        if self.phase == "door_grip":
+            if self.phase_steps >= 8:
+                self._enter("door_pull")
+            return grip_pt, r_door, CLOSE
+        if self.phase == "door_pull":
+            self.grasp["speed"] = 0.5
+            if angle > 0.9 or done or self.phase_steps > 150:
+                self._enter("door_release")
+            lead = 0.25
+            ahead = hinge + _rotate(grip_pt - hinge, zaxis, lead)
+            return ahead, rot_z(s * lead) @ r_door, CLOSE
+        if self.phase == "door_release":
+            if self.phase_steps >= 6:
+                self._enter("door_rise")
+            return pos, r_door, OPEN
+        r_push = 0.6 * width
+        push_z = top - 0.045
+        inner = hinge + r_push * d - 0.03 * n
+        if self.phase == "door_rise":  # out off the outer face, then up over the door's top edge
+            self.grasp["speed"] = 1.0
+            goal = np.array([pos[0], pos[1], top + 0.07]) + (0.04 * n if pos[2] < top + 0.03 else 0.0)
+            if pos[2] > top + 0.05 or self.phase_steps > 40:
+                self._enter("door_over")
+            return goal, r_door, CLOSE
+        if self.phase == "door_over":
+            goal = np.array([inner[0], inner[1], top + 0.07])
+            if np.linalg.norm(goal[:2] - pos[:2]) < 0.015 or self.phase_steps > 80:
+                self._enter("door_down")
+            return goal, r_door, CLOSE
+        if self.phase == "door_down":
+            self.grasp["speed"] = 0.7
+            goal = np.array([inner[0], inner[1], push_z])
+            if abs(pos[2] - push_z) < 0.012 or self.phase_steps > 60:
+                self._enter("door_push")
+            return goal, r_door, CLOSE
+        if self.phase == "door_push":
+            self.grasp["speed"] = 0.5
+            d2, n2 = door(min(angle + 0.3, spec["limits"][1] - spec["closed"]))
+            goal = hinge + r_push * d2 - 0.005 * n2
+            goal[2] = push_z
+            if done or self.phase_steps > 160:
+                self._enter("door_retreat")
+            return goal, r_door, CLOSE
+        if self.phase == "door_retreat":
+            if self.phase_steps >= 10:
+                self.grasp.pop("door_yaw", None)
+                self._next_goal()
+            return pos - 0.04 * n + np.array([0.0, 0.0, 0.02]), r_door, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")

@@ -52,17 +52,20 @@ def _door(name: str, width: float, height: float, hinge_y: float, side: float, h
     """A door on a vertical hinge at the cabinet's front edge ``hinge_y``, running towards ``side``
     (+1: towards +y, so it swings out about +z; -1: about -z); handle bar near the free edge."""
     t = 0.018
+    # the bar stands 4.5 cm off the door: a hand pinching its top from above (6.4 cm thick across its
+    # fingers' closing) clears the door's face
+    off = 0.045
     geoms = (
         Geom("box", (t / 2, width / 2, height / 2), (-t / 2, side * width / 2, 0), CABINET_DOOR),
         Geom("box", (0.001, width / 2 - 0.025, height / 2 - 0.03), (-t - 0.001, side * width / 2, 0),
              CABINET, collide=False),
-        Geom("box", (0.008, 0.008, 0.07), (-t - 0.02, side * (width - 0.035), 0.0), HANDLE),
-        Geom("box", (0.01, 0.005, 0.005), (-t - 0.008, side * (width - 0.035), 0.05), HANDLE),
-        Geom("box", (0.01, 0.005, 0.005), (-t - 0.008, side * (width - 0.035), -0.05), HANDLE),
+        Geom("box", (0.008, 0.008, 0.07), (-t - off, side * (width - 0.035), 0.0), HANDLE),
+        Geom("box", (off / 2, 0.005, 0.005), (-t - off / 2, side * (width - 0.035), 0.05), HANDLE),
+        Geom("box", (off / 2, 0.005, 0.005), (-t - off / 2, side * (width - 0.035), -0.05), HANDLE),
     )
     return Part(name=name, joint="hinge", pos=(-hx - 0.002, hinge_y, 0.0), axis=(0.0, 0.0, side),
                 limits=(0.0, 1.8), closed=0.0, opened=1.6, geoms=geoms,
-                handle=(-t - 0.02, side * (width - 0.035), 0.0), handle_axis=1, damping=0.3, frictionloss=0.05)
+                handle=(-t - off, side * (width - 0.035), 0.0), handle_axis=1, damping=0.3, frictionloss=0.05)
 
 
 def _cabinet(kind: str, hy: float, doors: int, desc: str) -> ObjectModel:
