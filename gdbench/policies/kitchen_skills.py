@@ -299,6 +299,10 @@ class KitchenSkills:
         self.grasp["door_yaw"] = prev + _wrap_half_pi(yaw_door - prev)
         r_door = rot_z(self.grasp["door_yaw"]) @ self.r0
         grip_pt = hinge + prot @ np.asarray(spec["handle"], dtype=np.float64) + np.array([0.0, 0.0, 0.05])
+        # while pinching the bar, the hand leans its fingertips 14 degrees towards the door: the wrist
+        # above (offset towards it) then clears the door's face
+        lean = -0.25 if float(np.cross(d, [0.0, 0.0, -1.0]) @ n) > 0 else 0.25
+        r_pinch = _rot_axis(d, lean) @ r_door
         if self.phase == "approach":
             self.grasp["speed"] = 1.0
             if done:
@@ -308,27 +312,28 @@ class KitchenSkills:
             above = grip_pt + np.array([0.0, 0.0, 0.06])
             if np.linalg.norm(above - pos) < 0.015 or self.phase_steps > 100:
                 self._enter("door_reach")
-            return above, r_door, OPEN
+            return above, r_pinch, OPEN
         if self.phase == "door_reach":
             self.grasp["speed"] = 0.5
             if np.linalg.norm(grip_pt - pos) < 0.006 or self.phase_steps > 50:
                 self._enter("door_grip")
-            return grip_pt, r_door, OPEN
+            return grip_pt, r_pinch, OPEN
         if self.phase == "door_grip":
             if self.phase_steps >= 8:
                 self._enter("door_pull")
-            return grip_pt, r_door, CLOSE
+            return grip_pt, r_pinch, CLOSE
         if self.phase == "door_pull":
             self.grasp["speed"] = 0.5
             if angle > 0.9 or done or self.phase_steps > 150:
                 self._enter("door_release")
             lead = 0.25
             ahead = hinge + _rotate(grip_pt - hinge, zaxis, lead)
-            return ahead, rot_z(s * lead) @ r_door, CLOSE
+            return ahead, rot_z(s * lead) @ r_pinch, CLOSE
         if self.phase == "door_release":
             if self.phase_steps >= 6:
-                self._enter("door_rise")
-            return pos, r_door, OPEN
+                # the bar slipped out before the door came round far enough: take it again
+                self._enter("door_rise" if angle > 0.35 else "approach")
+            return pos, r_pinch, OPEN
         r_push = 0.6 * width
         push_z = top - 0.045
         inner = hinge + r_push * d - 0.03 * n
