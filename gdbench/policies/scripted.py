@@ -590,6 +590,13 @@ class ScriptedExpert(KitchenSkills):
         entry = front + float((spot - front) @ tr[:, 1]) * tr[:, 1] - (r_s + 0.06) * ux
         self.grasp["speed"] = 1.0 if self.phase == "carry" else 0.5
         aim = entry if self.phase == "carry" else spot
+        if (self.task.action_dim == 12 and self.phase == "carry"
+                and float((c - front) @ ux) > -(r_s + 0.04) and abs(float((c - entry) @ tr[:, 1])) > 0.03):
+            # (kitchens) the object starts beside the opening (a counter patch next to a cabinet): out in
+            # front of it first, then across, so the hand's ends stay clear of the fixture's side walls
+            aim = c + float((entry - c) @ ux) * ux
+            if abs(float((c - aim) @ ux)) < 0.02:
+                aim = entry
         err = aim[:2] - c[:2]
         goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
         if self.phase == "carry" and (np.linalg.norm(err) < 0.015 or self.phase_steps > 80):

@@ -225,17 +225,26 @@ def _power(pos: tuple[float, float, float], axis: tuple[float, float, float]) ->
 
 def kitchen_microwave() -> ObjectModel:
     """The library's microwave with a control panel on its left (+y): start (upper, green) and stop
-    (lower, red) buttons pressed towards +x, and a power lamp above them."""
+    (lower, red) buttons pressed towards +x, and a power lamp above them; its door hinges on the
+    left (the panel's side)."""
     m = microwave()
     hx, hy, hz = m.half_size
     pw = 0.05  # panel half width
     panel_y = hy + pw
     geoms = [*m.geoms, Geom("box", (hx, pw, hz), (0, panel_y, 0), APPLIANCE)]
     fx = -hx - 0.006
+    # the door mirrored to hinge on the left (the panel's side): opened, it stands clear of the counter
+    # patch on the microwave's right, so things can be carried from there into the cavity
+    door = next(p for p in m.parts if p.name == "door")
+    door = Part(door.name, door.joint, (door.pos[0] - 0.005, -door.pos[1], door.pos[2]),
+                (door.axis[0], door.axis[1], -door.axis[2]), door.limits, door.closed, door.opened,
+                tuple(Geom(g.type, g.size, (g.pos[0], -g.pos[1], g.pos[2]), g.rgba, g.yaw, g.collide) for g in door.geoms),
+                (door.handle[0], -door.handle[1], door.handle[2]), door.handle_axis, door.damping, door.frictionloss,
+                door.regions, door.on_range, door.stiffness, door.sets, door.mass)
     # the buttons sit towards the panel's outer edge: a hand pressing them from above (20 cm wide
     # along its fingers' closing) stays clear of the door's handle bar
     by = panel_y + 0.025
-    parts = (*m.parts,
+    parts = (*(door if p.name == "door" else p for p in m.parts),
              _button("start_button", (fx, by, 0.04), (1.0, 0.0, 0.0), ("power", 0.01), (0.1, 0.7, 0.2, 1.0),
                      (0.006, 0.022, 0.018)),
              _button("stop_button", (fx, by, -0.06), (1.0, 0.0, 0.0), ("power", 0.0), (0.8, 0.15, 0.1, 1.0),
@@ -248,9 +257,10 @@ def kitchen_microwave() -> ObjectModel:
                        p.geoms, p.handle, p.handle_axis, p.damping, p.frictionloss, p.regions, p.on_range,
                        p.stiffness, p.sets, p.mass) for p in parts)
     regions = {k: Region((r.center[0], r.center[1] - dy, r.center[2]), r.half, r.table) for k, r in m.regions.items()}
-    regions["counter"] = _counter_patch(hx, hy + pw, hz, x=-0.06, side=-1.0)
+    # a little forward of the others: a hand taking things from it stays clear of the microwave's side
+    regions["counter"] = _counter_patch(hx, hy + pw, hz, x=-0.11, side=-1.0)
     return ObjectModel("kitchen_microwave", tuple(geoms), (hx, hy + pw, hz), fixture=True, regions=regions,
-                       description="microwave with a door hinged on its right and start/stop buttons on its left panel",
+                       description="microwave with a door hinged on its left and start/stop buttons on its left panel",
                        parts=parts)
 
 
