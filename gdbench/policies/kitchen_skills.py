@@ -97,6 +97,56 @@ class KitchenSkills:
         self.goal_index += 1
         self._enter("approach")
 
+    # ------------------------------------------------------------------ picking out of a cavity
+    def _enclosing(self, priv: dict[str, Any], subject: str) -> tuple[str, str] | None:
+        """The fixture's enclosed region (a cabinet's or a microwave's inside) the subject stands in."""
+        c = np.asarray(priv[subject][:3], dtype=np.float64)
+        for name, info in self.task.objects.items():
+            if not info["fixture"]:
+                continue
+            for region, reg in info["regions"].items():
+                if not self._enclosed(name, region):
+                    continue
+                fpos, fr = self._obj(priv, name)
+                rel = fr.T @ (c - fpos) - np.asarray(reg["center"])
+                if np.all(np.abs(rel) <= np.asarray(reg["half"]) + 0.01):
+                    return name, region
+        return None
+
+    def _step_inside_pick(self, priv: dict[str, Any], pos: np.ndarray, subject: str, point: np.ndarray,
+                          yaw: float) -> tuple[np.ndarray, float, float]:
+        """Take an object out of a cavity with a roof (the hand and wrist would not fit above it):
+        the open hand comes level with the grasp in front of the opening, slides in, closes (the
+        table phases), and draws the object out low before it is lifted."""
+        fixture, region = self.grasp["inside"]
+        fpos, fr = self._obj(priv, fixture)
+        reg = self.task.objects[fixture]["regions"][region]
+        ux = fr[:, 0]
+        front = fpos + fr @ (np.asarray(reg["center"]) - np.array([reg["half"][0], 0.0, 0.0]))
+        r_s = self.task.objects[subject]["radius"]
+        out = point + (float((front - point) @ ux) - (r_s + 0.10)) * ux
+        r_des = rot_z(yaw) @ self.r0
+        if self.phase == "approach":
+            self.grasp["speed"] = 1.0
+            if self.phase_steps <= 45 and _angle(r_des @ self.rot.T) > 0.6:
+                return pos, yaw, OPEN  # turn the wrist first, where the hand is
+            goal = out + np.array([0.0, 0.0, 0.01])
+            if ((np.linalg.norm(goal - pos) < 0.01 and _angle(r_des @ self.rot.T) < 0.08)
+                    or self.phase_steps > 120):
+                self._enter("slide_in")
+            return goal, yaw, OPEN
+        if self.phase == "slide_in":
+            self.grasp["speed"] = 0.5
+            if np.linalg.norm(point - pos) < 0.008 or self.phase_steps > 70:
+                self._enter("close")
+            return point, yaw, OPEN
+        if self.phase == "pull_out":
+            self.grasp["speed"] = 0.6
+            if float((pos - front) @ ux) < -(r_s + 0.05) or self.phase_steps > 70:
+                self._enter("lift")
+            return out + np.array([0.0, 0.0, 0.02]), yaw, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")
+
     # ------------------------------------------------------------------ push buttons
     def _step_press(self, priv: dict[str, Any], pos: np.ndarray, rot: np.ndarray, fixture: str, button: str,
                     target: str, pred: str) -> tuple[np.ndarray, np.ndarray, float]:

@@ -230,10 +230,14 @@ class ScriptedExpert(KitchenSkills):
         self.phase_steps += 1
         if self.phase == "approach" and self.phase_steps == 1:
             self._plan_grasp(priv, subject)
+            if self.task.action_dim == 12:
+                self.grasp["inside"] = self._enclosing(priv, subject)
         g = self.grasp
         if self.phase == "approach":
             g["point"] = c + g["offset"]  # follow the object if something nudged it
         point, yaw = g["point"], g["yaw"]
+        if g.get("inside") and self.phase in ("approach", "slide_in", "pull_out"):
+            return self._step_inside_pick(priv, pos, subject, point, yaw)
         # above the grasp, and with the fingertips clear of the object's top (tall bottles)
         hover = point + np.array([0, 0, max(0.09, c[2] + info["top"] + 0.04 - point[2])])
         # rims are pinched with a half-open hand (close for 3 steps, then hold) so the outer finger
@@ -268,6 +272,8 @@ class ScriptedExpert(KitchenSkills):
                 self.carry_z = self._carry_height(priv, subject, center[:2])
                 if self._enclosed(target, region):  # enter from the front: carry just above the floor
                     self.carry_z = max(floor + 0.02, self.start_bottom + 0.025)
+                if g.get("inside"):  # (kitchens) out of the cavity first, low, the way the hand came in
+                    self._enter("pull_out")
             return point, yaw, CLOSE
         if self.phase == "lift":
             g["speed"] = 1.0
