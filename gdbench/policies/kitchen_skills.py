@@ -118,33 +118,105 @@ class KitchenSkills:
         """Take an object out of a cavity with a roof (the hand and wrist would not fit above it):
         the open hand comes level with the grasp in front of the opening, slides in, closes (the
         table phases), and draws the object out low before it is lifted."""
-        fixture, region = self.grasp["inside"]
+        g = self.grasp
+        fixture, region = g["inside"]
         fpos, fr = self._obj(priv, fixture)
         reg = self.task.objects[fixture]["regions"][region]
-        ux = fr[:, 0]
-        front = fpos + fr @ (np.asarray(reg["center"]) - np.array([reg["half"][0], 0.0, 0.0]))
-        r_s = self.task.objects[subject]["radius"]
+        info = self.task.objects[subject]
+        ux, uy = fr[:, 0], fr[:, 1]
+        center = fpos + fr @ np.asarray(reg["center"])
+        front = center - reg["half"][0] * ux
+        r_s = info["radius"]
+        if "inside_mode" not in g:
+            # fingers closing across the opening (the hand is 21 cm wide along its closing) slide in
+            # level with the grasp when the object stands near the middle; otherwise (round things)
+            # the fingers close along the way in and the hand comes in above the object
+            closing = (rot_z(yaw) @ self.r0)[:, 0]
+            room = reg["half"][1] - 0.115
+            lateral = float((point - center) @ uy)
+            if (info["grasp"] or {}).get("round") and abs(lateral) > room:
+                yaw = g["yaw"] = _wrap_half_pi(math.atan2(ux[1], ux[0]) - self.axis0)
+                g["inside_mode"] = "over"
+            elif abs(float(closing @ ux)) > 0.7:
+                g["inside_mode"] = "over"
+            else:
+                g["inside_mode"] = "slide"
+                if abs(lateral) > room and info["top"] - info["bottom"] < 0.045:
+                    self._enter("nudge_in")  # a low box near a side wall: pushed towards the middle first
+                    g["nudge_side"] = 1.0 if lateral > 0 else -1.0
+        if self.phase.startswith("nudge"):
+            return self._step_nudge(priv, pos, subject, center, ux, uy, front, reg)
+        over = g["inside_mode"] == "over"
+        c = np.asarray(priv[subject][:3], dtype=np.float64)
+        level = max(point[2], c[2] + info["top"] + 0.028) if over else point[2] + 0.01
         out = point + (float((front - point) @ ux) - (r_s + 0.10)) * ux
         r_des = rot_z(yaw) @ self.r0
         if self.phase == "approach":
             self.grasp["speed"] = 1.0
             if self.phase_steps <= 45 and _angle(r_des @ self.rot.T) > 0.6:
                 return pos, yaw, OPEN  # turn the wrist first, where the hand is
-            goal = out + np.array([0.0, 0.0, 0.01])
+            goal = np.array([out[0], out[1], level])
             if ((np.linalg.norm(goal - pos) < 0.01 and _angle(r_des @ self.rot.T) < 0.08)
                     or self.phase_steps > 120):
                 self._enter("slide_in")
             return goal, yaw, OPEN
         if self.phase == "slide_in":
             self.grasp["speed"] = 0.5
-            if np.linalg.norm(point - pos) < 0.008 or self.phase_steps > 70:
-                self._enter("close")
-            return point, yaw, OPEN
+            goal = np.array([point[0], point[1], level])
+            if np.linalg.norm(goal - pos) < 0.008 or self.phase_steps > 70:
+                self._enter("descend" if over else "close")
+            return goal, yaw, OPEN
         if self.phase == "pull_out":
             self.grasp["speed"] = 0.6
             if float((pos - front) @ ux) < -(r_s + 0.05) or self.phase_steps > 70:
                 self._enter("lift")
             return out + np.array([0.0, 0.0, 0.02]), yaw, CLOSE
+        raise AssertionError(f"unknown phase {self.phase}")
+
+    def _step_nudge(self, priv: dict[str, Any], pos: np.ndarray, subject: str, center: np.ndarray, ux: np.ndarray,
+                    uy: np.ndarray, front: np.ndarray, reg: dict[str, Any]) -> tuple[np.ndarray, float, float]:
+        """Push a low box standing near a cavity's side wall towards the middle: the closed fingers
+        (closing along the way in, so the hand is narrow across) come in beside it on the wall's side,
+        the hand's body above the box, push it across, and go out again; then it is taken as usual."""
+        g = self.grasp
+        info = self.task.objects[subject]
+        c, r = self._obj(priv, subject)
+        sgn = g["nudge_side"]
+        half_across = abs(float(r[:, 0] @ uy)) * info["half_size"][0] + abs(float(r[:, 1] @ uy)) * info["half_size"][1]
+        floor = c[2] + info["bottom"]
+        level = floor + 0.02
+        yaw = _wrap_half_pi(math.atan2(ux[1], ux[0]) - self.axis0)
+        lateral = float((c - center) @ uy)
+        beside = c + sgn * (half_across + 0.014) * uy
+        depth = float((c - front) @ ux)
+        out = front + float((beside - front) @ uy) * uy - 0.12 * ux
+        if self.phase == "nudge_in":
+            self.grasp["speed"] = 1.0
+            goal = np.array([out[0], out[1], level])
+            if np.linalg.norm(goal - pos) < 0.012 or self.phase_steps > 120:
+                self._enter("nudge_slide")
+            return goal, yaw, CLOSE
+        if self.phase == "nudge_slide":
+            self.grasp["speed"] = 0.5
+            goal = front + depth * ux + float((beside - front) @ uy) * uy
+            goal[2] = level
+            if np.linalg.norm(goal - pos) < 0.01 or self.phase_steps > 60:
+                self._enter("nudge_push")
+            return goal, yaw, CLOSE
+        if self.phase == "nudge_push":
+            self.grasp["speed"] = 0.4
+            want = sgn * 0.01
+            if (lateral - want) * sgn < 0.005 or self.phase_steps > 80:
+                self._enter("nudge_out")
+            goal = pos + (want - lateral) * uy
+            goal[2] = level
+            return goal, yaw, CLOSE
+        if self.phase == "nudge_out":
+            self.grasp["speed"] = 0.7
+            goal = np.array([pos[0], pos[1], level]) - float((pos - out) @ ux) * ux
+            if float((pos - front) @ ux) < -0.08 or self.phase_steps > 60:
+                self._enter("approach")  # planned afresh, the box now nearer the middle
+            return goal, yaw, CLOSE
         raise AssertionError(f"unknown phase {self.phase}")
 
     # ------------------------------------------------------------------ push buttons

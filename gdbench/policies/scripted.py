@@ -236,7 +236,7 @@ class ScriptedExpert(KitchenSkills):
         if self.phase == "approach":
             g["point"] = c + g["offset"]  # follow the object if something nudged it
         point, yaw = g["point"], g["yaw"]
-        if g.get("inside") and self.phase in ("approach", "slide_in", "pull_out"):
+        if g.get("inside") and (self.phase in ("approach", "slide_in", "pull_out") or self.phase.startswith("nudge")):
             return self._step_inside_pick(priv, pos, subject, point, yaw)
         # above the grasp, and with the fingertips clear of the object's top (tall bottles)
         hover = point + np.array([0, 0, max(0.09, c[2] + info["top"] + 0.04 - point[2])])
@@ -575,6 +575,9 @@ class ScriptedExpert(KitchenSkills):
         reg = info["regions"].get(region)
         if not info["fixture"] or reg is None or reg["half"][2] == 0:
             return False
+        if self.task.action_dim == 12 and "top" not in info["regions"]:
+            return False  # (kitchens) no roof: a sink's bounding box reaches up only for its faucet
+
         return reg["center"][2] + reg["half"][2] < info["top"] - 0.005
 
     def _step_front_entry(self, priv: dict[str, Any], pos: np.ndarray, c: np.ndarray, bottom: float,
