@@ -148,7 +148,12 @@ class KitchenSkills:
             return self._step_nudge(priv, pos, subject, center, ux, uy, front, reg)
         over = g["inside_mode"] == "over"
         c = np.asarray(priv[subject][:3], dtype=np.float64)
-        level = max(point[2], c[2] + info["top"] + 0.028) if over else point[2] + 0.01
+        if over:
+            level = max(point[2], c[2] + info["top"] + 0.028)
+        else:  # the object's top passes below the palm (2.8 cm above the grip site)
+            level = max(point[2], c[2] + info["top"] - 0.022)
+            if self.phase == "approach":
+                point = g["point"] = np.array([point[0], point[1], level])
         out = point + (float((front - point) @ ux) - (r_s + 0.10)) * ux
         r_des = rot_z(yaw) @ self.r0
         if self.phase == "approach":

@@ -274,6 +274,7 @@ class ScriptedExpert(KitchenSkills):
                     self.carry_z = max(floor + 0.02, self.start_bottom + 0.025)
                 if g.get("inside"):  # (kitchens) out of the cavity first, low, the way the hand came in
                     self._enter("pull_out")
+                    self.carry_z = max(floor, self.start_bottom) + 0.05  # then low round the fixture
             return point, yaw, CLOSE
         if self.phase == "lift":
             g["speed"] = 1.0
@@ -295,8 +296,14 @@ class ScriptedExpert(KitchenSkills):
         if self.phase == "carry":
             g["speed"] = 1.0
             err = center[:2] - c[:2]
+            if g.get("inside"):  # (kitchens) out of a cavity: across in front of the fixture, then in
+                fr = self._obj(priv, g["inside"][0])[1]
+                across = float(err @ fr[:2, 1]) * fr[:2, 1]
+                if np.linalg.norm(across) > 0.02 and self.phase_steps <= 80:
+                    err = across
             goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
-            if (np.linalg.norm(err) < 0.012 and self._yaw_reached(priv, subject)) or self.phase_steps > 60:
+            if ((np.linalg.norm(center[:2] - c[:2]) < 0.012 and self._yaw_reached(priv, subject))
+                    or self.phase_steps > (140 if g.get("inside") else 60)):
                 self._enter("lower")
             return goal, yaw, CLOSE
         if self.phase == "lower":
