@@ -105,7 +105,7 @@ class KitchenSkills:
             if not info["fixture"]:
                 continue
             for region, reg in info["regions"].items():
-                if not self._enclosed(name, region):
+                if reg["half"][2] == 0 or not self._enclosed(name, region):
                     continue
                 fpos, fr = self._obj(priv, name)
                 rel = fr.T @ (c - fpos) - np.asarray(reg["center"])

@@ -580,10 +580,13 @@ class ScriptedExpert(KitchenSkills):
         """A fixture's own region with a roof above it (a microwave's cavity): entered from the front (-x)."""
         info = self.task.objects[target]  # type: ignore[index]
         reg = info["regions"].get(region)
+        if self.task.action_dim == 12 and info["fixture"] and reg is not None and not reg.get("table"):
+            if reg["half"][2] == 0:  # (kitchens) a spot with the fixture reaching far above it (a coffee
+                return reg["center"][2] + 0.15 < info["top"]  # machine's spout arm): from the front
+            if "top" not in info["regions"]:
+                return False  # no roof: a sink's bounding box reaches up only for its faucet
         if not info["fixture"] or reg is None or reg["half"][2] == 0:
             return False
-        if self.task.action_dim == 12 and "top" not in info["regions"]:
-            return False  # (kitchens) no roof: a sink's bounding box reaches up only for its faucet
 
         return reg["center"][2] + reg["half"][2] < info["top"] - 0.005
 

@@ -273,8 +273,10 @@ def coffee_machine() -> ObjectModel:
     geoms = [
         Geom("box", (0.08, hy, hz), (body_x, 0, 0), APPLIANCE),
         Geom("box", (0.08, hy, 0.008), (-0.08, 0, -hz + 0.008), (0.3, 0.3, 0.32, 1.0)),  # drip tray
-        Geom("box", (0.05, 0.025, 0.02), (-0.05, 0, hz - 0.06), APPLIANCE),  # spout arm
-        Geom("cylinder", (0.012, 0.02), (-0.07, 0, hz - 0.1), STEEL),
+        # the spout arm reaches over the back half of the mug spot only, the nozzle 2 cm behind its
+        # centre: a hand pinching the front of a mug's rim there keeps its wrist clear of the arm
+        Geom("box", (0.03, 0.025, 0.02), (-0.03, 0, hz - 0.06), APPLIANCE),  # spout arm
+        Geom("cylinder", (0.012, 0.02), (-0.05, 0, hz - 0.1), STEEL),
     ]
     # the button is on the body's front above the spout arm, beside it (pressed towards the back):
     # on the top, 24 cm behind the counter's edge and 43 cm up, it would be out of the arm's reach
