@@ -10,7 +10,9 @@ across their narrow axis.
 
 In the kitchens (a 12-D PandaOmron action) the base stands still: the arm's 6-D delta and the
 gripper go into RoboCasa's action layout, "home" is where the hand starts, and ``Away`` goals
-are met last by taking the hand back towards home and up.
+are met last by taking the hand back towards home and up. Kitchen-only skills (push buttons, the
+faucet lever and spout, opening hinged doors, taking things out of a cavity from the front) are
+in :mod:`gdbench.policies.kitchen_skills`; only 12-D tasks reach them.
 """
 
 from __future__ import annotations
@@ -587,7 +589,6 @@ class ScriptedExpert(KitchenSkills):
                 return False  # no roof: a sink's bounding box reaches up only for its faucet
         if not info["fixture"] or reg is None or reg["half"][2] == 0:
             return False
-
         return reg["center"][2] + reg["half"][2] < info["top"] - 0.005
 
     def _step_front_entry(self, priv: dict[str, Any], pos: np.ndarray, c: np.ndarray, bottom: float,
