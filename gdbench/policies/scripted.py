@@ -10,7 +10,9 @@ across their narrow axis.
 
 In the kitchens (a 12-D PandaOmron action) the base stands still: the arm's 6-D delta and the
 gripper go into RoboCasa's action layout, "home" is where the hand starts, and ``Away`` goals
-are met last by taking the hand back towards home and up.
+are met last by taking the hand back towards home and up. Kitchen-only skills (push buttons, the
+faucet lever and spout, opening hinged doors, taking things out of a cavity from the front) are
+in :mod:`gdbench.policies.kitchen_skills`; only 12-D tasks reach them.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 
 from gdbench.geometry import mat_to_axis_angle, quat_to_mat, rot_z
 from gdbench.policies.base import Requirements, TaskInfo
+from gdbench.policies.kitchen_skills import KitchenSkills
 
 POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
@@ -46,7 +49,7 @@ def _angle(r: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
 
 
-class ScriptedExpert:
+class ScriptedExpert(KitchenSkills):
     """Privileged scripted expert for pick-and-place goals (see module docstring)."""
 
     requirements = Requirements(cameras=(), privileged=True, replan_every=1)
@@ -98,7 +101,8 @@ class ScriptedExpert:
             target = self.home + np.array([-0.08, 0.0, 0.12]) if self.away else pos
             r_des, grip = rot, OPEN
         elif self.task.goal[self.goal_index][0] in JOINT_SKILLS:
-            target, r_des, grip = self._step_joint(priv, pos, rot)
+            kitchen = self._kitchen_joint(priv, pos, rot) if self.task.action_dim == 12 else None
+            target, r_des, grip = kitchen if kitchen is not None else self._step_joint(priv, pos, rot)
         else:
             target, yaw, grip = self._step_goal(priv, pos)
             # a yaw about the top-down hand, or (while turning between skills) a full orientation
@@ -228,10 +232,14 @@ class ScriptedExpert:
         self.phase_steps += 1
         if self.phase == "approach" and self.phase_steps == 1:
             self._plan_grasp(priv, subject)
+            if self.task.action_dim == 12:
+                self.grasp["inside"] = self._enclosing(priv, subject)
         g = self.grasp
         if self.phase == "approach":
             g["point"] = c + g["offset"]  # follow the object if something nudged it
         point, yaw = g["point"], g["yaw"]
+        if g.get("inside") and (self.phase in ("approach", "slide_in", "pull_out") or self.phase.startswith("nudge")):
+            return self._step_inside_pick(priv, pos, subject, point, yaw)
         # above the grasp, and with the fingertips clear of the object's top (tall bottles)
         hover = point + np.array([0, 0, max(0.09, c[2] + info["top"] + 0.04 - point[2])])
         # rims are pinched with a half-open hand (close for 3 steps, then hold) so the outer finger
@@ -266,6 +274,9 @@ class ScriptedExpert:
                 self.carry_z = self._carry_height(priv, subject, center[:2])
                 if self._enclosed(target, region):  # enter from the front: carry just above the floor
                     self.carry_z = max(floor + 0.02, self.start_bottom + 0.025)
+                if g.get("inside"):  # (kitchens) out of the cavity first, low, the way the hand came in
+                    self._enter("pull_out")
+                    self.carry_z = max(floor, self.start_bottom) + 0.05  # then low round the fixture
             return point, yaw, CLOSE
         if self.phase == "lift":
             g["speed"] = 1.0
@@ -287,8 +298,14 @@ class ScriptedExpert:
         if self.phase == "carry":
             g["speed"] = 1.0
             err = center[:2] - c[:2]
+            if g.get("inside"):  # (kitchens) out of a cavity: across in front of the fixture, then in
+                fr = self._obj(priv, g["inside"][0])[1]
+                across = float(err @ fr[:2, 1]) * fr[:2, 1]
+                if np.linalg.norm(across) > 0.02 and self.phase_steps <= 80:
+                    err = across
             goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
-            if (np.linalg.norm(err) < 0.012 and self._yaw_reached(priv, subject)) or self.phase_steps > 60:
+            if ((np.linalg.norm(center[:2] - c[:2]) < 0.012 and self._yaw_reached(priv, subject))
+                    or self.phase_steps > (140 if g.get("inside") else 60)):
                 self._enter("lower")
             return goal, yaw, CLOSE
         if self.phase == "lower":
@@ -565,6 +582,11 @@ class ScriptedExpert:
         """A fixture's own region with a roof above it (a microwave's cavity): entered from the front (-x)."""
         info = self.task.objects[target]  # type: ignore[index]
         reg = info["regions"].get(region)
+        if self.task.action_dim == 12 and info["fixture"] and reg is not None and not reg.get("table"):
+            if reg["half"][2] == 0:  # (kitchens) a spot with the fixture reaching far above it (a coffee
+                return reg["center"][2] + 0.15 < info["top"]  # machine's spout arm): from the front
+            if "top" not in info["regions"]:
+                return False  # no roof: a sink's bounding box reaches up only for its faucet
         if not info["fixture"] or reg is None or reg["half"][2] == 0:
             return False
         return reg["center"][2] + reg["half"][2] < info["top"] - 0.005
@@ -588,6 +610,13 @@ class ScriptedExpert:
         entry = front + float((spot - front) @ tr[:, 1]) * tr[:, 1] - (r_s + 0.06) * ux
         self.grasp["speed"] = 1.0 if self.phase == "carry" else 0.5
         aim = entry if self.phase == "carry" else spot
+        if (self.task.action_dim == 12 and self.phase == "carry"
+                and float((c - front) @ ux) > -(r_s + 0.04) and abs(float((c - entry) @ tr[:, 1])) > 0.03):
+            # (kitchens) the object starts beside the opening (a counter patch next to a cabinet): out in
+            # front of it first, then across, so the hand's ends stay clear of the fixture's side walls
+            aim = c + float((entry - c) @ ux) * ux
+            if abs(float((c - aim) @ ux)) < 0.02:
+                aim = entry
         err = aim[:2] - c[:2]
         goal = pos + np.array([err[0], err[1], self.carry_z - bottom])
         if self.phase == "carry" and (np.linalg.norm(err) < 0.015 or self.phase_steps > 80):

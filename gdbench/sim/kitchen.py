@@ -52,17 +52,20 @@ def _door(name: str, width: float, height: float, hinge_y: float, side: float, h
     """A door on a vertical hinge at the cabinet's front edge ``hinge_y``, running towards ``side``
     (+1: towards +y, so it swings out about +z; -1: about -z); handle bar near the free edge."""
     t = 0.018
+    # the bar stands 4.5 cm off the door: a hand pinching its top from above (6.4 cm thick across its
+    # fingers' closing) clears the door's face
+    off = 0.045
     geoms = (
         Geom("box", (t / 2, width / 2, height / 2), (-t / 2, side * width / 2, 0), CABINET_DOOR),
         Geom("box", (0.001, width / 2 - 0.025, height / 2 - 0.03), (-t - 0.001, side * width / 2, 0),
              CABINET, collide=False),
-        Geom("box", (0.008, 0.008, 0.07), (-t - 0.02, side * (width - 0.035), 0.0), HANDLE),
-        Geom("box", (0.01, 0.005, 0.005), (-t - 0.008, side * (width - 0.035), 0.05), HANDLE),
-        Geom("box", (0.01, 0.005, 0.005), (-t - 0.008, side * (width - 0.035), -0.05), HANDLE),
+        Geom("box", (0.008, 0.008, 0.07), (-t - off, side * (width - 0.035), 0.0), HANDLE),
+        Geom("box", (off / 2, 0.005, 0.005), (-t - off / 2, side * (width - 0.035), 0.05), HANDLE),
+        Geom("box", (off / 2, 0.005, 0.005), (-t - off / 2, side * (width - 0.035), -0.05), HANDLE),
     )
     return Part(name=name, joint="hinge", pos=(-hx - 0.002, hinge_y, 0.0), axis=(0.0, 0.0, side),
                 limits=(0.0, 1.8), closed=0.0, opened=1.6, geoms=geoms,
-                handle=(-t - 0.02, side * (width - 0.035), 0.0), handle_axis=1, damping=0.3, frictionloss=0.05)
+                handle=(-t - off, side * (width - 0.035), 0.0), handle_axis=1, damping=0.3, frictionloss=0.05)
 
 
 def _cabinet(kind: str, hy: float, doors: int, desc: str) -> ObjectModel:
@@ -95,7 +98,7 @@ def double_door_cabinet() -> ObjectModel:
 
 
 def drawer_chest() -> ObjectModel:
-    """A counter-top chest with one wide drawer (26 cm travel) above a fixed panel."""
+    """A counter-top chest with one wide drawer (18 cm travel) above a fixed panel."""
     hx, hy, hz, t = 0.17, 0.20, 0.11, 0.012
     geoms = [
         Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), CABINET),
@@ -112,12 +115,14 @@ def drawer_chest() -> ObjectModel:
     handle = (Geom("box", (0.008, 0.07, 0.008), (hxh, 0, 0.02), HANDLE),
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, 0.062, 0.02), HANDLE),
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, -0.062, 0.02), HANDLE))
-    drawer = Part(name="drawer", joint="slide", pos=(-0.012, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), limits=(0.0, 0.26),
-                  closed=0.0, opened=0.26, geoms=(*tray, front, *handle), handle=(hxh, 0.0, 0.02), handle_axis=1,
+    # 18 cm of travel: the PandaOmron's hand, level and pointing into the chest, cannot be drawn in
+    # closer than about 34 cm in front of its base, which a 26 cm pull would need (base jitter included)
+    drawer = Part(name="drawer", joint="slide", pos=(-0.012, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), limits=(0.0, 0.18),
+                  closed=0.0, opened=0.18, geoms=(*tray, front, *handle), handle=(hxh, 0.0, 0.02), handle_axis=1,
                   regions={"inside": Region((0, 0, 0.0), (ix, iy, height / 2 + 0.02))})
     return ObjectModel("drawer_chest", tuple(geoms), (hx, hy, hz), fixture=True,
                        regions={"top": Region((0, 0, hz), (hx, hy, 0))},
-                       description="counter-top chest with one wide drawer that pulls out 26 cm towards the robot",
+                       description="counter-top chest with one wide drawer that pulls out 18 cm towards the robot",
                        parts=(drawer,))
 
 
@@ -125,8 +130,9 @@ def kitchen_sink() -> ObjectModel:
     """A steel basin (36 x 48 cm, 14 cm deep) with a faucet behind it.
 
     ``spout``: the arm over the basin on a vertical hinge (0 = straight over the basin; turned to
-    the robot's right is positive). ``handle``: a lever beside the spout on a horizontal hinge;
-    lifting it turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
+    the robot's right is positive). ``handle``: a lever beside the spout on a horizontal hinge,
+    15 cm to the spout's left and 4 cm in front of it (a hand pinching it from above stays clear of
+    the spout, and reaches it when it is up); lifting it turns the water on (on between 0.40 and pi rad, RoboCasa's threshold).
     """
     hx, hy, hz = 0.22, 0.24, 0.17  # bounding box including the faucet column
     basin_x, bhx, depth, t = -0.05, 0.17, 0.14, 0.015
@@ -145,7 +151,7 @@ def kitchen_sink() -> ObjectModel:
         handle=(-0.15, 0.0, 0.0), handle_axis=0, damping=0.2, frictionloss=0.05, on_range=(0.6, 1.6),
     )
     handle = Part(
-        name="handle", joint="hinge", pos=(col_x, 0.075, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
+        name="handle", joint="hinge", pos=(col_x - 0.04, 0.15, z0 + 0.20), axis=(0.0, 1.0, 0.0), limits=(0.0, 1.4),
         closed=0.0, opened=0.9,
         geoms=(Geom("cylinder", (0.018, 0.02), (0, 0, 0), STEEL),
                Geom("box", (0.055, 0.009, 0.009), (-0.06, 0, 0.0), (0.85, 0.85, 0.88, 1.0))),
@@ -196,9 +202,17 @@ def cooktop() -> ObjectModel:
 
 def _button(name: str, pos: tuple[float, float, float], axis: tuple[float, float, float], sets: tuple[str, float],
             rgba: RGBA, size: tuple[float, float, float]) -> Part:
-    """A spring-loaded push button pressed along ``axis`` (1 cm travel)."""
+    """A spring-loaded push button pressed along ``axis`` (1 cm travel), ``pos`` its centre when it
+    rests on its panel. The cap stands 1.1 cm proud of the panel on a stem drawn only (a cap
+    touching the panel would be held by that contact and never travel)."""
+    gap = 0.011
+    depth = abs(sum(a * h for a, h in zip(axis, size)))
+    pos = tuple(p - gap * a for p, a in zip(pos, axis))
+    stem_size = tuple(h * 0.6 if abs(a) < 0.5 else gap / 2 for a, h in zip(axis, size))
+    stem_pos = tuple((depth + gap / 2) * a for a in axis)
     return Part(name=name, joint="slide", pos=pos, axis=axis, limits=(0.0, 0.01), closed=0.0, opened=0.01,
-                geoms=(Geom("box", size, (0, 0, 0), rgba),), handle=(0.0, 0.0, 0.0), handle_axis=1,
+                geoms=(Geom("box", size, (0, 0, 0), rgba), Geom("box", stem_size, stem_pos, rgba, collide=False)),
+                handle=(0.0, 0.0, 0.0), handle_axis=1,
                 damping=1.0, frictionloss=0.1, stiffness=300.0, sets=sets)
 
 
@@ -211,17 +225,29 @@ def _power(pos: tuple[float, float, float], axis: tuple[float, float, float]) ->
 
 def kitchen_microwave() -> ObjectModel:
     """The library's microwave with a control panel on its left (+y): start (upper, green) and stop
-    (lower, red) buttons pressed towards +x, and a power lamp above them."""
+    (lower, red) buttons pressed towards +x, and a power lamp above them; its door hinges on the
+    left (the panel's side)."""
     m = microwave()
     hx, hy, hz = m.half_size
     pw = 0.05  # panel half width
     panel_y = hy + pw
     geoms = [*m.geoms, Geom("box", (hx, pw, hz), (0, panel_y, 0), APPLIANCE)]
     fx = -hx - 0.006
-    parts = (*m.parts,
-             _button("start_button", (fx, panel_y, 0.04), (1.0, 0.0, 0.0), ("power", 0.01), (0.1, 0.7, 0.2, 1.0),
+    # the door mirrored to hinge on the left (the panel's side): opened, it stands clear of the counter
+    # patch on the microwave's right, so things can be carried from there into the cavity
+    door = next(p for p in m.parts if p.name == "door")
+    door = Part(door.name, door.joint, (door.pos[0] - 0.005, -door.pos[1], door.pos[2]),
+                (door.axis[0], door.axis[1], -door.axis[2]), door.limits, door.closed, door.opened,
+                tuple(Geom(g.type, g.size, (g.pos[0], -g.pos[1], g.pos[2]), g.rgba, g.yaw, g.collide) for g in door.geoms),
+                (door.handle[0], -door.handle[1], door.handle[2]), door.handle_axis, door.damping, door.frictionloss,
+                door.regions, door.on_range, door.stiffness, door.sets, door.mass)
+    # the buttons sit towards the panel's outer edge: a hand pressing them from above (20 cm wide
+    # along its fingers' closing) stays clear of the door's handle bar
+    by = panel_y + 0.025
+    parts = (*(door if p.name == "door" else p for p in m.parts),
+             _button("start_button", (fx, by, 0.04), (1.0, 0.0, 0.0), ("power", 0.01), (0.1, 0.7, 0.2, 1.0),
                      (0.006, 0.022, 0.018)),
-             _button("stop_button", (fx, panel_y, -0.06), (1.0, 0.0, 0.0), ("power", 0.0), (0.8, 0.15, 0.1, 1.0),
+             _button("stop_button", (fx, by, -0.06), (1.0, 0.0, 0.0), ("power", 0.0), (0.8, 0.15, 0.1, 1.0),
                      (0.006, 0.022, 0.018)),
              _power((-hx + 0.004, panel_y, 0.14), (-1.0, 0.0, 0.0)))
     # the bounding box grows to the panel's side: shift every frame so the origin stays at its centre
@@ -231,33 +257,39 @@ def kitchen_microwave() -> ObjectModel:
                        p.geoms, p.handle, p.handle_axis, p.damping, p.frictionloss, p.regions, p.on_range,
                        p.stiffness, p.sets, p.mass) for p in parts)
     regions = {k: Region((r.center[0], r.center[1] - dy, r.center[2]), r.half, r.table) for k, r in m.regions.items()}
-    regions["counter"] = _counter_patch(hx, hy + pw, hz, x=-0.06, side=-1.0)
+    # a little forward of the others: a hand taking things from it stays clear of the microwave's side
+    regions["counter"] = _counter_patch(hx, hy + pw, hz, x=-0.11, side=-1.0)
     return ObjectModel("kitchen_microwave", tuple(geoms), (hx, hy + pw, hz), fixture=True, regions=regions,
-                       description="microwave with a door hinged on its right and start/stop buttons on its left panel",
+                       description="microwave with a door hinged on its left and start/stop buttons on its left panel",
                        parts=parts)
 
 
 def coffee_machine() -> ObjectModel:
     """An espresso machine: a body at the back, a spout arm 27 cm above the drip tray (the ``spot``
-    where a mug goes), a button on top of the body pressed downwards, a power lamp on the front."""
+    where a mug goes), a button on the body's front beside the arm, pressed towards the back, and
+    a power lamp on the front."""
     hx, hy, hz = 0.16, 0.12, 0.21
     body_x = 0.08
     geoms = [
         Geom("box", (0.08, hy, hz), (body_x, 0, 0), APPLIANCE),
         Geom("box", (0.08, hy, 0.008), (-0.08, 0, -hz + 0.008), (0.3, 0.3, 0.32, 1.0)),  # drip tray
-        Geom("box", (0.05, 0.025, 0.02), (-0.05, 0, hz - 0.06), APPLIANCE),  # spout arm
-        Geom("cylinder", (0.012, 0.02), (-0.07, 0, hz - 0.1), STEEL),
+        # the spout arm reaches over the back half of the mug spot only, the nozzle 2 cm behind its
+        # centre: a hand pinching the front of a mug's rim there keeps its wrist clear of the arm
+        Geom("box", (0.03, 0.025, 0.02), (-0.03, 0, hz - 0.06), APPLIANCE),  # spout arm
+        Geom("cylinder", (0.012, 0.02), (-0.05, 0, hz - 0.1), STEEL),
     ]
+    # the button is on the body's front above the spout arm, beside it (pressed towards the back):
+    # on the top, 24 cm behind the counter's edge and 43 cm up, it would be out of the arm's reach
     parts = (
-        _button("button", (body_x, 0.0, hz + 0.006), (0.0, 0.0, -1.0), ("power", 0.01), (0.85, 0.55, 0.1, 1.0),
-                (0.025, 0.025, 0.006)),
-        _power((0.0 - 0.004, 0.07, 0.06), (-1.0, 0.0, 0.0)),
+        _button("button", (-0.006, 0.08, hz - 0.03), (1.0, 0.0, 0.0), ("power", 0.01), (0.85, 0.55, 0.1, 1.0),
+                (0.006, 0.022, 0.018)),
+        _power((0.0 - 0.004, -0.07, 0.06), (-1.0, 0.0, 0.0)),
     )
     return ObjectModel(
         "coffee_machine", tuple(geoms), (hx, hy, hz), fixture=True,
         regions={"spot": Region((-0.07, 0, -hz + 0.016), (0.03, 0.03, 0.0)),
                  "counter": _counter_patch(hx, hy, hz, x=-0.08)},
-        description="espresso machine: mug spot under the spout, a start button on top",
+        description="espresso machine: mug spot under the spout, a start button on its front beside the spout arm",
         parts=parts,
     )
 
