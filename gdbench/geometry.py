@@ -47,3 +47,17 @@ def mat_to_axis_angle(r: np.ndarray) -> np.ndarray:
         return axis / np.linalg.norm(axis) * angle
     axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2 * math.sin(angle))
     return axis * angle
+
+
+def wrap_half_pi(a: float) -> float:
+    """Wrap an angle to (-pi/2, pi/2]: a parallel gripper is symmetric under a half turn."""
+    while a > math.pi / 2:
+        a -= math.pi
+    while a <= -math.pi / 2:
+        a += math.pi
+    return a
+
+
+def rotation_angle(r: np.ndarray) -> float:
+    """Rotation angle of a rotation matrix."""
+    return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))

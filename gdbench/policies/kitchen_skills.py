@@ -24,26 +24,16 @@ from typing import Any
 import numpy as np
 
 from gdbench.geometry import quat_to_mat, rot_z
+from gdbench.geometry import rotation_angle as _angle
+from gdbench.geometry import wrap_half_pi as _wrap_half_pi
 
-OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
-
-
-def _wrap_half_pi(a: float) -> float:
-    while a > math.pi / 2:
-        a -= math.pi
-    while a <= -math.pi / 2:
-        a += math.pi
-    return a
+OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0  # gripper commands (the table expert uses the same)
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     """``v`` turned by ``angle`` about the unit ``axis`` (Rodrigues)."""
     c, s = math.cos(angle), math.sin(angle)
     return v * c + np.cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)
-
-
-def _angle(r: np.ndarray) -> float:
-    return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
 
 
 def _rot_axis(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -23,30 +23,17 @@ from typing import Any
 import numpy as np
 
 from gdbench.geometry import mat_to_axis_angle, quat_to_mat, rot_z
+from gdbench.geometry import rotation_angle as _angle
+from gdbench.geometry import wrap_half_pi as _wrap_half_pi
 from gdbench.policies.base import Requirements, TaskInfo
-from gdbench.policies.kitchen_skills import KitchenSkills
+from gdbench.policies.kitchen_skills import CLOSE, HOLD, OPEN, KitchenSkills
 
 POS_SCALE = 0.05  # metres per unit of OSC position action
 ROT_SCALE = 0.5  # radians per unit of OSC rotation action
-OPEN, CLOSE, HOLD = -1.0, 1.0, 0.0
 HOME = (-0.10, 0.0, 1.0)  # world position of the hand at the robot's home pose
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 # joint goal -> (direction, openness at which the skill stops: a margin past the predicate's threshold)
 JOINT_SKILLS = {"Open": (1.0, 0.93), "Close": (-1.0, 0.03), "TurnOn": (1.0, 0.62), "TurnOff": (-1.0, 0.05)}
-
-
-def _wrap_half_pi(a: float) -> float:
-    """Wrap an angle to (-pi/2, pi/2]: a parallel gripper is symmetric under a half turn."""
-    while a > math.pi / 2:
-        a -= math.pi
-    while a <= -math.pi / 2:
-        a += math.pi
-    return a
-
-
-def _angle(r: np.ndarray) -> float:
-    """Rotation angle of a rotation matrix."""
-    return math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0)))
 
 
 class ScriptedExpert(KitchenSkills):

@@ -68,16 +68,21 @@ def _door(name: str, width: float, height: float, hinge_y: float, side: float, h
                 handle=(-t - off, side * (width - 0.035), 0.0), handle_axis=1, damping=0.3, frictionloss=0.05)
 
 
-def _cabinet(kind: str, hy: float, doors: int, desc: str) -> ObjectModel:
-    """A counter-top cabinet (34 cm deep, 42 cm tall) with a shelf-less cavity opening towards -x."""
-    hx, hz, t = 0.17, 0.21, 0.015
-    geoms = [
+def _carcass(hx: float, hy: float, hz: float, t: float) -> list[Geom]:
+    """A box open at the front (-x): back, top, bottom and two sides of thickness ``t``."""
+    return [
         Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), CABINET),
         Geom("box", (hx, hy, t / 2), (0, 0, hz - t / 2), CABINET),
         Geom("box", (hx, hy, t / 2), (0, 0, -hz + t / 2), CABINET),
         Geom("box", (hx, t / 2, hz), (0, hy - t / 2, 0), CABINET),
         Geom("box", (hx, t / 2, hz), (0, -hy + t / 2, 0), CABINET),
     ]
+
+
+def _cabinet(kind: str, hy: float, doors: int, desc: str) -> ObjectModel:
+    """A counter-top cabinet (34 cm deep, 42 cm tall) with a shelf-less cavity opening towards -x."""
+    hx, hz, t = 0.17, 0.21, 0.015
+    geoms = _carcass(hx, hy, hz, t)
     if doors == 1:
         parts: tuple[Part, ...] = (_door("door", 2 * hy, 2 * hz, -hy, 1.0, hx),)
     else:
@@ -100,13 +105,7 @@ def double_door_cabinet() -> ObjectModel:
 def drawer_chest() -> ObjectModel:
     """A counter-top chest with one wide drawer (18 cm travel) above a fixed panel."""
     hx, hy, hz, t = 0.17, 0.20, 0.11, 0.012
-    geoms = [
-        Geom("box", (t / 2, hy, hz), (hx - t / 2, 0, 0), CABINET),
-        Geom("box", (hx, hy, t / 2), (0, 0, hz - t / 2), CABINET),
-        Geom("box", (hx, hy, t / 2), (0, 0, -hz + t / 2), CABINET),
-        Geom("box", (hx, t / 2, hz), (0, hy - t / 2, 0), CABINET),
-        Geom("box", (hx, t / 2, hz), (0, -hy + t / 2, 0), CABINET),
-    ]
+    geoms = _carcass(hx, hy, hz, t)
     ix, iy, wall, height, floor = hx - 0.03, hy - 0.03, 0.008, 0.09, 0.008
     tray = _open_box((ix, iy), wall, height, floor, -height / 2 - floor, CABINET_DOOR)
     front_x = -ix - wall - 0.008
