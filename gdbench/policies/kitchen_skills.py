@@ -89,17 +89,23 @@ class KitchenSkills:
 
     # ------------------------------------------------------------------ picking out of a cavity
     def _enclosing(self, priv: dict[str, Any], subject: str) -> tuple[str, str] | None:
-        """The fixture's enclosed region (a cabinet's or a microwave's inside) the subject stands in."""
+        """The fixture's enclosed region the subject stands in: a cabinet's or a microwave's inside,
+        or a spot with the fixture reaching over it (a coffee machine's, under the spout arm)."""
         c = np.asarray(priv[subject][:3], dtype=np.float64)
         for name, info in self.task.objects.items():
             if not info["fixture"]:
                 continue
             for region, reg in info["regions"].items():
-                if reg["half"][2] == 0 or not self._enclosed(name, region):
+                if not self._enclosed(name, region):
                     continue
                 fpos, fr = self._obj(priv, name)
                 rel = fr.T @ (c - fpos) - np.asarray(reg["center"])
-                if np.all(np.abs(rel) <= np.asarray(reg["half"]) + 0.01):
+                half = np.asarray(reg["half"]) + 0.01
+                if reg["half"][2] == 0:  # a spot: the object stands on it
+                    inside = bool(np.all(np.abs(rel[:2]) <= half[:2]) and 0.0 <= rel[2] <= 0.2)
+                else:
+                    inside = bool(np.all(np.abs(rel) <= half))
+                if inside:
                     return name, region
         return None
 
