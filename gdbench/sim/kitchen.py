@@ -115,9 +115,11 @@ def drawer_chest() -> ObjectModel:
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, 0.062, 0.02), HANDLE),
               Geom("box", (0.012, 0.006, 0.006), (hxh + 0.016, -0.062, 0.02), HANDLE))
     # 18 cm of travel: the PandaOmron's hand, level and pointing into the chest, cannot be drawn in
-    # closer than about 34 cm in front of its base, which a 26 cm pull would need (base jitter included)
+    # closer than about 34 cm in front of its base, which a 26 cm pull would need (base jitter included).
+    # It runs stiff (4 N of dry friction, a loaded drawer's): a hand brushing its front does not shut it
     drawer = Part(name="drawer", joint="slide", pos=(-0.012, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), limits=(0.0, 0.18),
                   closed=0.0, opened=0.18, geoms=(*tray, front, *handle), handle=(hxh, 0.0, 0.02), handle_axis=1,
+                  damping=2.0, frictionloss=4.0,
                   regions={"inside": Region((0, 0, 0.0), (ix, iy, height / 2 + 0.02))})
     return ObjectModel("drawer_chest", tuple(geoms), (hx, hy, hz), fixture=True,
                        regions={"top": Region((0, 0, hz), (hx, hy, 0))},

@@ -147,10 +147,19 @@ class KitchenEnv(GdbenchEnv):
             c, s = math.cos(fyaw), math.sin(fyaw)
             xmin, xmax, ymin, ymax = m.xy_bounds
             r = max(abs(xmin), abs(xmax), abs(ymin), abs(ymax))
+            depth, across = o.placement.area or (None, None)
             room = (max(region.half[0] - r, 0.0) * 0.8, max(region.half[1] - r, 0.0) * 0.8)
             for _ in range(MAX_ATTEMPTS):
-                lx = region.center[0] + float(rng.uniform(-room[0], room[0]))
-                ly = region.center[1] + float(rng.uniform(-room[1], room[1]))
+                # anywhere in the region clear of its walls, or the declared part of it (depth behind
+                # its front face, across from its centre line)
+                if depth is None:
+                    lx = region.center[0] + float(rng.uniform(-room[0], room[0]))
+                else:
+                    lx = region.center[0] - region.half[0] + float(rng.uniform(depth[0], depth[1]))
+                if across is None:
+                    ly = region.center[1] + float(rng.uniform(-room[1], room[1]))
+                else:
+                    ly = region.center[1] + float(rng.uniform(across[0], across[1]))
                 lo, hi = o.placement.yaw
                 yaw = fyaw + (float(rng.uniform(lo, hi)) if hi > lo else lo)
                 x, y = fx + c * lx - s * ly, fy + s * lx + c * ly

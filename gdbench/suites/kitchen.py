@@ -11,7 +11,11 @@ A kitchen suite file declares, besides ``[suite]``:
 * ``[[tasks]]``: RoboCasa's task name (CamelCase) and group, a step budget, an instruction
   template (``{obj}`` becomes the name of the object the scene uses), ``robot_at`` (the fixture
   the robot starts in front of, ``robot_offset`` metres to its left), a goal, initial fixture
-  ``joints`` and ``objects``: ``obj = { kinds = [...], at = "fixture.region" }``.
+  ``joints`` and ``objects``: ``obj = { kinds = [...], at = "fixture.region" }``, optionally
+  ``yaw = [lo, hi]`` and the part of the region the object's centre is drawn from: ``depth =
+  [lo, hi]`` (metres behind the region's front face) and ``across = [lo, hi]`` (metres from its
+  centre line to the fixture's left). RoboCasa draws things to be taken out of a cabinet near
+  its opening and out of a microwave near its middle; the defaults are the whole region.
 
 Trial ``i`` of a task is set in scene ``i * n_scenes // trials`` (ten per scene for 50 trials
 and five scenes); the object of scene ``s`` is ``kinds[s % len(kinds)]``, so a task's 50 trials
@@ -187,10 +191,10 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
                              for f in kinds)
             objs = []
             names = {}
-            for oname, (okinds, at, yaw) in objects.items():
+            for oname, (okinds, at, yaw, area) in objects.items():
                 kind = okinds[s_idx % len(okinds)]
                 names[oname] = kind.replace("_", " ")
-                objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at)))
+                objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
             setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset)
             concrete.append(TaskSpec(name, version, i, tname, template.format(**names), (*fixtures, *objs),
                                      goal, tmax, settle, trials, group, "robocasa", kitchen=setting))
@@ -226,7 +230,7 @@ def _task_joints(ctx: Any, table: dict, kinds: dict[str, str], task: str) -> dic
 
 
 def _task_objects(ctx: Any, table: dict, kinds: dict[str, str], task: str
-                  ) -> dict[str, tuple[tuple[str, ...], str, tuple[float, float]]]:
+                  ) -> dict[str, tuple[tuple[str, ...], str, tuple[float, float], Any]]:
     out = {}
     for oname, spec in table.items():
         f = f"objects.{oname}"
@@ -234,7 +238,7 @@ def _task_objects(ctx: Any, table: dict, kinds: dict[str, str], task: str
             raise ctx.err("an object cannot have a fixture's name", task, f)
         if not isinstance(spec, dict):
             raise ctx.err('expected a table {kinds = [...], at = "fixture.region"}', task, f)
-        _check_keys(ctx, spec, {"kinds", "at", "yaw"}, f + ".", task)
+        _check_keys(ctx, spec, {"kinds", "at", "yaw", "depth", "across"}, f + ".", task)
         okinds = spec.get("kinds")
         if not isinstance(okinds, list) or not okinds:
             raise ctx.err(f"expected a non-empty list of object kinds, got {okinds!r}", task, f + ".kinds")
@@ -254,8 +258,34 @@ def _task_objects(ctx: Any, table: dict, kinds: dict[str, str], task: str
         yaw = spec.get("yaw", [-math.pi, math.pi])
         if not isinstance(yaw, list) or len(yaw) != 2 or not all(isinstance(v, (int, float)) for v in yaw):
             raise ctx.err(f"expected [low, high] in radians, got {yaw!r}", task, f + ".yaw")
-        out[oname] = (tuple(okinds), at, (float(yaw[0]), float(yaw[1])))
+        area = _area(ctx, spec, regions[region], okinds, task, f) if "depth" in spec or "across" in spec else None
+        out[oname] = (tuple(okinds), at, (float(yaw[0]), float(yaw[1])), area)
     return out
+
+
+def _area(ctx: Any, spec: dict, region: Any, okinds: list[str], task: str, f: str
+          ) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """``depth`` and ``across`` of an object's placement (None: that way, anywhere in the region),
+    checked to keep every kind inside the region."""
+    hx, hy = region.half[0], region.half[1]
+    # a patch of counter has no walls: only the object's centre must stay on it
+    reach = 0.0 if region.table else max(max(abs(v) for v in build_model(kind).xy_bounds) for kind in okinds)
+    out: list[tuple[float, float] | None] = []
+    for key, (lo_ok, hi_ok) in (("depth", (reach, 2 * hx - reach)), ("across", (-(hy - reach), hy - reach))):
+        if key not in spec:
+            out.append(None)
+            continue
+        v = spec[key]
+        if (not isinstance(v, list) or len(v) != 2 or v[0] > v[1]
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+            raise ctx.err(f"expected [low, high] in metres with low <= high, got {v!r}", task, f"{f}.{key}")
+        if v[0] < lo_ok - 1e-9 or v[1] > hi_ok + 1e-9:
+            why = ("would put an object's centre off the region" if region.table else
+                   f"would put an object across the region's walls (the widest kind reaches {reach * 100:.1f} cm "
+                   "from its centre)")
+            raise ctx.err(f"{key} {v!r} {why}: {key} must lie within [{lo_ok:.3f}, {hi_ok:.3f}]", task, f"{f}.{key}")
+        out.append((float(v[0]), float(v[1])))
+    return out[0], out[1]
 
 
 def _goal(ctx: Any, raw: list, kinds: dict[str, str], objects: dict, task: str) -> tuple:

@@ -35,6 +35,10 @@ class Placement:
     y: tuple[float, float] = (0.0, 0.0)
     yaw: tuple[float, float] = (0.0, 0.0)
     on: str | None = None  # "object" or "object.region"
+    # kitchens: the part of the region the object's centre is drawn from, ((depth lo, hi), (across
+    # lo, hi)) in metres: depth behind the region's front face (its -x side), across from its centre
+    # line towards the fixture's left (+y); None (either or both): anywhere in the region that way
+    area: tuple[tuple[float, float] | None, tuple[float, float] | None] | None = None
 
 
 @dataclass(frozen=True)
