@@ -51,15 +51,21 @@ def test_the_suite_is_robocasas_protocol() -> None:
 def test_trials_are_split_over_the_five_kitchens() -> None:
     task = load_suite(SUITE).task("PnPCounterToSink")
     assert [task.scene_of(i) for i in (0, 9, 10, 19, 20, 39, 40, 49)] == [0, 0, 1, 1, 2, 3, 4, 4]
-    kinds = [s.object("obj").kind for s in task.scenes]
-    assert len(set(kinds)) == 5  # a different object instance in each kitchen
     sinks = [s.object("sink").fixed_pose for s in task.scenes]
     assert len({p[1] for p in sinks}) == 5  # the sink stands somewhere else in each layout
     styles = {s.kitchen.style.cabinet for s in task.scenes}
     assert len(styles) == 5
-    for s, kind in zip(task.scenes, kinds):
-        assert s.instruction == f"pick the {kind.replace('_', ' ')} from the counter and place it in the sink"
-    assert task.for_trial(23) is task.scenes[2]
+    # the object's kinds in turn, trial by trial: every kitchen sees each of them
+    kinds = dict(task.variants)["obj"]
+    assert len(kinds) == 7
+    for trial in range(50):
+        concrete = task.for_trial(trial)
+        kind = kinds[trial % 7]
+        assert concrete.object("obj").kind == kind
+        assert concrete.kitchen is task.scenes[task.scene_of(trial)].kitchen
+        assert concrete.instruction == f"pick the {kind.replace('_', ' ')} from the counter and place it in the sink"
+    for scene in range(5):
+        assert {task.for_trial(t).object("obj").kind for t in range(50) if task.scene_of(t) == scene} == set(kinds)
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +115,53 @@ def test_trials_restore_their_frozen_states(sink_env) -> None:
         assert abs(obj[1] - (sink.fixed_pose[1] + patch.center[1])) <= patch.half[1]
     with pytest.raises(ValueError, match="set in scene 2, not 0"):
         env.reset(options={"trial": 25, "scene": 0})
+
+
+def test_each_trial_casts_its_own_object_and_parks_the_others(sink_env) -> None:
+    env = sink_env
+    task = load_suite(SUITE).task("PnPCounterToSink")
+    seen = set()
+    for trial in (20, 21, 22):  # one kitchen, three kinds: one compiled scene serves them all
+        obs, _ = env.reset(options={"trial": trial})
+        kind = task.kinds_of(trial)["obj"]
+        seen.add(kind)
+        assert env.task.object("obj").kind == kind and kind.replace("_", " ") in obs["instruction"]
+        scene = env.scene
+        obj = obs["privileged"]["obj"][:3]
+        active = scene.object_index[f"obj__{kind}"]
+        np.testing.assert_allclose(obj, scene.object_poses()[0][active])
+        assert abs(obj[0]) < 0.4  # on the counter
+        # the other kinds wait on the floor behind the kitchen's wall, out of the cameras' sight
+        others = [n for n in scene.object_index if n.startswith("obj__") and n != f"obj__{kind}"]
+        assert len(others) == 6
+        pos = scene.object_poses()[0]
+        assert all(pos[scene.object_index[n]][0] > 1.0 and pos[scene.object_index[n]][2] < 0.2 for n in others)
+    assert len(seen) == 3 and env.scene_index == 2
+    # a raw state is cast by the instance it puts in the kitchen
+    st = env.scene.get_state()
+    env.reset(options={"trial": 23})
+    env.reset(options={"state": st})
+    assert env.task.object("obj").kind == task.kinds_of(22)["obj"]
+
+
+def test_objects_start_in_the_declared_part_of_their_region() -> None:
+    # PnPCabToCounter: depth = [0.07, 0.18] behind the cabinet's opening, across = [-0.035, 0.035]
+    task = load_suite(SUITE).task("PnPCabToCounter")
+    assert task.object("obj").placement.area == ((0.07, 0.18), (-0.035, 0.035))
+    env = make_env(SUITE, "PnPCabToCounter", cameras=())
+    try:
+        depths, acrosses = [], []
+        for trial in range(10):
+            obs, _ = env.reset(options={"trial": trial})
+            cab = env.task.object("cab")
+            inside = cab.model().regions["inside"]
+            x, y = obs["privileged"]["obj"][:2]  # the cabinet is not turned: table frame = world axes
+            depths.append(x - (cab.fixed_pose[0] + inside.center[0] - inside.half[0]))
+            acrosses.append(y - (cab.fixed_pose[1] + inside.center[1]))
+        assert all(0.07 <= d <= 0.18 for d in depths) and all(-0.035 <= a <= 0.035 for a in acrosses)
+        assert max(depths) - min(depths) > 0.04  # drawn, not fixed
+    finally:
+        env.close()
 
 
 def test_base_mode_drives_the_base_and_holds_the_arm(sink_env) -> None:
@@ -211,6 +264,11 @@ def _suite_copy(tmp_path: Path, edit) -> Path:
     (lambda t: t.replace('name = "PnPCounterToCab"', 'name = "pnp_counter_to_cab"'), "CamelCase"),
     (lambda t: t.replace('"In(obj, sink.basin)"', '"In(obj, sink.bowl)"'), "no region 'bowl'.*basin"),
     (lambda t: t.replace("cab = { door = 1.4 }", "cab = { door = 2.5 }"), r"within \[0.0, 1.8\]"),
+    (lambda t: t.replace('at = "cab.inside", depth = [0.07, 0.18]', 'at = "cab.inside", depth = [0.02, 0.18]'),
+     r"PnPCabToCounter.*objects\.obj\.depth.*across the region's walls.*within \[0\.050, 0\.275\]"),
+    (lambda t: t.replace("across = [-0.035, 0.035]", "across = [0.035, -0.035]"), r"objects\.obj\.across.*low <= high"),
+    (lambda t: t.replace('at = "microwave.counter", depth = [0.035, 0.085]', 'at = "microwave.counter", depth = [0.035, 0.2]'),
+     r"PnPCounterToMicrowave.*centre off the region.*within \[0\.000, 0\.140\]"),
 ])
 def test_suite_file_mistakes_are_named(tmp_path: Path, edit, message) -> None:
     path = _suite_copy(tmp_path, edit)

@@ -147,19 +147,24 @@ class GdbenchEnv(gym.Env):
         """The robosuite scene of ``task`` (built once; trials restore states into it)."""
         return TableScene(tuple(SceneObject(o.name, o.model(), o.fixed_pose) for o in task.objects))
 
+    def _scene_name(self, name: str) -> str:
+        """The scene object that plays the task's object ``name`` (itself here; a kitchen keeps one
+        instance per kind of an object)."""
+        return name
+
     def _bind(self, p: Any) -> BoundRelation | BoundJointState | BoundAway:
         scene = self.scene
         if p.name == "Away":
-            key = f"{p.subject}.{p.region}" if p.region else p.subject
+            key = f"{p.subject}.{p.region}" if p.region else self._scene_name(p.subject)
             return BoundAway(p, scene.frame_index[key], AWAY_PART if p.region else AWAY_OBJECT)
         if p.is_joint:
             part = self.task.object(p.subject).model().part(p.region)
             adr = scene.part_qpos_adr[f"{p.subject}.{p.region}"]
             return BoundJointState(p, adr, part.closed, part.opened, part.on_range)
         part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
-        frame = scene.frame_index[f"{p.target}.{part}" if part else p.target]
+        frame = scene.frame_index[f"{p.target}.{part}" if part else self._scene_name(p.target)]
         idx = scene.object_index
-        return BoundRelation(p, idx[p.subject], idx[p.target], frame, np.array(region.center), np.array(region.half),
+        return BoundRelation(p, idx[self._scene_name(p.subject)], idx[self._scene_name(p.target)], frame, np.array(region.center), np.array(region.half),
                              table=region.table)
 
     @property
@@ -227,7 +232,11 @@ class GdbenchEnv(gym.Env):
         obs: dict[str, Any] = {"state": self._robot_state(), "instruction": self.task.instruction}
         if self.privileged:
             opos, oquat = scene.frame_poses()
-            priv = {n: np.concatenate([opos[i], oquat[i]]) for i, n in enumerate(self.object_names)}
+            idx = scene.object_index
+            priv = {}
+            for n in self.object_names:
+                i = idx[self._scene_name(n)]
+                priv[n] = np.concatenate([opos[i], oquat[i]])
             qpos = scene.mj_data.qpos
             for k in scene.part_keys:
                 i = scene.frame_index[k]

@@ -3,14 +3,18 @@
 The task's kitchens (its :attr:`~gdbench.suites.spec.TaskSpec.scenes`) are built lazily, once
 each, and kept: trial ``i`` restores its frozen state into the scene it is set in
 (:meth:`TaskSpec.scene_of`). A fresh scene (``reset`` without a trial) uses the ``scene`` option
-(default 0).
+(default 0). Each kitchen holds one instance of every kind a task's object comes in (scene names
+``obj__apple``, ``obj__lemon``, ...); a trial's state puts its kind (:meth:`TaskSpec.kinds_of`)
+in the kitchen and the others on the floor behind the kitchen's wall, out of every camera's
+sight, and the env casts the instance in the kitchen as the task's ``obj`` (predicates,
+privileged poses, the instruction) whenever a state is restored.
 
 Observation (``spaces.Dict``):
 
 * ``state`` (16,) float64, RoboCasa's layout: the end effector's position (3) and quaternion (4,
   x y z w as robosuite and RoboCasa datasets store them) in the mobile base's frame, the two
   gripper finger positions (2), the base's world position (3) and quaternion (4, x y z w);
-* ``instruction`` (the object named per scene), ``privileged`` (as :class:`GdbenchEnv`, poses in
+* ``instruction`` (naming the trial's object), ``privileged`` (as :class:`GdbenchEnv`, poses in
   the world frame) and ``<camera>_image`` for ``robot0_agentview_left``, ``robot0_agentview_right``
   (fixed to the base) and ``robot0_eye_in_hand``, in robosuite's raw orientation.
 
@@ -31,7 +35,7 @@ import numpy as np
 
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.env import GdbenchEnv, mat_to_quat, reset_options
-from gdbench.sim.objects import Geom, ObjectModel, Part
+from gdbench.sim.objects import Geom, ObjectModel, Part, build_model
 from gdbench.sim.placement import DROP, footprint
 from gdbench.sim.scene import Arena, SceneObject, TableScene
 
@@ -39,6 +43,9 @@ if TYPE_CHECKING:
     from gdbench.suites.spec import TaskSpec
 
 KITCHEN_CAMERAS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
+# where the instances of an object's kinds a trial does not use wait: on the floor behind the
+# kitchen's wall (which stands 3 cm behind the counter), in a row along it
+PARK_X, PARK_Y0, PARK_STEP = 1.5, -3.0, 0.3
 NOOP = np.array([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
 MAX_ATTEMPTS = 200
 
@@ -62,6 +69,11 @@ def restyle(model: ObjectModel, palette: dict) -> ObjectModel:
                        model.grasp, model.regions, model.description, parts)
 
 
+def _instance(name: str, kind: str) -> str:
+    """The scene name of the ``kind`` instance of the task's object ``name``."""
+    return f"{name}__{kind}"
+
+
 class KitchenEnv(GdbenchEnv):
     """A kitchen task; see the module docstring for the spaces."""
 
@@ -79,11 +91,15 @@ class KitchenEnv(GdbenchEnv):
         if not task.scenes:
             raise ValueError(f"{task.suite}/{task.name} is not a kitchen task (it has no scenes)")
         self.kitchen_task = task
-        self._built: dict[int, tuple[TableScene, Any, list]] = {}
+        self._built: dict[int, TableScene] = {}
+        self._cast: dict[tuple, tuple[TaskSpec, dict[str, str], list]] = {}
         self._scene_index = 0
-        super().__init__(task.scenes[0], init_states=None, cameras=cameras, image_size=image_size, depth=depth,
+        first = task.for_trial(0)
+        self._instances = {o.name: _instance(o.name, o.kind) for o in first.objects if not o.fixture}
+        super().__init__(first, init_states=None, cameras=cameras, image_size=image_size, depth=depth,
                          privileged=privileged, render_mode=render_mode)
-        self._built[0] = (self.scene, self.task, self.goal)
+        self._built[0] = self.scene
+        self._cast[(0, tuple(sorted(task.kinds_of(0).items())))] = (self.task, dict(self._instances), self.goal)
         if init_states is not None:
             init_states = np.asarray(init_states, dtype=np.float64)
             if init_states.ndim != 2 or init_states.shape[1] != self.scene.state_size():
@@ -95,7 +111,14 @@ class KitchenEnv(GdbenchEnv):
     # ------------------------------------------------------------------ scenes
     def _make_scene(self, task: TaskSpec) -> TableScene:
         k = task.kitchen
-        objs = tuple(SceneObject(o.name, restyle(o.model(), k.style.palette), o.fixed_pose) for o in task.objects)
+        kinds = dict(self.kitchen_task.variants)
+        objs = []
+        for o in task.objects:
+            if o.fixture:
+                objs.append(SceneObject(o.name, restyle(o.model(), k.style.palette), o.fixed_pose))
+            else:  # one instance of each of its kinds
+                objs += [SceneObject(_instance(o.name, kind), restyle(build_model(kind), k.style.palette), None)
+                         for kind in dict.fromkeys(kinds.get(o.name, (o.kind,)))]
         depth, length, height = k.counter
         return TableScene(objs, arena=Arena(robot="PandaOmron", top_z=height, full_size=(depth, length, 0.05),
                                             kitchen=k.style))
@@ -106,13 +129,46 @@ class KitchenEnv(GdbenchEnv):
         if not 0 <= index < n:
             raise ValueError(f"scene must be an integer in [0, {n - 1}], got {index!r}")
         if index not in self._built:
-            task = self.kitchen_task.scenes[index]
-            self.task = task
-            self.scene = self._make_scene(task)
-            self.goal = [self._bind(p) for p in task.goal]
-            self._built[index] = (self.scene, self.task, self.goal)
-        self.scene, self.task, self.goal = self._built[index]
+            self._built[index] = self._make_scene(self.kitchen_task.scenes[index])
+        self.scene = self._built[index]
         self._scene_index = index
+        self._use_kinds({o.name: o.kind for o in self.task.objects if not o.fixture})
+
+    def _use_kinds(self, kinds: dict[str, str]) -> None:
+        """Cast the current scene's instances of ``kinds`` (object name -> kind) as the task's objects."""
+        key = (self._scene_index, tuple(sorted(kinds.items())))
+        if key not in self._cast:
+            self.task = self.kitchen_task.for_kinds(self._scene_index, kinds)
+            self._instances = {name: _instance(name, kind) for name, kind in kinds.items()}
+            self._cast[key] = (self.task, dict(self._instances), [self._bind(p) for p in self.task.goal])
+        self.task, self._instances, self.goal = self._cast[key]
+
+    def _scene_name(self, name: str) -> str:
+        return self._instances.get(name, name)
+
+    def _parked(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Poses of the instances the current task does not use: in a row on the floor behind the
+        kitchen's wall, out of every camera's sight."""
+        used = set(self._instances.values())
+        out = {}
+        for j, so in enumerate(o for o in self.scene.scene_objects if o.fixed_pose is None):
+            if so.name not in used:
+                out[so.name] = (np.array([PARK_X, PARK_Y0 + PARK_STEP * j, -so.model.bottom + DROP]),
+                                np.array([1.0, 0.0, 0.0, 0.0]))
+        return out
+
+    def _cast_from_state(self) -> None:
+        """Which instance of each movable object the restored state uses: the one not parked."""
+        qpos = self.scene.mj_data.qpos
+        kinds = {}
+        for name, kind_list in self.kitchen_task.variants:
+            here = [k for k in dict.fromkeys(kind_list)
+                    if qpos[self.scene.free_qpos_adr[_instance(name, k)]] < PARK_X - 0.5]
+            if len(here) != 1:
+                raise ValueError(f"the state has {len(here)} instances of {name!r} in the kitchen "
+                                 f"({', '.join(here) or 'none'}); it must have one of {', '.join(kind_list)}")
+            kinds[name] = here[0]
+        self._use_kinds(kinds)
 
     @property
     def scene_index(self) -> int:
@@ -123,9 +179,11 @@ class KitchenEnv(GdbenchEnv):
         random spot of its region, the robot a few centimetres from its stand."""
         if trial is not None:
             self.use_scene(self.kitchen_task.scene_of(trial))
+            self._use_kinds(self.kitchen_task.kinds_of(trial))
         task, scene = self.task, self.scene
         k = task.kitchen
-        poses = self._sample_objects(task, rng)
+        poses = {self._scene_name(n): p for n, p in self._sample_objects(task, rng).items()}
+        poses.update(self._parked())
         joints = {f"{o.name}.{part}": q for o in task.objects for part, q in o.joints}
         base = (-k.back + float(rng.uniform(-k.jitter, k.jitter)), k.robot_y + float(rng.uniform(-k.jitter, k.jitter)), 0.0)
         return scene.compose_state(poses, joints, base=base)
@@ -189,6 +247,11 @@ class KitchenEnv(GdbenchEnv):
             self.use_scene(int(scene))
         self._trial = trial
         return self._start(state)
+
+    def _start(self, state: np.ndarray | None) -> dict[str, Any]:
+        super()._start(state)
+        self._cast_from_state()
+        return self._info(self._evaluate())
 
     def _info(self, truth: dict[str, bool]) -> dict[str, Any]:
         info = super()._info(truth)
@@ -260,7 +323,7 @@ class KitchenEnv(GdbenchEnv):
         return r
 
     def close(self) -> None:
-        others = [scene for scene, _, _ in self._built.values() if scene is not self.scene]
+        others = [scene for scene in self._built.values() if scene is not self.scene]
         super().close()  # the renderers and the current scene
         for scene in others:
             scene.close()

@@ -18,10 +18,10 @@ A kitchen suite file declares, besides ``[suite]``:
   its opening and out of a microwave near its middle; the defaults are the whole region.
 
 Trial ``i`` of a task is set in scene ``i * n_scenes // trials`` (ten per scene for 50 trials
-and five scenes); the object of scene ``s`` is ``kinds[s % len(kinds)]``, so a task's 50 trials
-see five object instances (one compiled scene per kitchen serves its ten trials). Within a scene
-every trial draws the object's spot in its region, its yaw and the robot's exact stand (a
-few centimetres) from the trial seed.
+and five scenes) with the object ``kinds[i % len(kinds)]``: every kitchen is compiled once with
+one instance of each kind, and the instances a trial does not use wait out of sight behind the
+kitchen's wall (see :class:`gdbench.sim.kitchen_env.KitchenEnv`). Every trial draws the object's
+spot in its region, its yaw and the robot's exact stand (a few centimetres) from the trial seed.
 """
 
 from __future__ import annotations
@@ -192,15 +192,16 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
             objs = []
             names = {}
             for oname, (okinds, at, yaw, area) in objects.items():
-                kind = okinds[s_idx % len(okinds)]
+                kind = okinds[0]  # (each trial's own: TaskSpec.for_trial)
                 names[oname] = kind.replace("_", " ")
                 objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
             setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset)
             concrete.append(TaskSpec(name, version, i, tname, template.format(**names), (*fixtures, *objs),
                                      goal, tmax, settle, trials, group, "robocasa", kitchen=setting))
         first = concrete[0]
+        variants = tuple((oname, tuple(okinds)) for oname, (okinds, *_) in objects.items())
         tasks.append(TaskSpec(name, version, i, tname, template, first.objects, goal, tmax, settle, trials, group,
-                              "robocasa", scenes=tuple(concrete)))
+                              "robocasa", scenes=tuple(concrete), variants=variants))
     return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups),
                      "robocasa")
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +80,8 @@ class TaskSpec:
     # between them, in order), and for a concrete one the scene it is set in
     scenes: tuple[TaskSpec, ...] = ()
     kitchen: Any = None  # gdbench.suites.kitchen.KitchenSetting of a concrete kitchen task
+    # a kitchen task: each movable object's kinds; trial i uses kind i mod len(kinds) of each
+    variants: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     def scene_of(self, trial: int) -> int:
         """The kitchen scene trial ``trial`` is set in (0 for a task with one scene)."""
@@ -87,9 +89,24 @@ class TaskSpec:
             return 0
         return min(len(self.scenes) - 1, trial * len(self.scenes) // self.trials)
 
+    def kinds_of(self, trial: int) -> dict[str, str]:
+        """The kind each movable object of a kitchen task has in ``trial`` (its kinds in turn)."""
+        return {name: kinds[max(trial, 0) % len(kinds)] for name, kinds in self.variants}
+
     def for_trial(self, trial: int) -> TaskSpec:
-        """The concrete task of ``trial`` (itself, except for a kitchen task: its scene's)."""
-        return self.scenes[self.scene_of(trial)] if self.scenes else self
+        """The concrete task of ``trial`` (itself, except for a kitchen task: its scene's, with the
+        trial's object kinds)."""
+        if not self.scenes:
+            return self
+        return self.for_kinds(self.scene_of(trial), self.kinds_of(trial))
+
+    def for_kinds(self, scene: int, kinds: dict[str, str]) -> TaskSpec:
+        """The concrete task of kitchen ``scene`` with its movable objects of ``kinds`` (name ->
+        kind) and the instruction naming them."""
+        base = self.scenes[scene]
+        objects = tuple(replace(o, kind=kinds.get(o.name, o.kind)) for o in base.objects)
+        names = {o.name: o.kind.replace("_", " ") for o in objects if not o.fixture}
+        return replace(base, objects=objects, instruction=self.instruction.format(**names))
 
     @property
     def env_id(self) -> str:
