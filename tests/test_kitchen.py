@@ -164,6 +164,22 @@ def test_objects_start_in_the_declared_part_of_their_region() -> None:
         env.close()
 
 
+def test_frozen_trials_start_at_rest() -> None:
+    # the robot's stand leaves the hand clear of the open drawer's front: nothing moves under a noop
+    # (16 cm open with the robot at the default stand, the hand's start pushed it 4 cm shut)
+    env = make_env(SUITE, "CloseDrawer", cameras=())
+    try:
+        for trial in (0, 10, 11, 20, 30, 40):
+            env.reset(options={"trial": trial})
+            adr = env.scene.part_qpos_adr["drawers.drawer"]
+            q0 = float(env.scene.mj_data.qpos[adr])
+            for _ in range(30):
+                env.advance(env.noop_action)
+            assert abs(float(env.scene.mj_data.qpos[adr]) - q0) < 0.002, trial
+    finally:
+        env.close()
+
+
 def test_base_mode_drives_the_base_and_holds_the_arm(sink_env) -> None:
     env = sink_env
     env.reset(options={"trial": 0})
@@ -267,6 +283,7 @@ def _suite_copy(tmp_path: Path, edit) -> Path:
     (lambda t: t.replace('at = "cab.inside", depth = [0.07, 0.18]', 'at = "cab.inside", depth = [0.02, 0.18]'),
      r"PnPCabToCounter.*objects\.obj\.depth.*across the region's walls.*within \[0\.050, 0\.275\]"),
     (lambda t: t.replace("across = [-0.035, 0.035]", "across = [0.035, -0.035]"), r"objects\.obj\.across.*low <= high"),
+    (lambda t: t.replace("robot_back = 0.20", "robot_back = 0.9"), r"CloseDrawer.*robot_back.*within \[0, 0\.4\]"),
     (lambda t: t.replace('at = "microwave.counter", depth = [0.035, 0.085]', 'at = "microwave.counter", depth = [0.035, 0.2]'),
      r"PnPCounterToMicrowave.*centre off the region.*within \[0\.000, 0\.140\]"),
 ])

@@ -10,7 +10,8 @@ A kitchen suite file declares, besides ``[suite]``:
   handles, walls, and a two-colour procedural floor texture);
 * ``[[tasks]]``: RoboCasa's task name (CamelCase) and group, a step budget, an instruction
   template (``{obj}`` becomes the name of the object the scene uses), ``robot_at`` (the fixture
-  the robot starts in front of, ``robot_offset`` metres to its left), a goal, initial fixture
+  the robot starts in front of, ``robot_offset`` metres to its left, ``robot_back`` metres behind
+  robosuite's stand, default 0.12), a goal, initial fixture
   ``joints`` and ``objects``: ``obj = { kinds = [...], at = "fixture.region" }``, optionally
   ``yaw = [lo, hi]`` and the part of the region the object's centre is drawn from: ``depth =
   [lo, hi]`` (metres behind the region's front face) and ``across = [lo, hi]`` (metres from its
@@ -165,13 +166,17 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
     tasks = []
     seen: set[str] = set()
     for i, t in enumerate(raw_tasks):
-        tname, template = _task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "goal", "joints", "objects"},
-                                     camel=True)
+        tname, template = _task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "robot_back", "goal", "joints",
+                                                       "objects"}, camel=True)
         robot_at = _get(ctx, t, "robot_at", str, "", tname)
         if robot_at not in kinds:
             raise ctx.err(f"unknown fixture {robot_at!r}{did_you_mean(robot_at, kinds)}; fixtures: {choices_text(kinds)}",
                           tname, "robot_at")
         offset = _number(ctx, t, "robot_offset", "", tname, default=0.0)
+        back = _number(ctx, t, "robot_back", "", tname, default=ROBOT_BACK)
+        if not 0.0 <= back <= 0.4:
+            raise ctx.err(f"expected metres within [0, 0.4] (the robot's stand behind robosuite's), got {back!r}",
+                          tname, "robot_back")
         joints = _task_joints(ctx, _get(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
         objects = _task_objects(ctx, _get(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
         goal = _goal(ctx, _get(ctx, t, "goal", list, "", tname), kinds, objects, tname)
@@ -195,7 +200,7 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
                 kind = okinds[0]  # (each trial's own: TaskSpec.for_trial)
                 names[oname] = kind.replace("_", " ")
                 objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
-            setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset)
+            setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset, back=back)
             concrete.append(TaskSpec(name, version, i, tname, template.format(**names), (*fixtures, *objs),
                                      goal, tmax, settle, trials, group, "robocasa", kitchen=setting))
         first = concrete[0]
