@@ -164,8 +164,8 @@ class GdbenchEnv(gym.Env):
         part, region = self.task.object(p.target).model().goal_region(p.region, p.name)
         frame = scene.frame_index[f"{p.target}.{part}" if part else self._scene_name(p.target)]
         idx = scene.object_index
-        return BoundRelation(p, idx[self._scene_name(p.subject)], idx[self._scene_name(p.target)], frame, np.array(region.center), np.array(region.half),
-                             table=region.table)
+        return BoundRelation(p, idx[self._scene_name(p.subject)], idx[self._scene_name(p.target)], frame,
+                             np.array(region.center), np.array(region.half), table=region.table)
 
     @property
     def num_trials(self) -> int:

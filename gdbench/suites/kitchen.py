@@ -11,8 +11,8 @@ A kitchen suite file declares, besides ``[suite]``:
 * ``[[tasks]]``: RoboCasa's task name (CamelCase) and group, a step budget, an instruction
   template (``{obj}`` becomes the name of the object the scene uses), ``robot_at`` (the fixture
   the robot starts in front of, ``robot_offset`` metres to its left, ``robot_back`` metres behind
-  robosuite's stand, default 0.12), a goal, initial fixture
-  ``joints`` and ``objects``: ``obj = { kinds = [...], at = "fixture.region" }``, optionally
+  robosuite's stand, default 0.12), a goal, initial fixture ``joints`` and ``objects``:
+  ``obj = { kinds = [...], at = "fixture.region" }``, optionally
   ``yaw = [lo, hi]`` and the part of the region the object's centre is drawn from: ``depth =
   [lo, hi]`` (metres behind the region's front face) and ``across = [lo, hi]`` (metres from its
   centre line to the fixture's left). RoboCasa draws things to be taken out of a cabinet near
