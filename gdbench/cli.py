@@ -26,7 +26,7 @@ DEFAULT_VIDEO_MAX = 5
 
 def _check_rerun() -> None:
     """Fail early, with the fix, when rerun recordings are asked for and rerun-sdk is missing."""
-    from gdbench.suites.errors import GdbenchError
+    from gdbench.errors import GdbenchError
 
     try:
         import rerun  # noqa: F401
@@ -36,15 +36,13 @@ def _check_rerun() -> None:
 
 class _Group(click.Group):
     def invoke(self, ctx: click.Context):
-        from gdbench.protocol.store import StoreError
-        from gdbench.report.tables import ReportError
-        from gdbench.suites.errors import GdbenchError
+        from gdbench.errors import GdbenchError
 
         try:
             return super().invoke(ctx)
-        except (GdbenchError, StoreError, ReportError) as e:
+        except GdbenchError as e:  # the one root: a message naming the problem, never a traceback
             click.echo(f"gdbench: error: {e}", err=True)
-            ctx.exit(EXIT_USAGE)
+            ctx.exit(e.exit_code)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -106,14 +104,14 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     """
     from tqdm import tqdm
 
+    from gdbench.errors import GdbenchError, StoreError
     from gdbench.policies.base import Requirements
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
     from gdbench.policies.remote import DEFAULT_CAMERAS
     from gdbench.protocol.episode import check_policy_fits, supports_batching
     from gdbench.protocol.executor import Job, prune_task_videos, run_jobs
-    from gdbench.protocol.store import RunStore, StoreError, new_run_id
+    from gdbench.protocol.store import RunStore, new_run_id
     from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
-    from gdbench.suites.errors import GdbenchError
     from gdbench.suites.init_states import load_task_states
     from gdbench.suites.spec import load_suite
 
@@ -255,17 +253,17 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
            workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
            steps: int, threads: int, model_sets: tuple[str, ...]) -> None:
     """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
+    from gdbench.errors import GdbenchError, ReportError
     from gdbench.paths import ablations_dir, reference_dir
     from gdbench.protocol.store import RunStore
     from gdbench.report.ablation import grid, load_spec, to_csv, to_latex, to_markdown, to_text
-    from gdbench.report.tables import ReportError, aggregate, load_episodes
-    from gdbench.suites.errors import GdbenchError
+    from gdbench.report.tables import aggregate, load_episodes
 
     path = Path(spec_name)
     if path.suffix != ".toml":
         path = ablations_dir() / f"{spec_name}.toml"
         if not path.is_file():
-            from gdbench.suites.errors import UnknownNameError
+            from gdbench.errors import UnknownNameError
 
             raise UnknownNameError("ablation spec", spec_name, [p.stem for p in ablations_dir().glob("*.toml")])
     spec = load_spec(path)
@@ -327,9 +325,9 @@ def _train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps
     import torch
     from tqdm import tqdm
 
+    from gdbench.errors import GdbenchError
     from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
     from gdbench.models.gaussiandream.train import train as run_training
-    from gdbench.suites.errors import GdbenchError
 
     torch.set_num_threads(threads)
     ckpt = root / "checkpoints" / spec / v.name
@@ -465,9 +463,9 @@ def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> st
 
 def _model_config(scale: str, sets: tuple[str, ...]) -> Any:
     """The preset's GDConfig with ``--set FIELD=VALUE`` overrides (usage errors name the field)."""
+    from gdbench.errors import did_you_mean
     from gdbench.models.gaussiandream.config import GDConfig
     from gdbench.policies.registry import parse_policy_args
-    from gdbench.suites.errors import did_you_mean
 
     fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
     bad = [a for a in sets if "=" not in a]
@@ -567,9 +565,9 @@ def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host
     import signal
     import threading
 
+    from gdbench.errors import GdbenchError
     from gdbench.policies.registry import load_card, make_policy, parse_policy_args
     from gdbench.policies.server import PolicyServer
-    from gdbench.suites.errors import GdbenchError
 
     card = load_card(policy_name).with_overrides(parse_policy_args(policy_args))
     try:
@@ -710,8 +708,8 @@ def report_all(ctx: click.Context, runs: tuple[str, ...], out: str | None, ci: b
 @click.option("--out", type=click.Path(), help="Also write compare.csv and compare.md into this folder.")
 def report_compare(run_a: str, run_b: str, out: str | None) -> None:
     """Paired comparison of two runs on the same trials: B - A with a 95% interval and McNemar's test."""
+    from gdbench.errors import ReportError
     from gdbench.report.compare import compare_runs, to_csv, to_markdown, to_text
-    from gdbench.report.tables import ReportError
 
     def resolve(r: str) -> Path:
         p = Path(r)

@@ -13,8 +13,8 @@ import pytest
 from conftest import set_joint
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.errors import SuiteFileError
 from gdbench.sim.env import GdbenchEnv
-from gdbench.suites.errors import SuiteFileError
 from gdbench.suites.spec import parse_suite
 
 SUITE = textwrap.dedent('''

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from openpi_client import image_tools
 
+from gdbench.errors import UnknownNameError
 from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention, resize_with_pad
 from gdbench.protocol.episode import check_policy_fits
 from gdbench.sim.env import GdbenchEnv
-from gdbench.suites.errors import UnknownNameError
 from gdbench.suites.init_states import load_task_states
 from gdbench.suites.spec import load_suite
 

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
+from gdbench.errors import SuiteFileError
 from gdbench.paths import REPO_DIR, suites_dir
 from gdbench.policies.conventions import get_convention
-from gdbench.suites.errors import SuiteFileError
 from gdbench.suites.init_states import manifest_path
 from gdbench.suites.registry import make_env
 from gdbench.suites.spec import load_suite

@@ -14,11 +14,11 @@ import pytest
 from conftest import set_joint
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.errors import SuiteFileError
 from gdbench.geometry import quat_to_mat
 from gdbench.sim.env import GdbenchEnv
 from gdbench.sim.objects import build_model
 from gdbench.sim.scene import TABLE_TOP_Z
-from gdbench.suites.errors import SuiteFileError
 from gdbench.suites.spec import load_suite, parse_suite
 
 SUITE = textwrap.dedent('''

@@ -15,8 +15,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gdbench.suites.registry as reg
+from gdbench.errors import SuiteFileError
 from gdbench.paths import REPO_DIR
-from gdbench.suites.errors import SuiteFileError
 from gdbench.suites.init_states import verify_suite_states
 from gdbench.suites.metaworld import MetaWorldTaskEnv, sample_rand_vec
 from gdbench.suites.spec import load_suite

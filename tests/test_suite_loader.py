@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from gdbench.errors import GdbenchError, SuiteFileError, UnknownNameError
 from gdbench.paths import suites_dir
-from gdbench.suites.errors import GdbenchError, SuiteFileError, UnknownNameError
 from gdbench.suites.spec import available_suites, load_suite
 
 SUITES = suites_dir()

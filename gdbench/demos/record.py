@@ -124,11 +124,11 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     """Record ``episodes`` successful expert demos of ``task`` (resuming an existing file)."""
     import h5py
 
+    from gdbench.errors import GdbenchError
     from gdbench.policies.scripted import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.env import GdbenchEnv
     from gdbench.sim.scene import state_hash
-    from gdbench.suites.errors import GdbenchError
     from gdbench.suites.init_states import load_task_states
 
     if task.family != "libero":

@@ -14,6 +14,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from gdbench.errors import PolicyError
+
 
 @dataclass(frozen=True)
 class Requirements:
@@ -70,20 +72,22 @@ class TaskInfo:
     seed: int = 0  # per-episode policy seed, derived from (policy seed, suite, task, trial)
     trial: int = -1  # the frozen trial the episode starts from (-1: not a protocol trial)
     env: str = ""  # the external env of the task (Meta-World: "reach-v3"); "" for gdbench's own scenes
-    action_dim: int = 7  # the suite's action size (7 for the Panda suites, 4 for Meta-World)
+    action_dim: int = 7  # the suite's action size (7 for the Panda suites, 12 for the kitchens, 4 for Meta-World)
+    family: str = "libero"  # the suite family (gdbench.families): "libero", "robocasa", "metaworld", ...
 
     def to_wire(self) -> dict[str, Any]:
         """A plain dict (strings, numbers, lists) for sending the task to a policy server."""
         return {"suite": self.suite, "task": self.task, "instruction": self.instruction,
                 "goal": [list(g) for g in self.goal], "objects": self.objects, "seed": self.seed,
-                "trial": self.trial, "env": self.env, "action_dim": self.action_dim}
+                "trial": self.trial, "env": self.env, "action_dim": self.action_dim,
+                "family": self.family}
 
     @classmethod
     def from_wire(cls, d: dict[str, Any]) -> TaskInfo:
         return cls(str(d["suite"]), str(d["task"]), str(d["instruction"]),
                    tuple(tuple(str(x) for x in g) for g in d.get("goal", ())),  # type: ignore[misc]
                    dict(d.get("objects", {})), int(d.get("seed", 0)), int(d.get("trial", -1)),
-                   str(d.get("env", "")), int(d.get("action_dim", 7)))
+                   str(d.get("env", "")), int(d.get("action_dim", 7)), str(d.get("family", "libero")))
 
 
 @runtime_checkable
@@ -97,10 +101,6 @@ class Policy(Protocol):
     def act(self, obs: dict[str, Any]) -> np.ndarray: ...
 
     def close(self) -> None: ...
-
-
-class PolicyError(RuntimeError):
-    """A policy returned something unusable (wrong shape, NaN, ...)."""
 
 
 def check_actions(actions: Any, action_dim: int) -> np.ndarray:

@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from gdbench.suites.errors import GdbenchError, UnknownNameError
+from gdbench.errors import PolicySetupError, UnknownNameError
 
 
-class ConventionError(GdbenchError):
+class ConventionError(PolicySetupError):
     """A policy's requirements or an observation that does not fit its convention."""
 
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gdbench.errors import PolicySetupError, UnknownNameError, choices_text, did_you_mean
 from gdbench.paths import policies_dir
-from gdbench.suites.errors import GdbenchError, UnknownNameError, choices_text, did_you_mean
 
 ADAPTERS: dict[str, str] = {
     "scripted": "gdbench.policies.scripted:ScriptedExpert",
@@ -34,7 +34,7 @@ ADAPTERS: dict[str, str] = {
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
-class PolicyCardError(GdbenchError):
+class PolicyCardError(PolicySetupError):
     """A malformed policy card or a bad ``--policy-arg``."""
 
 

@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from gdbench.errors import PolicySetupError
 from gdbench.policies.base import PolicyError, Requirements, TaskInfo
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention
 from gdbench.policies.wire import WireError, packb, unpackb
-from gdbench.suites.errors import GdbenchError
 
 TASK_KEY = "gdbench/task"  # the episode's TaskInfo, sent to gdbench servers at its first query
 DEFAULT_CAMERAS = {"libero": ("agentview", "robot0_eye_in_hand"),
@@ -36,7 +36,7 @@ DEFAULT_CAMERAS = {"libero": ("agentview", "robot0_eye_in_hand"),
                    "gdbench": ()}
 
 
-class ServerUnavailableError(GdbenchError):
+class ServerUnavailableError(PolicySetupError):
     """The policy server cannot be reached (refused, timed out, wrong API key, not a websocket server)."""
 
 

@@ -57,7 +57,7 @@ class ScriptedExpert(KitchenSkills):
                              f"{task.action_dim}-D action (task {task.task})")
         self.away = any(g[0] == "Away" for g in task.goal)
         task = TaskInfo(task.suite, task.task, task.instruction, tuple(g for g in task.goal if g[0] != "Away"),
-                        task.objects, task.seed, task.trial, task.env, task.action_dim)
+                        task.objects, task.seed, task.trial, task.env, task.action_dim, task.family)
         self.task = task
         self.home = np.asarray(HOME, dtype=np.float64)
         self.rng = np.random.default_rng(task.seed)

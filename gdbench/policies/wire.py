@@ -13,11 +13,9 @@ from typing import Any
 import msgpack
 import numpy as np
 
+from gdbench.errors import WireError
+
 _REFUSED_KINDS = ("O", "V", "c")
-
-
-class WireError(ValueError):
-    """A frame that is not a valid msgpack-numpy message."""
 
 
 def _default(obj: Any) -> Any:

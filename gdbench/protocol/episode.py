@@ -65,7 +65,7 @@ def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
     from gdbench.suites.registry import family_limits
 
     return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial, task.env,
-                    family_limits(task.family)[2])
+                    family_limits(task.family)[2], task.family)
 
 
 class _Frames:

@@ -11,10 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from gdbench.errors import GdbenchError
 from gdbench.paths import episode_actions_path, episode_recording_path
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.store import RunStore
-from gdbench.suites.errors import GdbenchError
 
 
 @dataclass(frozen=True)

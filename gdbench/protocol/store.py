@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from gdbench.errors import StoreError
 from gdbench.paths import episode_actions_path
 from gdbench.protocol.results import EpisodeResult
 
@@ -52,10 +53,6 @@ EPISODES_FILE = "episodes.jsonl"
 DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
 
 EpisodeKey = tuple[str, str, int]
-
-
-class StoreError(Exception):
-    """A run directory cannot be created, opened, read or written; the message names the path."""
 
 
 class _Collect:

@@ -30,16 +30,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gdbench.errors import AblationSpecError, choices_text, did_you_mean
 from gdbench.report.render import tex_escape
 from gdbench.report.tables import Aggregates, ReportError, Stats
-from gdbench.suites.errors import GdbenchError, choices_text, did_you_mean
 
 SUITE_TITLES = {"libero_spatial": "LIBERO-Spatial", "libero_object": "LIBERO-Object", "libero_goal": "LIBERO-Goal",
                 "libero_long": "LIBERO-Long"}
-
-
-class AblationSpecError(GdbenchError):
-    """A mistake in an ablation spec, located by file and field."""
 
 
 @dataclass(frozen=True)

@@ -236,7 +236,7 @@ def load_protocols(run_dirs: list[Path], suites: list[str]) -> dict[str, Protoco
     """Each suite's protocol: from the runs' ``run.json`` (``config.protocol``), else its suite file."""
     import json
 
-    from gdbench.suites.errors import GdbenchError
+    from gdbench.errors import GdbenchError
     from gdbench.suites.spec import load_suite
 
     out: dict[str, Protocol] = {}

@@ -21,13 +21,10 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
+from gdbench.errors import ReportError
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.store import RUN_FILE, RunStore, StoreError
 from gdbench.report.stats import wilson_interval
-
-
-class ReportError(Exception):
-    """Runs cannot be found or read, or tables cannot be written; the message names the path."""
 
 
 @dataclass(frozen=True)

@@ -18,11 +18,9 @@ import os
 import mujoco
 import numpy as np
 
+from gdbench.errors import RenderError
+
 IMAGE_ORIENTATION = "robosuite-raw"  # bottom row first (OpenGL readPixels order)
-
-
-class RenderError(RuntimeError):
-    """No OpenGL context could be created (wrong or missing backend)."""
 
 
 class CameraRenderer:

@@ -33,8 +33,9 @@ from gymnasium import spaces
 from gdbench.geometry import quat_to_axis_angle
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.placement import sample_poses
-from gdbench.sim.predicates import AWAY_OBJECT, AWAY_PART, BoundAway, BoundJointState, BoundRelation, Snapshot
+from gdbench.sim.predicates import BoundAway, BoundJointState, BoundRelation, Snapshot
 from gdbench.sim.scene import SceneObject, TableScene, state_hash
+from gdbench.suites.goals import AWAY_OBJECT, AWAY_PART
 
 if TYPE_CHECKING:
     from gdbench.suites.spec import TaskSpec

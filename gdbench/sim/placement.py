@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gdbench.errors import PlacementError
 from gdbench.sim.objects import ObjectModel
 from gdbench.sim.scene import TABLE_TOP_Z, yaw_quat
 
@@ -24,10 +25,6 @@ if TYPE_CHECKING:
 MARGIN = 0.008
 DROP = 0.002
 MAX_ATTEMPTS = 500
-
-
-class PlacementError(RuntimeError):
-    """No collision-free pose was found for an object within the attempt budget."""
 
 
 @dataclass(frozen=True)

@@ -15,15 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from gdbench.errors import InitStateError
 from gdbench.paths import suites_dir
 from gdbench.seeding import trial_seed
 from gdbench.sim.scene import state_hash
-from gdbench.suites.errors import GdbenchError
 from gdbench.suites.spec import SuiteSpec, TaskSpec
-
-
-class InitStateError(GdbenchError):
-    """Frozen init states are missing, corrupt or do not match the scene."""
 
 
 def states_dir(suite: str, root: Path | None = None) -> Path:

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gdbench.errors import choices_text, did_you_mean
 from gdbench.sim.objects import build_model
 from gdbench.sim.scene import KitchenStyle
-from gdbench.suites.errors import choices_text, did_you_mean
 from gdbench.suites.spec import (
     ObjectSpec,
     Placement,

@@ -27,9 +27,9 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from gdbench.errors import FamilyError, UnknownNameError
 from gdbench.sim.env import checked_action, reset_options
 from gdbench.sim.scene import state_hash
-from gdbench.suites.errors import GdbenchError, UnknownNameError
 
 CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
 VIEW_CAMERAS = ("behindGripper", "topview")  # what videos and recordings show (upright as the package defines them)
@@ -39,7 +39,7 @@ NOOP = np.zeros(ACTION_DIM)
 INSTRUCTION_CHARSET = "".join(chr(c) for c in range(32, 127))
 
 
-class MetaWorldError(GdbenchError):
+class MetaWorldError(FamilyError):
     """Meta-World is not installed, or a task names an env it does not have."""
 
 

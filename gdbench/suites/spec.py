@@ -19,10 +19,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from gdbench.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
 from gdbench.paths import suites_dir
 from gdbench.sim.objects import CATALOGUE, ObjectModel, build_model
-from gdbench.sim.predicates import Predicate, parse_predicate
-from gdbench.suites.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
+from gdbench.suites.goals import Predicate, parse_predicate
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 

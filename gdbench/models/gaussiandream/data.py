@@ -28,11 +28,7 @@ from typing import Any
 import numpy as np
 
 from gdbench.demos.sidecars import DEPTH_RANGE, backproject, bilinear
-from gdbench.suites.errors import GdbenchError
-
-
-class DataError(GdbenchError):
-    """Demo or sidecar files that cannot be trained on (missing, mismatched, empty)."""
+from gdbench.errors import DataError
 
 
 def scaled_intrinsics(K: np.ndarray, src: int, dst: int) -> np.ndarray:
