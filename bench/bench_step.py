@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 import gdbench.sim  # noqa: F401  (GL backend first)
-from gdbench.suites.registry import make_env
+from gdbench.families.gym import make_env
 
 
 def main() -> None:

@@ -17,21 +17,9 @@ from typing import Any
 import click
 
 from gdbench.paths import results_dir
+from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
 
 EXIT_USAGE = 2
-VIDEO_MODES = ("none", "failures", "all")  # as gdbench.record.hook (not imported here: cv2 loads lazily)
-RECORD_MODES = ("none", "rerun")
-DEFAULT_VIDEO_MAX = 5
-
-
-def _check_rerun() -> None:
-    """Fail early, with the fix, when rerun recordings are asked for and rerun-sdk is missing."""
-    from gdbench.errors import GdbenchError
-
-    try:
-        import rerun  # noqa: F401
-    except ImportError as e:
-        raise GdbenchError(f"--record rerun needs rerun-sdk (pip install 'rerun-sdk==0.22.1'): {e}") from None
 
 
 class _Group(click.Group):
@@ -100,119 +88,49 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         label: str | None = None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
 
-    Recording (``--video``, ``--record``) renders extra views but never changes an outcome.
+    Recording (``--video``, ``--record``) renders extra views but never changes an outcome. The
+    same run from Python: :func:`gdbench.evaluate`.
     """
     from tqdm import tqdm
 
-    from gdbench.errors import GdbenchError, StoreError
-    from gdbench.policies.base import Requirements
-    from gdbench.policies.registry import load_card, make_policy, parse_policy_args
-    from gdbench.policies.remote import DEFAULT_CAMERAS
-    from gdbench.protocol.episode import check_policy_fits, supports_batching
-    from gdbench.protocol.executor import Job, prune_task_videos, run_jobs
-    from gdbench.protocol.store import RunStore, new_run_id
+    from gdbench.api import prepare_run
+    from gdbench.policies.registry import parse_policy_args
     from gdbench.report.tables import aggregate, format_suite_table_text, load_episodes
-    from gdbench.suites.init_states import load_task_states
-    from gdbench.suites.spec import load_suite
 
-    root = Path(out) if out else results_dir()
     if resume:
         given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
                                           ("--policy-arg", policy_args), ("--batch", batch)) if value]
         if given:
             raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
-        rdir = Path(resume)
-        if not (rdir / "run.json").is_file():
-            rdir = root / "runs" / resume
-        store = RunStore.open(rdir)
-        cfg = store.config
-        suite_name, tasks, trials = cfg["suite"], tuple(cfg["tasks"]), cfg["trials"]
-        card_name, overrides, policy_seed = cfg["policy_card"], cfg["policy_params"], cfg["policy_seed"]
-        card = dataclasses.replace(load_card(card_name), params=overrides)  # the run's exact parameters
-        batch = int(cfg.get("batch", 1))
-        rec_cfg = cfg.get("recording", {})
-        video = video or rec_cfg.get("video", "none")
-        video_max = video_max or rec_cfg.get("video_max", DEFAULT_VIDEO_MAX)
-        record_mode = record_mode or rec_cfg.get("record", "none")
-        retry = len(store.done_keys(include_errors=True)) - len(store.done_keys())
-        click.echo(f"resuming {store.run_dir} ({len(store.done_keys())} episodes already done"
-                   + (f", {retry} that ended with an error run again)" if retry else ")"))
-    else:
-        if not suite_name:
-            raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
-        card = load_card(policy_name)
-        card = card.with_overrides(parse_policy_args(policy_args))
-        store = None
-    video, video_max, record_mode = video or "none", video_max or DEFAULT_VIDEO_MAX, record_mode or "none"
-    if record_mode == "rerun":
-        _check_rerun()
-    suite = load_suite(suite_name)
-    task_specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
-    n_trials = trials or suite.trials
-    for t in task_specs:
-        if n_trials > t.trials:
-            raise click.BadParameter(f"--trials {n_trials}: {suite.name} has {t.trials} frozen trials per task",
-                                     param_hint="--trials")
-        load_task_states(t)  # fail now, not in a worker
-    if card.adapter == "remote" and card.params.get("convention") in DEFAULT_CAMERAS:
-        # a remote card says what it will ask for: refuse a suite that cannot give it before connecting
-        conv = card.params["convention"]
-        check_policy_fits(Requirements(cameras=tuple(card.params.get("cameras") or DEFAULT_CAMERAS[conv]),
-                                       convention=conv), suite.family)
-    probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
-    try:
-        req = probe.requirements
-        check_policy_fits(req, suite.family)
-        batch = batch or 1
-        if batch > 1 and not supports_batching(probe):
-            raise click.UsageError(f"--batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
-                                   f"queries cannot be batched; run without --batch")
-    finally:
-        probe.close()
-    if store is None:
-        config = {
-            "suite": suite.name, "suite_version": suite.version, "tasks": [t.name for t in task_specs],
-            "trials": n_trials, "policy": label or card.name, "policy_card": card.path or policy_name,
-            "policy_adapter": card.adapter, "policy_params": card.params, "policy_seed": policy_seed,
-            "workers": workers or os.cpu_count() or 1, "settle_steps": suite.settle_steps,
-            "max_steps": {t.name: t.max_steps for t in task_specs}, "batch": batch,
-            "observation": req.record(),  # the convention (image orientation, size, state) the policy saw
-            "protocol": {"trials": suite.trials, "tasks": suite.task_names, "groups": list(suite.groups),
-                         "task_groups": {t.name: t.group for t in suite.tasks if t.group}},
-            "recording": {"video": video, "video_max": video_max, "record": record_mode},
-        }
-        try:
-            store = RunStore.create(root, run_id or new_run_id(f"{suite.name}-{card.name}"), config)
-        except StoreError as e:  # carries the path and the reason
-            raise GdbenchError(str(e)) from None
-    done = store.done_keys()
-    jobs = [
-        Job(suite.name, suite.version, os.environ.get("GDBENCH_SUITES_DIR"), t.name, i, card.name, card.adapter,
-            tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), video, video_max, record_mode)
-        for t in task_specs for i in range(n_trials) if (suite.name, t.name, i) not in done
-    ]
-    n_workers = workers or os.cpu_count() or 1
-    click.echo(f"run {store.run_id}: {suite.name}, {len(task_specs)} tasks x {n_trials} trials, policy "
-               f"{card.name} (convention {req.convention}), {n_workers} workers"
-               + (f", batches of {batch}" if batch > 1 else "") + f" -> {store.run_dir}")
-    if video != "none" or record_mode != "none":
+    elif not suite_name:
+        raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
+    prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
+                           policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
+                           out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
+                           record=record_mode, resume=resume, run_id=run_id, label=label)
+    store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
+    if prepared.resumed:
+        click.echo(f"resuming {store.run_dir} ({prepared.done} episodes already done"
+                   + (f", {prepared.retried} that ended with an error run again)" if prepared.retried else ")"))
+    click.echo(f"run {store.run_id}: {cfg.suite}, {len(cfg.tasks)} tasks x {cfg.trials} trials, policy "
+               f"{prepared.policy_name} (convention {cfg.observation['convention']['name']}), {prepared.workers} workers"
+               + (f", batches of {cfg.batch}" if cfg.batch > 1 else "") + f" -> {store.run_dir}")
+    if rec.video != "none" or rec.record != "none":
         click.echo("recording: " + ", ".join(
-            ([f"videos ({video}, at most {video_max} per task)"] if video != "none" else [])
-            + (["rerun .rrd per episode"] if record_mode != "none" else [])))
-    successes = errors = 0
+            ([f"videos ({rec.video}, at most {rec.video_max} per task)"] if rec.video != "none" else [])
+            + (["rerun .rrd per episode"] if rec.record != "none" else [])))
+    counts = {"success": 0, "errors": 0}
     t0 = time.time()
-    bar = tqdm(total=len(jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
+    bar = tqdm(total=len(prepared.jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
+
+    def progress(result: Any) -> None:
+        counts["success"] += result.success
+        counts["errors"] += result.error is not None
+        bar.update(1)
+        bar.set_postfix(success=f"{counts['success']}/{bar.n}", errors=counts["errors"])
+
     try:
-        for result in run_jobs(jobs, n_workers, batch):
-            if save_actions:
-                store.save_actions(result)
-            store.append(result)
-            if video == "failures":  # keep the lowest-trial failures, whatever order workers finish in
-                prune_task_videos(store.run_dir, result.suite, result.task, video_max)
-            successes += result.success
-            errors += result.error is not None
-            bar.update(1)
-            bar.set_postfix(success=f"{successes}/{bar.n}", errors=errors)
+        prepared.execute(progress)
     except KeyboardInterrupt:
         bar.close()
         click.echo(f"\ninterrupted; every finished episode is saved. Resume with: gdbench run --resume {store.run_dir}",
@@ -222,9 +140,9 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     click.echo(f"done in {time.time() - t0:.1f} s")
     agg = aggregate(load_episodes([store.run_dir]))
     click.echo(format_suite_table_text(agg))
-    if errors:
-        click.echo(f"{errors} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run them "
-                   f"again with: gdbench run --resume {store.run_dir}", err=True)
+    if counts["errors"]:
+        click.echo(f"{counts['errors']} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run "
+                   f"them again with: gdbench run --resume {store.run_dir}", err=True)
 
 
 # ---------------------------------------------------------------------------- ablate
@@ -291,10 +209,10 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                 continue
             click.echo(f"== {spec.name}: variant {v.name} on {suite}")
             if (rdir / "run.json").is_file():
-                cfg = RunStore.open(rdir).config
-                want_tasks = list(spec.tasks) if spec.tasks else None
-                if (spec.trials and cfg["trials"] != spec.trials) or (want_tasks and cfg["tasks"] != want_tasks):
-                    raise GdbenchError(f"{rdir} exists with trials={cfg['trials']}, tasks={cfg['tasks']}; this "
+                cfg = RunStore.open(rdir).run_config
+                want_tasks = tuple(spec.tasks) if spec.tasks else None
+                if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
+                    raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
                                        f"ablation asks for other ones. Delete that run or choose another --out")
                 ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers)
             else:
@@ -369,9 +287,10 @@ def replay(run_ref: str, task_name: str, trial: int, out: str | None, open_viewe
     import shutil
     import subprocess
 
+    from gdbench.api import check_rerun
     from gdbench.protocol.replay import replay_episode
 
-    _check_rerun()
+    check_rerun()
     rdir = Path(run_ref)
     if not (rdir / "run.json").is_file() and (results_dir() / "runs" / run_ref / "run.json").is_file():
         rdir = results_dir() / "runs" / run_ref
@@ -420,7 +339,7 @@ def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: in
     from tqdm import tqdm
 
     from gdbench.demos.record import record_task_demos
-    from gdbench.suites.spec import load_suite
+    from gdbench.families import load_suite
 
     suite = load_suite(suite_name)
     specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
@@ -738,7 +657,7 @@ def list_() -> None:
 
 @list_.command("suites")
 def list_suites() -> None:
-    from gdbench.suites.spec import available_suites, load_suite
+    from gdbench.families import available_suites, load_suite
 
     for name in available_suites():
         s = load_suite(name)
@@ -748,7 +667,7 @@ def list_suites() -> None:
 @list_.command("tasks")
 @click.option("--suite", "suite_name", required=True, help="Suite name.")
 def list_tasks(suite_name: str) -> None:
-    from gdbench.suites.spec import load_suite
+    from gdbench.families import load_suite
 
     s = load_suite(suite_name)
     for t in s.tasks:
@@ -773,8 +692,8 @@ def list_policies() -> None:
 @click.option("--write", "mode", flag_value="write", help="Regenerate and overwrite the frozen init states.")
 def plan(suites: tuple[str, ...], mode: str) -> None:
     """Frozen init states: verify (regenerate and compare) or write them."""
-    from gdbench.suites.init_states import verify_suite_states, write_suite_states
-    from gdbench.suites.spec import available_suites, load_suite
+    from gdbench.families import available_suites, load_suite
+    from gdbench.families.init_states import verify_suite_states, write_suite_states
 
     names = list(suites) or available_suites()
     bad = 0

@@ -15,7 +15,7 @@ from conftest import set_joint
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.errors import SuiteFileError
 from gdbench.sim.env import GdbenchEnv
-from gdbench.suites.spec import parse_suite
+from gdbench.families import parse_suite
 
 SUITE = textwrap.dedent('''
     [suite]

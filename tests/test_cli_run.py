@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from gdbench.paths import REPO_DIR
-from gdbench.suites.spec import load_suite
+from gdbench.families import load_suite
 
 SUITE = "libero_spatial"
 CLI = [sys.executable, "-m", "gdbench.cli"]

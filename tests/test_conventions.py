@@ -11,8 +11,8 @@ from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention, resize_with_pad
 from gdbench.protocol.episode import check_policy_fits
 from gdbench.sim.env import GdbenchEnv
-from gdbench.suites.init_states import load_task_states
-from gdbench.suites.spec import load_suite
+from gdbench.families.init_states import load_task_states
+from gdbench.families import load_suite
 
 
 @pytest.fixture(scope="module")

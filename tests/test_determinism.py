@@ -14,13 +14,13 @@ import numpy as np
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
 from gdbench.paths import REPO_DIR, suites_dir
 from gdbench.sim.scene import state_hash
-from gdbench.suites.registry import make_env
+from gdbench.families.gym import make_env
 
 SUITE, TASK, TRIAL, N_ACTIONS, ACTION_SEED = "libero_spatial", "table_center", 3, 30, 1234
 
 SNIPPET = f"""
 import numpy as np
-from gdbench.suites.registry import make_env
+from gdbench.families.gym import make_env
 env = make_env({SUITE!r}, {TASK!r}, cameras=())
 env.reset(options={{"trial": {TRIAL}}})
 print("init", env.state_hash())

@@ -22,7 +22,7 @@ from gdbench.models.gaussiandream.train import TrainConfig, Trainer, load_data, 
 from gdbench.paths import REPO_DIR
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.policies.native import NativeGaussianDream
-from gdbench.suites.spec import load_suite
+from gdbench.families import load_suite
 
 SUITE, TASK_NAME = "libero_object", "alphabet_soup"
 TASK = load_suite(SUITE).task(TASK_NAME)

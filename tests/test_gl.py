@@ -33,7 +33,7 @@ def test_mujoco_imported_first_gives_a_clear_render_error() -> None:
     code = (
         "import mujoco\n"  # MuJoCo now keeps its own default backend (glfw, no display here)
         "import gdbench.sim\n"
-        "from gdbench.suites.registry import make_env\n"
+        "from gdbench.families.gym import make_env\n"
         "env = make_env('libero_spatial', 'table_center', cameras=('agentview',), image_size=16)\n"
         "try:\n"
         "    env.reset(options={'trial': 0})\n"

@@ -18,9 +18,9 @@ import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo
 from gdbench.errors import SuiteFileError
 from gdbench.paths import REPO_DIR, suites_dir
 from gdbench.policies.conventions import get_convention
-from gdbench.suites.init_states import manifest_path
-from gdbench.suites.registry import make_env
-from gdbench.suites.spec import load_suite
+from gdbench.families.init_states import manifest_path
+from gdbench.families.gym import make_env
+from gdbench.families import load_suite
 
 SUITE = "robocasa_h50"
 CAMS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
@@ -295,7 +295,7 @@ def test_suite_file_mistakes_are_named(tmp_path: Path, edit, message) -> None:
 
 SNIPPET = """
 import numpy as np
-from gdbench.suites.registry import make_env
+from gdbench.families.gym import make_env
 env = make_env("robocasa_h50", "OpenDrawer", cameras=())
 env.reset(options={"trial": 31})
 print("init", env.state_hash())

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import gdbench.suites.registry as reg
+import gdbench.families.gym as reg
 from gdbench.errors import SuiteFileError
 from gdbench.paths import REPO_DIR
-from gdbench.suites.init_states import verify_suite_states
-from gdbench.suites.metaworld import MetaWorldTaskEnv, sample_rand_vec
-from gdbench.suites.spec import load_suite
+from gdbench.families.init_states import verify_suite_states
+from gdbench.sim.metaworld_env import MetaWorldTaskEnv, sample_rand_vec
+from gdbench.families import load_suite
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 

@@ -28,8 +28,8 @@ from gdbench.policies.conventions import ConventionError, get_convention
 from gdbench.policies.remote import RemotePolicy, RemotePolicyError, ServerUnavailableError
 from gdbench.policies.wire import packb
 from gdbench.sim.env import GdbenchEnv
-from gdbench.suites.init_states import load_task_states
-from gdbench.suites.spec import load_suite
+from gdbench.families.init_states import load_task_states
+from gdbench.families import load_suite
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 KEY = "s3cret-key"

@@ -12,7 +12,7 @@ import pytest
 
 from gdbench.errors import GdbenchError, SuiteFileError, UnknownNameError
 from gdbench.paths import suites_dir
-from gdbench.suites.spec import available_suites, load_suite
+from gdbench.families import available_suites, load_suite
 
 SUITES = suites_dir()
 

@@ -125,19 +125,20 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     import h5py
 
     from gdbench.errors import GdbenchError
+    from gdbench.families import FAMILIES, family_of, load_task_states
     from gdbench.policies.scripted import ScriptedExpert
     from gdbench.protocol.episode import run_episode
-    from gdbench.sim.env import GdbenchEnv
     from gdbench.sim.scene import state_hash
-    from gdbench.suites.init_states import load_task_states
 
-    if task.family != "libero":
-        raise GdbenchError(f"demos are recorded with gdbench's scripted expert, which drives the LIBERO-style "
-                           f"suites; {task.suite} is a {task.family} suite")
+    family = family_of(task)
+    if not family.scripted_demos:
+        served = ", ".join(f.name for f in FAMILIES.values() if f.scripted_demos)
+        raise GdbenchError(f"demos are recorded with gdbench's scripted expert, which records them on the "
+                           f"{served} suites; {task.suite} is a {family.name} suite")
     path = Path(out_dir) / task.suite / f"{task.name}.hdf5"
     path.parent.mkdir(parents=True, exist_ok=True)
     frozen = {state_hash(s) for s in load_task_states(task)}
-    env = GdbenchEnv(task, cameras=(), image_size=size, privileged=True)
+    env = family.build_env(task, cameras=(), image_size=size, privileged=True)
     policy = ScriptedExpert()
     rec = DemoRecorder(size)
     intr = {cam: camera_intrinsics(env, cam, size) for cam in CAMERAS}

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEPTH_RANGE = (0.05, 10.0)  # metres: valid depths for the scene-flow mask
+from gdbench.geometry import DEPTH_RANGE, backproject, bilinear
 
 
 def to_gray(rgb: np.ndarray) -> np.ndarray:
@@ -38,37 +38,6 @@ def optical_flow(rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
 
     return cv2.calcOpticalFlowFarneback(to_gray(rgb0), to_gray(rgb1), None, pyr_scale=0.5, levels=3, winsize=15,
                                         iterations=3, poly_n=5, poly_sigma=1.2, flags=0).astype(np.float32)
-
-
-def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
-    """The pinhole matrix of a MuJoCo camera (vertical field of view ``fovy``, square pixels)."""
-    f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2)
-    return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
-
-
-def backproject(depth: np.ndarray, K: np.ndarray, u: np.ndarray | None = None,
-                v: np.ndarray | None = None) -> np.ndarray:
-    """Camera-frame points (x right, y down, z forward) of depths at pixels ``(u, v)``
-    (default: every pixel), ``(..., 3)``."""
-    d = depth[..., 0] if depth.ndim == 3 else depth
-    if u is None or v is None:
-        v, u = np.mgrid[0:d.shape[0], 0:d.shape[1]].astype(np.float64)
-    z = np.asarray(d, dtype=np.float64)
-    x = (u - K[0, 2]) / K[0, 0] * z
-    y = (v - K[1, 2]) / K[1, 1] * z
-    return np.stack([x, y, z], axis=-1)
-
-
-def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``img`` (H, W) sampled at real pixel coordinates (clamped inside; callers mask outside)."""
-    h, w = img.shape
-    u = np.clip(u, 0, w - 1)
-    v = np.clip(v, 0, h - 1)
-    u0, v0 = np.floor(u).astype(int), np.floor(v).astype(int)
-    u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
-    a, b = u - u0, v - v0
-    return ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u1] + (1 - a) * b * img[v1, u0]
-            + a * b * img[v1, u1])
 
 
 def scene_flow(depth0: np.ndarray, depth1: np.ndarray, flow: np.ndarray, K: np.ndarray,

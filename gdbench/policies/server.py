@@ -48,11 +48,15 @@ class PolicyServer:
         self.host, self.port = self._server.socket.getsockname()[:2]
 
     def metadata(self) -> dict[str, Any]:
-        import gdbench
+        from importlib.metadata import PackageNotFoundError, version
 
+        try:
+            served_by = version("gdbench")
+        except PackageNotFoundError:  # a source tree that is not installed
+            served_by = "0.1.0"
         req = self.requirements
         return {
-            "gdbench": {"version": getattr(gdbench, "__version__", "0.1.0"), "policy": self.name,
+            "gdbench": {"version": served_by, "policy": self.name,
                         "adapter": self.adapter, "convention": req.convention, "action_dim": self.action_dim,
                         "requirements": {"cameras": list(req.cameras), "image_size": req.image_size,
                                          "depth": req.depth, "history": list(req.history),

@@ -22,56 +22,28 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from gdbench.families import family_of, get_family
 from gdbench.policies.base import Policy, PolicyError, Requirements, TaskInfo, check_actions
-from gdbench.policies.conventions import get_convention
+from gdbench.policies.conventions import ConventionError, get_convention
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 from gdbench.seeding import policy_episode_seed
-from gdbench.sim.env import GdbenchEnv
+from gdbench.sim.contract import TaskEnv
 from gdbench.suites.spec import TaskSpec
-
-NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])  # the Panda's settle action (envs may define their own noop_action)
 
 
 def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
-    """The :class:`TaskInfo` of a task (goal and object geometry, for policies); a kitchen task's
-    trial is told about the kitchen scene it is set in (its object and instruction)."""
-    task = task.for_trial(trial)
-    objects: dict[str, dict[str, Any]] = {}
-    for o in task.objects:
-        m = o.model()
-        xmin, xmax, ymin, ymax = m.xy_bounds
-        objects[o.name] = {
-            "kind": o.kind,
-            "fixture": o.fixture,
-            "half_size": list(m.half_size),
-            "bottom": m.bottom,
-            "top": m.top,
-            "radius": max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)),
-            "grasp": None if m.grasp is None else {
-                "kind": m.grasp.kind, "z": m.grasp.z, "axis": m.grasp.axis, "radius": m.grasp.radius,
-                "round": m.round},
-            "regions": {k: {"center": list(r.center), "half": list(r.half), "table": r.table}
-                        for k, r in m.regions.items()},
-            "parts": {
-                p.name: {"joint": p.joint, "axis": list(p.axis), "handle": list(p.handle), "handle_axis": p.handle_axis,
-                         "closed": p.closed, "opened": p.opened, "pos": list(p.pos), "limits": list(p.limits),
-                         "on_range": None if p.on_range is None else list(p.on_range),
-                         "sets": None if p.sets is None else list(p.sets),
-                         "regions": {k: {"center": list(r.center), "half": list(r.half)} for k, r in p.regions.items()}}
-                for p in m.parts
-            },
-        }
-    goal = tuple((p.name, p.subject, p.target, p.region) for p in task.goal)
-    from gdbench.suites.registry import family_limits
-
-    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial, task.env,
-                    family_limits(task.family)[2], task.family)
+    """The :class:`TaskInfo` of a task (goal and object geometry, for policies), for the concrete
+    task the trial resolves to (a kitchen trial: its scene, object and instruction)."""
+    family = family_of(task)
+    task = family.resolve(task, trial)
+    return TaskInfo(task.suite, task.name, task.instruction, task.goal_terms(), task.object_facts(), seed, trial,
+                    task.external_env, family.robot.action_dim, family.name)
 
 
 class _Frames:
     """Frames of the current episode, rendered only at the steps that will be read."""
 
-    def __init__(self, env: GdbenchEnv, cameras: tuple[str, ...], offsets: tuple[int, ...]) -> None:
+    def __init__(self, env: TaskEnv, cameras: tuple[str, ...], offsets: tuple[int, ...]) -> None:
         self.env, self.cameras, self.offsets = env, cameras, tuple(sorted(set(offsets), reverse=True))
         self.frames: dict[int, dict[str, np.ndarray]] = {}
         self.needed: set[int] = set()
@@ -111,13 +83,13 @@ Request = tuple[str, Any]  # ("reset", TaskInfo) or ("act", observation)
 class EpisodeRecorder(Protocol):
     """What the runner tells a recorder (videos, rerun): it reads the env, never steps it."""
 
-    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None: ...
+    def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None: ...
 
-    def on_query(self, env: GdbenchEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None: ...
+    def on_query(self, env: TaskEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None: ...
 
-    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None: ...
+    def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None: ...
 
-    def finish(self, env: GdbenchEnv, result: EpisodeResult) -> None: ...
+    def finish(self, env: TaskEnv, result: EpisodeResult) -> None: ...
 
 
 class _Guarded:
@@ -138,14 +110,14 @@ class _Guarded:
 
 
 def episode_steps(
-    env: GdbenchEnv,
+    env: TaskEnv,
     req: Requirements,
     task: TaskSpec,
     trial: int,
     policy_name: str,
     policy_seed: int = 0,
     scene_seed: int = 0,
-    on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+    on_step: Callable[[TaskEnv, dict[str, Any]], None] | None = None,
     recorder: EpisodeRecorder | None = None,
 ) -> Generator[Request, tuple[Any, float], EpisodeResult]:
     """One episode as a generator of policy requests, so one driver can run many at once.
@@ -190,7 +162,7 @@ def episode_steps(
         where = "simulator"
         try:
             for _ in range(task.settle_steps):
-                _, done, _, info = env.advance(getattr(env, "noop_action", NOOP))
+                _, done, _, info = env.advance(env.noop_action)
             t = 0  # policy step counter (after settling)
             while not done:
                 if not chunk:
@@ -252,14 +224,14 @@ def episode_steps(
 
 
 def run_episode(
-    env: GdbenchEnv,
+    env: TaskEnv,
     policy: Policy,
     task: TaskSpec,
     trial: int,
     policy_name: str,
     policy_seed: int = 0,
     scene_seed: int = 0,
-    on_step: Callable[[GdbenchEnv, dict[str, Any]], None] | None = None,
+    on_step: Callable[[TaskEnv, dict[str, Any]], None] | None = None,
     recorder: EpisodeRecorder | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result."""
@@ -291,15 +263,13 @@ def _resume(gen: Generator[Request, tuple[Any, float], EpisodeResult], reply: tu
 
 
 def check_policy_fits(req: Requirements, family: str = "libero") -> None:
-    """Refuse a policy whose convention, cameras or state this suite family's robot cannot give.
-
-    (The LIBERO-style suites: a Panda with cameras ``agentview`` and ``robot0_eye_in_hand`` and an
-    8-D state; Meta-World: a Sawyer with seven cameras and a 39-D state.)
-    """
-    from gdbench.suites.registry import family_limits
-
-    cameras, state_dim, _ = family_limits(family)
-    get_convention(req.convention).check(req, cameras, state_dim)
+    """Refuse a policy whose convention, cameras or state this suite family's robot cannot give
+    (the family's record says which robot and which conventions; see :mod:`gdbench.families`)."""
+    record = get_family(family)
+    get_convention(req.convention).check(req, record.robot.cameras, record.robot.state_dim)
+    if req.convention not in record.conventions:
+        raise ConventionError(f"observation convention {req.convention!r} cannot be served by the {record.name} "
+                              f"suites ({record.robot.name}); they serve: {', '.join(record.conventions)}")
 
 
 def supports_batching(policy: Any) -> bool:
@@ -308,7 +278,7 @@ def supports_batching(policy: Any) -> bool:
 
 
 def run_episodes_batched(
-    envs: list[GdbenchEnv],
+    envs: list[TaskEnv],
     policy: Any,
     task: TaskSpec,
     trials: list[int],

@@ -26,7 +26,11 @@ from typing import TYPE_CHECKING
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gdbench.record.hook import RecordingHook
+    from gdbench.sim.contract import TaskEnv
+    from gdbench.suites.spec import TaskSpec
 
 
 @dataclass(frozen=True)
@@ -65,34 +69,30 @@ class Job:
 
 class _Worker:
     def __init__(self) -> None:
-        self.envs: OrderedDict[tuple[str, str], tuple[list, object]] = OrderedDict()
+        self.envs: OrderedDict[tuple[str, str], tuple[list[TaskEnv], TaskSpec, np.ndarray]] = OrderedDict()
         self.policy = None
         self.policy_key: tuple | None = None
 
-    def envs_for(self, job: Job, n: int = 1) -> tuple[list, object]:
+    def envs_for(self, job: Job, n: int = 1) -> tuple[list[TaskEnv], TaskSpec]:
         """``n`` envs of the job's task (built once, kept for the two most recent tasks)."""
-        from gdbench.suites.init_states import load_task_states
-        from gdbench.suites.registry import build_env
-        from gdbench.suites.spec import load_suite
+        from gdbench.families import family_of, open_task
 
         key = (job.suite, job.task)
         if key in self.envs:
             self.envs.move_to_end(key)
         else:
             while len(self.envs) >= 2:
-                _, (old, _) = self.envs.popitem(last=False)
+                _, (old, _, _) = self.envs.popitem(last=False)
                 for e in old:
                     e.close()
-            root = Path(job.suites_root) if job.suites_root else None
-            task = load_suite(job.suite, root).task(job.task)
-            self.envs[key] = ([], task)
-        envs, task = self.envs[key]
+            task, states = open_task(job.suite, job.task, job.suites_root)
+            self.envs[key] = ([], task, states)
+        envs, task, states = self.envs[key]
         if len(envs) < n:
             req = self.policy_for(job).requirements
-            states = load_task_states(task, Path(job.suites_root) if job.suites_root else None)  # type: ignore[arg-type]
             while len(envs) < n:
-                envs.append(build_env(task, init_states=states, cameras=req.cameras,  # type: ignore[arg-type]
-                                      image_size=req.image_size, depth=req.depth, privileged=True))
+                envs.append(family_of(task).build_env(task, init_states=states, cameras=req.cameras,
+                                                      image_size=req.image_size, depth=req.depth, privileged=True))
         return envs[:n], task
 
     def policy_for(self, job: Job):
@@ -122,13 +122,13 @@ class _Worker:
         seeds = [trial_seed(j.suite, j.task, j.trial) for j in jobs]
         recorders = [j.recorder() for j in jobs]
         if len(jobs) == 1:
-            return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,  # type: ignore[arg-type]
+            return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,  
                                 scene_seed=seeds[0], recorder=recorders[0])]
-        return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,  # type: ignore[arg-type]
+        return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,  
                                     first.policy_seed, seeds, recorders)
 
     def close(self) -> None:
-        for envs, _ in self.envs.values():
+        for envs, _, _ in self.envs.values():
             for env in envs:
                 env.close()
         self.envs.clear()

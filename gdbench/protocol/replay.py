@@ -39,37 +39,34 @@ def replay_episode(run_dir: str | Path, task_name: str, trial: int, out: str | P
     ``out`` defaults to the run's ``recordings/<suite>/<task>/<trial>.rrd``. Raises
     :class:`GdbenchError` (a user mistake) when the run, task, trial or its actions do not exist.
     """
+    from gdbench.families import family_of, load_suite, load_task_states
     from gdbench.policies.baselines import ReplayPolicy
     from gdbench.protocol.episode import run_episode
     from gdbench.record.hook import RecordingHook, make_hook
     from gdbench.record.rerun_rec import RerunRecorder
     from gdbench.seeding import trial_seed
-    from gdbench.suites.init_states import load_task_states
-    from gdbench.suites.registry import build_env
-    from gdbench.suites.spec import load_suite
 
     store = RunStore.open(run_dir, repair=False)
-    cfg = store.config
-    suite = load_suite(cfg["suite"])
-    if task_name not in cfg["tasks"]:
-        raise GdbenchError(f"run {store.run_dir} has no task {task_name!r}; its tasks: {', '.join(cfg['tasks'])}")
-    if not 0 <= trial < int(cfg["trials"]):
-        raise GdbenchError(f"trial {trial} is not in run {store.run_dir} (trials 0..{int(cfg['trials']) - 1})")
+    cfg = store.run_config
+    suite = load_suite(cfg.suite)
+    if task_name not in cfg.tasks:
+        raise GdbenchError(f"run {store.run_dir} has no task {task_name!r}; its tasks: {', '.join(cfg.tasks)}")
+    if not 0 <= trial < cfg.trials:
+        raise GdbenchError(f"trial {trial} is not in run {store.run_dir} (trials 0..{cfg.trials - 1})")
     if not episode_actions_path(store.run_dir, suite.name, task_name, trial).is_file():
         raise GdbenchError(f"run {store.run_dir} recorded no actions for {suite.name}/{task_name} trial {trial} "
                            f"(not run yet, or run with --no-save-actions)")
     stored = {r.key: r for r in store.load()}.get((suite.name, task_name, trial))
     task = suite.task(task_name)
-    replan = int(cfg.get("observation", {}).get("replan_every", 5))  # the chunks the policy was asked for
-    policy = ReplayPolicy(run=str(store.run_dir), replan_every=replan)
+    policy = ReplayPolicy(run=str(store.run_dir), replan_every=cfg.replan_every)  # the chunks it was asked for
     path = Path(out) if out else episode_recording_path(store.run_dir, suite.name, task_name, trial)
     hook = make_hook(store.run_dir, suite.name, task_name, trial, video=video, video_max=trial + 1)
     recorders = (hook.recorders if hook else []) + [RerunRecorder(path)]
     hook = RecordingHook(recorders)
-    env = build_env(task, init_states=load_task_states(task), cameras=(), privileged=True,
-                    depth=bool(cfg.get("observation", {}).get("depth", False)))
+    env = family_of(task).build_env(task, init_states=load_task_states(task), cameras=(), privileged=True,
+                                    depth=bool(cfg.observation.get("depth", False)))
     try:
-        result = run_episode(env, policy, task, trial, str(cfg.get("policy", "replay")), int(cfg["policy_seed"]),
+        result = run_episode(env, policy, task, trial, cfg.policy or "replay", cfg.policy_seed,
                              trial_seed(suite.name, task_name, trial), recorder=hook)
     finally:
         env.close()

@@ -39,11 +39,14 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gdbench.errors import StoreError
+
+if TYPE_CHECKING:
+    from gdbench.protocol.config import RunConfig
 from gdbench.paths import episode_actions_path
 from gdbench.protocol.results import EpisodeResult
 
@@ -326,6 +329,13 @@ class RunStore:
         """The caller's run configuration as stored in ``run.json``."""
         config: dict[str, Any] = self.meta["config"]
         return config
+
+    @property
+    def run_config(self) -> RunConfig:
+        """The run's typed configuration (:class:`gdbench.protocol.config.RunConfig`)."""
+        from gdbench.protocol.config import RunConfig
+
+        return RunConfig.from_json(self.config, str(self.run_dir / RUN_FILE))
 
     @property
     def created(self) -> str | None:

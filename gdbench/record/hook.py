@@ -18,16 +18,15 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from gdbench.record.frames import VIEW_SIZE
+
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.env import GdbenchEnv
+    from gdbench.sim.contract import TaskEnv as GdbenchEnv
     from gdbench.suites.spec import TaskSpec
 
 VIDEO_MODES = ("none", "failures", "all")
 RECORD_MODES = ("none", "rerun")
-VIEW_CAMERAS = ("agentview", "robot0_eye_in_hand")
-VIEW_SIZE = 128  # recorders' render size (independent of what the policy is rendered at)
-FRAME_EVERY = 2  # a frame every 2nd control step (10 fps at 20 Hz): half the render cost of every step
 
 
 class Recorder(Protocol):
@@ -93,8 +92,7 @@ class RecordingHook:
             return
         self._framed = step
         try:
-            cameras = getattr(env, "view_cameras", VIEW_CAMERAS)  # Meta-World has its own cameras
-            views = env.render_views(cameras, self.size, depth=any(r.depth for r in wanting))
+            views = env.render_views(env.view_cameras, self.size, depth=any(r.depth for r in wanting))
         except Exception:  # noqa: BLE001 - a render failure ends the recordings, never the episode
             for rec in wanting:
                 self._drop(rec, "render")

@@ -31,7 +31,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.env import GdbenchEnv
+    from gdbench.sim.contract import TaskEnv as GdbenchEnv
     from gdbench.suites.spec import TaskSpec
 
 APPLICATION_ID = "gdbench"
@@ -75,7 +75,7 @@ class RerunRecorder:
         self._log_eef(env)
 
     def wants_frame(self, step: int) -> bool:
-        from gdbench.record.hook import FRAME_EVERY
+        from gdbench.record.frames import FRAME_EVERY
 
         return step % FRAME_EVERY == 0
 

@@ -21,7 +21,7 @@ from gdbench.paths import episode_video_path
 
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.env import GdbenchEnv
+    from gdbench.sim.contract import TaskEnv as GdbenchEnv
     from gdbench.suites.spec import TaskSpec
 
 CONTROL_HZ = 20
@@ -115,7 +115,7 @@ class VideoRecorder:
     depth = False
 
     def __init__(self, run_dir: str | Path, failures_only: bool = False, every: int | None = None) -> None:
-        from gdbench.record.hook import FRAME_EVERY
+        from gdbench.record.frames import FRAME_EVERY
 
         self.run_dir = Path(run_dir)
         self.failures_only = failures_only

@@ -237,7 +237,7 @@ def load_protocols(run_dirs: list[Path], suites: list[str]) -> dict[str, Protoco
     import json
 
     from gdbench.errors import GdbenchError
-    from gdbench.suites.spec import load_suite
+    from gdbench.families import load_suite
 
     out: dict[str, Protocol] = {}
     for run_dir in run_dirs:

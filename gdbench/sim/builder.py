@@ -1,4 +1,4 @@
-"""Turn :class:`~gdbench.sim.objects.ObjectModel` descriptions into robosuite MJCF objects.
+"""Turn :class:`~gdbench.catalogue.ObjectModel` descriptions into robosuite MJCF objects.
 
 Movable objects get a free joint; fixtures are static. A fixture's :class:`Part` s become child
 bodies, each on its own slide or hinge joint (damped, with a little friction loss so a drawer
@@ -13,7 +13,7 @@ import numpy as np
 from robosuite.models.objects import CompositeObject
 from robosuite.utils.mjcf_utils import array_to_string, new_body, new_element, new_geom, new_joint
 
-from gdbench.sim.objects import Geom, ObjectModel, Part
+from gdbench.catalogue import Geom, ObjectModel, Part
 
 SOLREF = (0.01, 1.0)
 SOLIMP = (0.95, 0.99, 0.001)

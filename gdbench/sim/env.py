@@ -38,7 +38,7 @@ from gdbench.sim.scene import SceneObject, TableScene, state_hash
 from gdbench.suites.goals import AWAY_OBJECT, AWAY_PART
 
 if TYPE_CHECKING:
-    from gdbench.suites.spec import TaskSpec
+    from gdbench.suites.spec import TabletopTask as TaskSpec
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")
 INSTRUCTION_CHARSET = string.ascii_letters + string.digits + " ,.;:'-_()&/"
@@ -87,6 +87,8 @@ class GdbenchEnv(gym.Env):
     action_layout: ClassVar[str] = "dx dy dz, rx ry rz, gripper"
     state_dim: ClassVar[int] = 8
     render_camera: ClassVar[str] = "agentview"  # what render() shows (upright)
+    view_cameras: ClassVar[tuple[str, ...]] = CAMERAS  # what videos and recordings show
+    noop_action: ClassVar[np.ndarray] = np.array([0, 0, 0, 0, 0, 0, -1.0])  # settle: arm still, gripper open
 
     def __init__(
         self,

@@ -33,14 +33,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import mujoco
 import numpy as np
 
+from gdbench.catalogue import Geom, ObjectModel, Part, build_model
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.env import GdbenchEnv, mat_to_quat, reset_options
-from gdbench.sim.objects import Geom, ObjectModel, Part, build_model
 from gdbench.sim.placement import DROP, footprint
 from gdbench.sim.scene import Arena, SceneObject, TableScene
 
 if TYPE_CHECKING:
-    from gdbench.suites.spec import TaskSpec
+    from gdbench.suites.kitchen import KitchenTask as TaskSpec
 
 KITCHEN_CAMERAS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
 # where the instances of an object's kinds a trial does not use wait: on the floor behind the

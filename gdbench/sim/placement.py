@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gdbench.catalogue import ObjectModel
 from gdbench.errors import PlacementError
-from gdbench.sim.objects import ObjectModel
 from gdbench.sim.scene import TABLE_TOP_Z, yaw_quat
 
 if TYPE_CHECKING:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -24,8 +24,9 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import array_to_string, new_element, new_geom
 
+from gdbench.catalogue import ObjectModel
+from gdbench.catalogue.kitchen import KitchenStyle
 from gdbench.sim.builder import to_mujoco_object
-from gdbench.sim.objects import ObjectModel
 from gdbench.sim.predicates import TABLE
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -39,22 +40,6 @@ BASE_CAMERAS = {
     "robot0_agentview_left": ((-0.25, 0.55, 1.75), (0.60, -0.12, 0.88), 60.0),
     "robot0_agentview_right": ((-0.25, -0.55, 1.75), (0.60, 0.12, 0.88), 60.0),
 }
-
-
-@dataclass(frozen=True)
-class KitchenStyle:
-    """Colours and textures of a kitchen: counter top, cabinet fronts, handles, floor (a two-colour
-    procedural texture, MuJoCo's ``builtin`` checker/gradient), walls. ``palette`` maps a fixture
-    colour (an RGBA of the fixture library) to this style's colour, so fixtures take the style too."""
-
-    name: str
-    counter: RGB
-    cabinet: RGB
-    handle: RGB
-    floor: tuple[RGB, RGB]
-    floor_builtin: str = "checker"
-    wall: RGB = (0.85, 0.85, 0.82)
-    palette: dict[tuple[float, float, float, float], tuple[float, float, float, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

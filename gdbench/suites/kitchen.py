@@ -29,24 +29,22 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, ClassVar
 
+from gdbench.catalogue import build_model
+from gdbench.catalogue.kitchen import CABINET, CABINET_DOOR, HANDLE, KitchenStyle
 from gdbench.errors import choices_text, did_you_mean
-from gdbench.sim.objects import build_model
-from gdbench.sim.scene import KitchenStyle
-from gdbench.suites.spec import (
-    ObjectSpec,
-    Placement,
-    SuiteSpec,
-    TaskSpec,
-    _check_keys,
-    _get,
-    _kind,
-    _predicate,
-    _task_head,
+from gdbench.suites.reader import (
+    SuiteContext,
+    SuiteHead,
+    check_keys,
+    get_field,
+    kind_field,
+    predicate_field,
+    task_head,
 )
+from gdbench.suites.spec import ObjectSpec, Placement, SuiteSpec, TabletopTask
 
 FLOOR_TEXTURES = ("checker", "gradient")
 ROBOT_JITTER = 0.02  # metres: how far a trial's robot stand varies (forward and sideways)
@@ -66,6 +64,42 @@ class KitchenSetting:
     back: float = ROBOT_BACK
 
 
+@dataclass(frozen=True, kw_only=True)
+class KitchenTask(TabletopTask):
+    """A kitchen task. The suite's task has ``scenes`` (the concrete task in each kitchen, trials
+    split evenly between them, in order) and ``variants`` (each movable object's kinds; trial i
+    uses kind i mod len(kinds)); a concrete one has the ``kitchen`` it is set in."""
+
+    family: ClassVar[str] = "robocasa"
+    scenes: tuple[KitchenTask, ...] = ()
+    kitchen: KitchenSetting | None = None
+    variants: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def scene_of(self, trial: int) -> int:
+        """The kitchen scene trial ``trial`` is set in (0 for a task with one scene)."""
+        if not self.scenes or trial < 0:
+            return 0
+        return min(len(self.scenes) - 1, trial * len(self.scenes) // self.trials)
+
+    def kinds_of(self, trial: int) -> dict[str, str]:
+        """The kind each movable object has in ``trial`` (its kinds in turn)."""
+        return {name: kinds[max(trial, 0) % len(kinds)] for name, kinds in self.variants}
+
+    def for_trial(self, trial: int) -> KitchenTask:
+        """The concrete task of ``trial``: its scene's, with the trial's object kinds."""
+        if not self.scenes:
+            return self
+        return self.for_kinds(self.scene_of(trial), self.kinds_of(trial))
+
+    def for_kinds(self, scene: int, kinds: dict[str, str]) -> KitchenTask:
+        """The concrete task of kitchen ``scene`` with its movable objects of ``kinds`` (name ->
+        kind) and the instruction naming them."""
+        base = self.scenes[scene]
+        objects = tuple(replace(o, kind=kinds.get(o.name, o.kind)) for o in base.objects)
+        names = {o.name: o.kind.replace("_", " ") for o in objects if not o.fixture}
+        return replace(base, objects=objects, instruction=self.instruction.format(**names))
+
+
 def _rgb(ctx: Any, v: Any, task: str | None, field: str) -> tuple[float, float, float]:
     if (not isinstance(v, list) or len(v) != 3
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 <= x <= 1 for x in v)):
@@ -77,21 +111,19 @@ def _style(ctx: Any, t: Any, where: str) -> KitchenStyle:
     if not isinstance(t, dict):
         raise ctx.err("expected a table {counter = [r, g, b], cabinet = ..., handle = ..., floor = [[..], [..]]}",
                       None, where)
-    _check_keys(ctx, t, {"name", "counter", "cabinet", "handle", "floor", "floor_texture", "wall"}, where + ".", None)
+    check_keys(ctx, t, {"name", "counter", "cabinet", "handle", "floor", "floor_texture", "wall"}, where + ".", None)
     floor = t.get("floor")
     if not isinstance(floor, list) or len(floor) != 2:
         raise ctx.err(f"expected two colours [[r, g, b], [r, g, b]], got {floor!r}", None, where + ".floor")
-    texture = _get(ctx, t, "floor_texture", str, where + ".", default="checker")
+    texture = get_field(ctx, t, "floor_texture", str, where + ".", default="checker")
     if texture not in FLOOR_TEXTURES:
         raise ctx.err(f"unknown floor texture {texture!r}; valid: {', '.join(FLOOR_TEXTURES)}", None,
                       where + ".floor_texture")
-    from gdbench.sim.kitchen import CABINET, CABINET_DOOR, HANDLE
-
     cabinet = _rgb(ctx, t.get("cabinet"), None, where + ".cabinet")
     handle = _rgb(ctx, t.get("handle"), None, where + ".handle")
     door = tuple(0.93 * c for c in cabinet)
     return KitchenStyle(
-        name=_get(ctx, t, "name", str, where + ".", default=""),
+        name=get_field(ctx, t, "name", str, where + ".", default=""),
         counter=_rgb(ctx, t.get("counter"), None, where + ".counter"),
         cabinet=cabinet, handle=handle,
         floor=(_rgb(ctx, floor[0], None, where + ".floor[0]"), _rgb(ctx, floor[1], None, where + ".floor[1]")),
@@ -102,25 +134,26 @@ def _style(ctx: Any, t: Any, where: str) -> KitchenStyle:
 
 
 def _number(ctx: Any, t: dict, key: str, where: str, task: str | None = None, default: Any = ...) -> float:
-    return float(_get(ctx, t, key, (int, float), where, task, default))
+    return float(get_field(ctx, t, key, (int, float), where, task, default))
 
 
-def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, version: str, description: str,
-                        max_steps: int, settle: int, trials: int, groups: list[str]) -> SuiteSpec:
+def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead) -> SuiteSpec:
     """A kitchen suite (see the module docstring); every mistake names the file, task and field."""
-    _check_keys(ctx, data, {"suite", "kitchen", "fixtures", "scenes", "tasks"}, "", None)
-    k = _get(ctx, data, "kitchen", dict, "")
-    _check_keys(ctx, k, {"counter_depth", "counter_length", "counter_height"}, "kitchen.", None)
+    name, version, max_steps, settle, trials, groups = (head.name, head.version, head.max_steps, head.settle_steps,
+                                                        head.trials, list(head.groups))
+    check_keys(ctx, data, {"suite", "kitchen", "fixtures", "scenes", "tasks"}, "", None)
+    k = get_field(ctx, data, "kitchen", dict, "")
+    check_keys(ctx, k, {"counter_depth", "counter_length", "counter_height"}, "kitchen.", None)
     counter = (_number(ctx, k, "counter_depth", "kitchen."), _number(ctx, k, "counter_length", "kitchen."),
                _number(ctx, k, "counter_height", "kitchen."))
     if min(counter) <= 0:
         raise ctx.err(f"counter sizes must be positive, got {counter}", None, "kitchen")
     kinds: dict[str, str] = {}
-    for fname, kind in _get(ctx, data, "fixtures", dict, "").items():
-        kinds[fname] = _kind(ctx, kind, None, f"fixtures.{fname}")
+    for fname, kind in get_field(ctx, data, "fixtures", dict, "").items():
+        kinds[fname] = kind_field(ctx, kind, None, f"fixtures.{fname}")
         if not build_model(kind).fixture:
             raise ctx.err(f"{kind!r} is a movable object, not a fixture", None, f"fixtures.{fname}")
-    raw_scenes = _get(ctx, data, "scenes", list, "")
+    raw_scenes = get_field(ctx, data, "scenes", list, "")
     if not raw_scenes:
         raise ctx.err("a kitchen suite needs at least one [[scenes]] entry", None, "scenes")
     if trials % len(raw_scenes):
@@ -130,11 +163,11 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
         where = f"scenes[{i}]"
         if not isinstance(sc, dict):
             raise ctx.err("expected a table", None, where)
-        _check_keys(ctx, sc, {"name", "layout", "style", "positions"}, where + ".", None)
-        sname = _get(ctx, sc, "name", str, where + ".")
-        layout = _get(ctx, sc, "layout", int, where + ".")
-        style = _style(ctx, _get(ctx, sc, "style", dict, where + "."), where + ".style")
-        pos = _get(ctx, sc, "positions", dict, where + ".")
+        check_keys(ctx, sc, {"name", "layout", "style", "positions"}, where + ".", None)
+        sname = get_field(ctx, sc, "name", str, where + ".")
+        layout = get_field(ctx, sc, "layout", int, where + ".")
+        style = _style(ctx, get_field(ctx, sc, "style", dict, where + "."), where + ".style")
+        pos = get_field(ctx, sc, "positions", dict, where + ".")
         missing = [f for f in kinds if f not in pos]
         if missing:
             raise ctx.err(f"no position for fixture(s) {missing}; every scene places every fixture", None,
@@ -160,15 +193,15 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
             if lo2 < hi1 + 0.02:
                 raise ctx.err(f"fixtures {a} and {b} overlap (less than 2 cm apart)", None, where + ".positions")
         scenes.append((sname, layout, style, poses))
-    raw_tasks = _get(ctx, data, "tasks", list, "")
+    raw_tasks = get_field(ctx, data, "tasks", list, "")
     if not raw_tasks:
         raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
     tasks = []
     seen: set[str] = set()
     for i, t in enumerate(raw_tasks):
-        tname, template = _task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "robot_back", "goal", "joints",
+        tname, template = task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "robot_back", "goal", "joints",
                                                        "objects"}, camel=True)
-        robot_at = _get(ctx, t, "robot_at", str, "", tname)
+        robot_at = get_field(ctx, t, "robot_at", str, "", tname)
         if robot_at not in kinds:
             raise ctx.err(f"unknown fixture {robot_at!r}{did_you_mean(robot_at, kinds)}; fixtures: {choices_text(kinds)}",
                           tname, "robot_at")
@@ -177,14 +210,14 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
         if not 0.0 <= back <= 0.4:
             raise ctx.err(f"expected metres within [0, 0.4] (the robot's stand behind robosuite's), got {back!r}",
                           tname, "robot_back")
-        joints = _task_joints(ctx, _get(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
-        objects = _task_objects(ctx, _get(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
-        goal = _goal(ctx, _get(ctx, t, "goal", list, "", tname), kinds, objects, tname)
-        group = _get(ctx, t, "group", str, "", tname, default="")
+        joints = _task_joints(ctx, get_field(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
+        objects = _task_objects(ctx, get_field(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
+        goal = _goal(ctx, get_field(ctx, t, "goal", list, "", tname), kinds, objects, tname)
+        group = get_field(ctx, t, "group", str, "", tname, default="")
         if (groups and group not in groups) or (group and not groups):
             raise ctx.err(f"group {group!r}{did_you_mean(group, groups)} is not one of the suite's groups "
                           f"{', '.join(groups) or '(none declared)'}", tname, "group")
-        tmax = _get(ctx, t, "max_steps", int, "", tname, default=max_steps)
+        tmax = get_field(ctx, t, "max_steps", int, "", tname, default=max_steps)
         try:
             template.format(**dict.fromkeys(objects, ""))
         except (KeyError, IndexError, ValueError) as e:
@@ -201,14 +234,16 @@ def parse_kitchen_suite(ctx: Any, data: dict[str, Any], path: Path, name: str, v
                 names[oname] = kind.replace("_", " ")
                 objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
             setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset, back=back)
-            concrete.append(TaskSpec(name, version, i, tname, template.format(**names), (*fixtures, *objs),
-                                     goal, tmax, settle, trials, group, "robocasa", kitchen=setting))
+            concrete.append(KitchenTask(suite=name, suite_version=version, index=i, name=tname,
+                                        instruction=template.format(**names), objects=(*fixtures, *objs), goal=goal,
+                                        max_steps=tmax, settle_steps=settle, trials=trials, group=group,
+                                        kitchen=setting))
         first = concrete[0]
         variants = tuple((oname, tuple(okinds)) for oname, (okinds, *_) in objects.items())
-        tasks.append(TaskSpec(name, version, i, tname, template, first.objects, goal, tmax, settle, trials, group,
-                              "robocasa", scenes=tuple(concrete), variants=variants))
-    return SuiteSpec(name, version, description, path, max_steps, settle, trials, tuple(tasks), tuple(groups),
-                     "robocasa")
+        tasks.append(KitchenTask(suite=name, suite_version=version, index=i, name=tname, instruction=template,
+                                 objects=first.objects, goal=goal, max_steps=tmax, settle_steps=settle, trials=trials,
+                                 group=group, scenes=tuple(concrete), variants=variants))
+    return head.suite(tasks)
 
 
 def _task_joints(ctx: Any, table: dict, kinds: dict[str, str], task: str) -> dict[str, tuple[tuple[str, float], ...]]:
@@ -244,15 +279,15 @@ def _task_objects(ctx: Any, table: dict, kinds: dict[str, str], task: str
             raise ctx.err("an object cannot have a fixture's name", task, f)
         if not isinstance(spec, dict):
             raise ctx.err('expected a table {kinds = [...], at = "fixture.region"}', task, f)
-        _check_keys(ctx, spec, {"kinds", "at", "yaw", "depth", "across"}, f + ".", task)
+        check_keys(ctx, spec, {"kinds", "at", "yaw", "depth", "across"}, f + ".", task)
         okinds = spec.get("kinds")
         if not isinstance(okinds, list) or not okinds:
             raise ctx.err(f"expected a non-empty list of object kinds, got {okinds!r}", task, f + ".kinds")
         for j, kind in enumerate(okinds):
-            _kind(ctx, kind, task, f"{f}.kinds[{j}]")
+            kind_field(ctx, kind, task, f"{f}.kinds[{j}]")
             if build_model(kind).fixture:
                 raise ctx.err(f"{kind!r} is a fixture, not a movable object", task, f"{f}.kinds[{j}]")
-        at = _get(ctx, spec, "at", str, f + ".", task)
+        at = get_field(ctx, spec, "at", str, f + ".", task)
         base, _, region = at.partition(".")
         if base not in kinds:
             raise ctx.err(f"unknown fixture {base!r}{did_you_mean(base, kinds)}; fixtures: {choices_text(kinds)}",
@@ -301,7 +336,7 @@ def _goal(ctx: Any, raw: list, kinds: dict[str, str], objects: dict, task: str) 
     goal = []
     for j, g in enumerate(raw):
         field = f"goal[{j}]"
-        p = _predicate(ctx, g, task, field, "In(obj, cab.inside)")
+        p = predicate_field(ctx, g, task, field, "In(obj, cab.inside)")
         for n in (p.subject,) if not p.target else (p.subject, p.target):
             if n not in names:
                 raise ctx.err(f"unknown object {n!r}{did_you_mean(n, names)} in goal {g!r}; objects of this task: "

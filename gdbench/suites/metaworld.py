@@ -1,260 +1,54 @@
-"""Meta-World (the ``metaworld`` package, v3 tasks) as a gdbench suite family.
+"""Meta-World suites (``family = "metaworld"``): tasks that name a Meta-World v3 env.
 
-A suite file with ``family = "metaworld"`` lists tasks by their Meta-World env name
-(``env = "reach-v3"``). Each task is one :class:`MetaWorldTaskEnv`: the package's own Sawyer
-environment with the goal observable (as in MT10/MT50), a 4-D action (end-effector delta x y z,
-gripper), the 39-D state observation, success from the environment's ``success`` signal and
-a 500-step budget (the package's ``max_path_length``).
-
-Trial ``i`` of a task starts from the configuration (object and goal positions, the package's
-``rand_vec``) that the package's own task sampling draws with the seed
-:func:`gdbench.seeding.trial_seed` ``(suite, task, i)``: ``env.seed(seed)`` then a seeded
-reset. The vectors are frozen in ``suites/init_states/<suite>/<task>.npz`` with content hashes
-like the other suites, so ``gdbench plan --verify`` regenerates and compares them.
-
-Cameras (``corner``, ``corner2``, ``corner3``, ``corner4``, ``topview``, ``behindGripper``,
-``gripperPOV``) are rendered only when a policy asks for them, in the same raw (bottom row
-first) orientation as the LIBERO-style suites.
+Besides ``[suite]``: ``[[tasks]]`` with ``name``, ``instruction``, ``env = "reach-v3"`` and
+optionally ``group`` and ``max_steps``. Which env names exist is the installed package's to say:
+the family record (:mod:`gdbench.families.metaworld`) passes them in.
 """
 
 from __future__ import annotations
 
-import pickle
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import gymnasium as gym
-import mujoco
-import numpy as np
-from gymnasium import spaces
-
-from gdbench.errors import FamilyError, UnknownNameError
-from gdbench.sim.env import checked_action, reset_options
-from gdbench.sim.scene import state_hash
-
-CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
-VIEW_CAMERAS = ("behindGripper", "topview")  # what videos and recordings show (upright as the package defines them)
-STATE_DIM = 39
-ACTION_DIM = 4
-NOOP = np.zeros(ACTION_DIM)
-INSTRUCTION_CHARSET = "".join(chr(c) for c in range(32, 127))
+from gdbench.errors import choices_text, did_you_mean
+from gdbench.suites.reader import SuiteContext, SuiteHead, check_keys, get_field, task_head
+from gdbench.suites.spec import SuiteSpec, TaskSpec
 
 
-class MetaWorldError(FamilyError):
-    """Meta-World is not installed, or a task names an env it does not have."""
+@dataclass(frozen=True, kw_only=True)
+class MetaWorldTask(TaskSpec):
+    """A Meta-World task: the package's env ``env`` (e.g. ``reach-v3``) with an instruction."""
 
-
-def _metaworld() -> Any:
-    try:
-        import metaworld  # noqa: F401
-        from metaworld import env_dict
-    except ImportError as e:
-        raise MetaWorldError(f"the Meta-World suites need the 'metaworld' package ({e}); "
-                             f"install it with: pip install metaworld==3.1.1") from None
-    return env_dict
-
-
-def env_names() -> list[str]:
-    """Every Meta-World v3 env name the installed package has."""
-    return list(_metaworld().ALL_V3_ENVIRONMENTS)
-
-
-def env_class(name: str) -> type:
-    envs = _metaworld().ALL_V3_ENVIRONMENTS
-    if name not in envs:
-        raise UnknownNameError("Meta-World env", name, list(envs))
-    return envs[name]
-
-
-def _task_kwargs(name: str) -> dict[str, Any]:
-    kwargs = dict(_metaworld().ML1_ARGS_KWARGS[name]["kwargs"])
-    kwargs.pop("task_id", None)
-    return kwargs
-
-
-def sample_rand_vec(name: str, seed: int, env: Any = None) -> np.ndarray:
-    """The configuration the package's task sampling draws for ``seed`` (its seeded reset)."""
-    own = env is None
-    env = env or env_class(name)()
-    try:
-        env._freeze_rand_vec = False
-        env._set_task_called = True
-        env.seeded_rand_vec = True
-        env.seed(int(seed))
-        env.reset()
-        return np.array(env._last_rand_vec, dtype=np.float64)
-    finally:
-        if own:
-            env.close()
-
-
-def generate_rand_vecs(name: str, seeds: list[int]) -> np.ndarray:
-    env = env_class(name)()
-    try:
-        return np.stack([sample_rand_vec(name, s, env) for s in seeds])
-    finally:
-        env.close()
-
-
-class MetaWorldTaskEnv(gym.Env):
-    """One Meta-World task with frozen trials, following the same contract as ``GdbenchEnv``."""
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 80}
-    view_cameras = VIEW_CAMERAS
-    noop_action = NOOP
-
-    def __init__(self, task: Any, init_states: np.ndarray | None = None, cameras: tuple[str, ...] | list[str] = (),
-                 image_size: int | tuple[int, int] = 128, depth: bool = False, privileged: bool = True,
-                 render_mode: str | None = None) -> None:
-        unknown = [c for c in cameras if c not in CAMERAS]
-        if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}; Meta-World cameras: {', '.join(CAMERAS)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; valid: rgb_array or None")
-        self.task = task
-        self.cameras = tuple(cameras)
-        h, w = (image_size, image_size) if isinstance(image_size, int) else image_size
-        self.image_hw = (int(h), int(w))
-        self.depth = bool(depth)
-        self.render_mode = render_mode
-        self.max_episode_steps = task.settle_steps + task.max_steps
-        self._cls = env_class(task.env)
-        self._kwargs = _task_kwargs(task.env)
-        self.mw = self._cls()
-        if self.max_episode_steps > self.mw.max_path_length:
-            raise ValueError(f"{task.suite}/{task.name}: a budget of {self.max_episode_steps} steps exceeds "
-                             f"Meta-World's max_path_length {self.mw.max_path_length}")
-        if init_states is not None:
-            init_states = np.asarray(init_states, dtype=np.float64)
-            if init_states.ndim != 2:
-                raise ValueError(f"init states of {task.suite}/{task.name} have shape {init_states.shape}")
-        self.init_states = init_states
-        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
-        obs: dict[str, spaces.Space] = {
-            "state": spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float64),
-            "instruction": spaces.Text(max_length=512, min_length=1, charset=INSTRUCTION_CHARSET),
-        }
-        for cam in self.cameras:
-            obs[f"{cam}_image"] = spaces.Box(0, 255, (*self.image_hw, 3), dtype=np.uint8)
-            if self.depth:
-                obs[f"{cam}_depth"] = spaces.Box(0.0, np.inf, (*self.image_hw, 1), dtype=np.float32)
-        self.observation_space = spaces.Dict(obs)
-        self._renderers: dict[tuple[int, int], Any] = {}
-        self._obs = np.zeros(STATE_DIM)
-        self._success = False
-        self._steps = 0
-        self._trial: int | None = None
-        self._init_hash = ""
-
-    # ------------------------------------------------------------------ set-up
-    @property
-    def num_trials(self) -> int:
-        return 0 if self.init_states is None else len(self.init_states)
-
-    def _set_config(self, rand_vec: np.ndarray) -> None:
-        from metaworld.types import Task
-
-        data = {**self._kwargs, "rand_vec": np.asarray(rand_vec, dtype=np.float64), "env_cls": self._cls,
-                "partially_observable": False}
-        # the package's own task format (a pickle it reads back); built here from plain numbers
-        self.mw.set_task(Task(env_name=self.task.env, data=pickle.dumps(data)))
-
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        info = self.restore_trial(options)
-        return self.observe(), info
-
-    def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Start a trial (``{"trial": i}``), a given configuration (``{"state": rand_vec}``) or a
-        fresh one drawn from the env's seed; no camera is rendered. Returns ``info``."""
-        self._trial, state = reset_options(options, self.init_states, self.task.env_id)
-        if state is None:
-            state = sample_rand_vec(self.task.env, int(self.np_random.integers(2**31)))
-        self._set_config(state)
-        obs, _ = self.mw.reset()
-        self._obs = np.asarray(obs, dtype=np.float64)
-        self._init_hash = state_hash(np.asarray(state, dtype=np.float64))
-        self._steps = 0
-        self._success = False
-        return self._info()
-
-    def step(self, action: np.ndarray):
-        reward, terminated, truncated, info = self.advance(action)
-        return self.observe(), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        return np.ascontiguousarray(self._renderer().rgb(self.mw.data, "corner")[::-1])
-
-    def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
-        mw = getattr(self, "mw", None)
-        if mw is not None:
-            mw.close()
-
-    # ------------------------------------------------------------------ fast path
-    def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
-        """One control step: (reward, terminated on success, truncated at the budget, info)."""
-        a = checked_action(action, ACTION_DIM, "dx dy dz, gripper")
-        obs, reward, _, _, mw_info = self.mw.step(np.clip(a, -1.0, 1.0).astype(np.float32))
-        self._obs = np.asarray(obs, dtype=np.float64)
-        self._steps += 1
-        self._success = bool(mw_info.get("success", 0.0) > 0.5)
-        truncated = (not self._success) and self._steps >= self.max_episode_steps
-        return float(reward), self._success, truncated, self._info()
-
-    def observe(self, cameras: tuple[str, ...] | None = None) -> dict[str, Any]:
-        obs: dict[str, Any] = {"state": self._obs.copy(), "instruction": self.task.instruction}
-        obs.update(self.render_views(self.cameras if cameras is None else cameras, depth=self.depth))
-        return obs
-
-    def render_views(self, cameras: tuple[str, ...] = VIEW_CAMERAS, image_size: int | None = None,
-                     depth: bool = False) -> dict[str, np.ndarray]:
-        """Render ``cameras`` without building an observation (for recorders; physics untouched)."""
-        unknown = [c for c in cameras if c not in CAMERAS]
-        if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}; Meta-World cameras: {', '.join(CAMERAS)}")
-        r = self._renderer(self.image_hw if image_size is None else (int(image_size), int(image_size)))
-        out: dict[str, np.ndarray] = {}
-        for cam in cameras:
-            out[f"{cam}_image"] = r.rgb(self.mw.data, cam)
-            if depth:
-                out[f"{cam}_depth"] = r.depth(self.mw.data, cam)
-        return out
-
-    def eef_position(self) -> np.ndarray:
-        return np.asarray(self.mw.tcp_center, dtype=np.float64)
-
-    def state_hash(self) -> str:
-        """Hash of MuJoCo's full integration state (for determinism checks)."""
-        m, d = self.mw.model, self.mw.data
-        size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION)
-        buf = np.empty(size, dtype=np.float64)
-        mujoco.mj_getState(m, d, buf, mujoco.mjtState.mjSTATE_INTEGRATION)
-        return state_hash(buf)
+    family: ClassVar[str] = "metaworld"
+    env: str
 
     @property
-    def steps(self) -> int:
-        return self._steps
+    def external_env(self) -> str:
+        return self.env
 
-    @property
-    def init_state_hash(self) -> str:
-        return self._init_hash
 
-    # ------------------------------------------------------------------ internals
-    def _renderer(self, hw: tuple[int, int] | None = None) -> Any:
-        from gdbench.sim.cameras import CameraRenderer
-
-        hw = hw or self.image_hw
-        r = self._renderers.get(hw)
-        if r is None:
-            r = self._renderers[hw] = CameraRenderer(self.mw.model, *hw)
-            r.option.geomgroup[0] = 1  # Meta-World's visible geoms are in group 0
-        return r
-
-    def _info(self) -> dict[str, Any]:
-        return {"success": self._success, "subgoals": {"success": self._success}, "trial": self._trial,
-                "step": self._steps, "init_state_hash": self._init_hash}
+def parse_metaworld_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead,
+                          env_names: Callable[[], list[str]]) -> SuiteSpec:
+    """A Meta-World suite; ``env_names()`` lists the env names the installed package has."""
+    check_keys(ctx, data, {"suite", "tasks"}, "", None)
+    known = env_names()
+    groups = list(head.groups)
+    tasks: list[TaskSpec] = []
+    seen: set[str] = set()
+    for i, t in enumerate(get_field(ctx, data, "tasks", list, "")):
+        tname, instruction = task_head(ctx, t, i, seen, {"env"})
+        env = get_field(ctx, t, "env", str, "", tname)
+        if env not in known:
+            raise ctx.err(f"unknown Meta-World env {env!r}{did_you_mean(env, known)}; valid: {choices_text(known, 8)}",
+                          tname, "env")
+        group = get_field(ctx, t, "group", str, "", tname, default="")
+        if (groups and group not in groups) or (group and not groups):
+            raise ctx.err(f"group {group!r} is not one of the suite's groups {groups}", tname, "group")
+        tmax = get_field(ctx, t, "max_steps", int, "", tname, default=head.max_steps)
+        tasks.append(MetaWorldTask(suite=head.name, suite_version=head.version, index=i, name=tname,
+                                   instruction=instruction, max_steps=tmax, settle_steps=head.settle_steps,
+                                   trials=head.trials, group=group, env=env))
+    if not tasks:
+        raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
+    return head.suite(tasks)

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from gdbench.demos.sidecars import DEPTH_RANGE, backproject, bilinear
 from gdbench.errors import DataError
+from gdbench.geometry import DEPTH_RANGE, backproject, bilinear
 
 
 def scaled_intrinsics(K: np.ndarray, src: int, dst: int) -> np.ndarray:

@@ -1,235 +1,42 @@
-"""Procedural objects and fixtures built from MJCF primitives (no downloaded assets).
+"""The table-top catalogue: LIBERO-style objects and fixtures built from primitives (no downloaded assets).
 
-Every object is described by an :class:`ObjectModel`: a list of primitive geoms in the object's
-own frame (origin at the centre of its bounding box), its bounding half-size, and the geometry
-facts that predicates and scripted experts need (grasp, support surface, container interior).
-:func:`to_mujoco_object` turns a model into a robosuite ``CompositeObject``; objects get a free
-joint, fixtures are static.
-
-Catalogue names are stable identifiers used by suite files (``suites/*.toml``).
+Bowls, plates, ramekins, boxes, groceries (cans, bottles, cartons), mugs, a moka pot, a book and
+the fixtures of the Spatial/Goal/Long scenes (stoves, cabinets with drawers, a microwave, a wine
+rack, a desk caddy). Catalogue names are stable identifiers used by suite files.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
-RGBA = tuple[float, float, float, float]
-
-
-@dataclass(frozen=True)
-class Geom:
-    """One primitive: ``type`` is a MuJoCo geom type, ``size`` its MuJoCo size, ``pos``/``yaw`` in the object frame."""
-
-    type: str
-    size: tuple[float, ...]
-    pos: tuple[float, float, float]
-    rgba: RGBA
-    yaw: float = 0.0
-    collide: bool = True
-
-
-@dataclass(frozen=True)
-class Grasp:
-    """How a top-down parallel-jaw grasp takes the object.
-
-    ``kind="rim"``: pinch a vertical wall at ``radius`` from the centre (bowls, cups).
-    ``kind="body"``: close across the body; ``axis`` is the object-frame axis (0=x, 1=y) the
-    fingers close along; ``z`` is the grasp height above the object's bottom.
-    """
-
-    kind: str
-    z: float
-    axis: int = 1
-    radius: float = 0.0
-
-
-@dataclass(frozen=True)
-class Region:
-    """A named box region in an object's frame: ``center`` and ``half`` size; surfaces have ``half[2] == 0``.
-
-    ``table=True`` marks a patch of the table beside the object (the stove's front, the right of a
-    plate): something is ``On`` it when it rests on the table with its centre inside the patch.
-    """
-
-    center: tuple[float, float, float]
-    half: tuple[float, float, float]
-    table: bool = False
-
-
-@dataclass(frozen=True)
-class Part:
-    """A moving part of a fixture: a child body on one slide or hinge joint.
-
-    ``pos`` is the part's origin in the object frame, ``geoms`` and ``regions`` are in the part's
-    frame, ``axis`` is the joint axis (object frame), ``limits`` the joint range; the part is
-    *closed* at ``closed`` and fully *open* at ``opened`` (either end of the range). ``handle`` is
-    where a hand takes it (part frame); ``handle_axis`` (0=x, 1=y) is the handle's long axis.
-    """
-
-    name: str
-    joint: str  # "slide" | "hinge"
-    pos: tuple[float, float, float]
-    axis: tuple[float, float, float]
-    limits: tuple[float, float]
-    closed: float
-    opened: float
-    geoms: tuple[Geom, ...]
-    handle: tuple[float, float, float]
-    handle_axis: int = 1
-    damping: float = 2.0
-    frictionloss: float = 0.5
-    regions: dict[str, Region] = field(default_factory=dict)
-    # RoboCasa-style absolute thresholds: the joint positions at which the part counts as on (a stove
-    # knob between 0.35 and 2 pi - 0.35 rad, a faucet handle between 0.40 and pi); None: past half travel
-    on_range: tuple[float, float] | None = None
-    stiffness: float = 0.0  # a spring pulling the joint back to ``closed`` (push buttons)
-    # a push button's effect: when pressed past half its travel, the part named here is set to this
-    # joint position (a latched power state, e.g. ("power", 0.01) for start and ("power", 0.0) for stop)
-    sets: tuple[str, float] | None = None
-    mass: float = 0.0  # explicit mass for a part without collision geometry (a power indicator)
-
-    def openness(self, q: float) -> float:
-        """Joint value mapped to 0 (closed) .. 1 (open)."""
-        return (q - self.closed) / (self.opened - self.closed)
-
-
-@dataclass(frozen=True)
-class ObjectModel:
-    """Geometry and semantics of one catalogue entry."""
-
-    kind: str
-    geoms: tuple[Geom, ...]
-    half_size: tuple[float, float, float]
-    fixture: bool = False
-    density: float = 400.0
-    friction: float = 1.0
-    grasp: Grasp | None = None
-    # named regions (``top`` = support surface, ``inside`` = container interior, ...)
-    regions: dict[str, Region] = field(default_factory=dict)
-    description: str = ""
-    parts: tuple[Part, ...] = ()
-
-    def part(self, name: str) -> Part:
-        for p in self.parts:
-            if p.name == name:
-                return p
-        raise KeyError(name)
-
-    def goal_region(self, name: str, predicate: str) -> tuple[str | None, Region]:
-        """The region a goal names: an own region, or a moving part's ``inside`` (for ``In``) /
-        ``top`` (for ``On``); returns (part name or None, region). KeyError if there is none."""
-        if name in self.regions:
-            return None, self.regions[name]
-        wanted = "inside" if predicate == "In" else "top"
-        for p in self.parts:
-            if p.name == name and wanted in p.regions:
-                return p.name, p.regions[wanted]
-        raise KeyError(name)
-
-    def goal_region_names(self, predicate: str) -> list[str]:
-        """Every region name :meth:`goal_region` accepts for ``predicate``."""
-        wanted = "inside" if predicate == "In" else "top"
-        return [*self.regions, *(p.name for p in self.parts if wanted in p.regions)]
-
-    @property
-    def round(self) -> bool:
-        """Whether the collision geometry is a stack of cylinders on the z axis (a can, a bottle):
-        a parallel grasp across it works from any direction."""
-        return all(g.type == "cylinder" and g.pos[0] == 0 and g.pos[1] == 0 for g in self.geoms if g.collide)
-
-    @property
-    def bottom(self) -> float:
-        """Lowest point of the collision geometry, in the object frame (negative)."""
-        return min(g.pos[2] - _z_extent(g) for g in self.geoms if g.collide)
-
-    @property
-    def xy_bounds(self) -> tuple[float, float, float, float]:
-        """(xmin, xmax, ymin, ymax) of the collision geometry in the object frame."""
-        xs: list[float] = []
-        ys: list[float] = []
-        for g in self.geoms:
-            if not g.collide:
-                continue
-            if g.type == "box":
-                c, s = abs(math.cos(g.yaw)), abs(math.sin(g.yaw))
-                ex, ey = c * g.size[0] + s * g.size[1], s * g.size[0] + c * g.size[1]
-            else:
-                ex = ey = g.size[0]
-            xs += [g.pos[0] - ex, g.pos[0] + ex]
-            ys += [g.pos[1] - ey, g.pos[1] + ey]
-        return min(xs), max(xs), min(ys), max(ys)
-
-    @property
-    def top(self) -> float:
-        """Highest point of the collision geometry, in the object frame."""
-        return max(g.pos[2] + _z_extent(g) for g in self.geoms if g.collide)
-
-
-def _z_extent(g: Geom) -> float:
-    if g.type == "box":
-        return g.size[2]
-    if g.type in ("cylinder", "capsule"):
-        return g.size[1] + (g.size[0] if g.type == "capsule" else 0.0)
-    return g.size[0]
-
-
-# ---------------------------------------------------------------- primitive builders
-
-
-def _ring(radius: float, thickness: float, height: float, z0: float, rgba: RGBA, n: int = 16) -> list[Geom]:
-    """A vertical cylindrical wall made of ``n`` boxes; ``z0`` is the wall's bottom."""
-    half_tan = radius * math.tan(math.pi / n) * 1.08
-    out = []
-    for i in range(n):
-        a = 2 * math.pi * i / n
-        out.append(
-            Geom(
-                "box",
-                (thickness / 2, half_tan, height / 2),
-                (radius * math.cos(a), radius * math.sin(a), z0 + height / 2),
-                rgba,
-                yaw=a,
-            )
-        )
-    return out
-
-
-def _open_box(
-    inner: tuple[float, float], wall: float, height: float, floor: float, z0: float, rgba: RGBA
-) -> list[Geom]:
-    """A tray: floor plus four walls; ``inner`` are interior half-sizes, ``z0`` the floor's bottom."""
-    ix, iy = inner
-    wz = z0 + floor + height / 2
-    return [
-        Geom("box", (ix + wall, iy + wall, floor / 2), (0, 0, z0 + floor / 2), rgba),
-        Geom("box", (wall / 2, iy + wall, height / 2), (ix + wall / 2, 0, wz), rgba),
-        Geom("box", (wall / 2, iy + wall, height / 2), (-ix - wall / 2, 0, wz), rgba),
-        Geom("box", (ix, wall / 2, height / 2), (0, iy + wall / 2, wz), rgba),
-        Geom("box", (ix, wall / 2, height / 2), (0, -iy - wall / 2, wz), rgba),
-    ]
-
-
-def _shift(geoms: list[Geom], dz: float) -> tuple[Geom, ...]:
-    return tuple(Geom(g.type, g.size, (g.pos[0], g.pos[1], g.pos[2] + dz), g.rgba, g.yaw, g.collide) for g in geoms)
-
+from gdbench.catalogue.model import (
+    BLACK,
+    RGBA,
+    WHITE,
+    WOOD,
+    WOOD_DARK,
+    Geom,
+    Grasp,
+    ObjectModel,
+    Part,
+    Region,
+    open_box,
+    ring,
+    shift,
+)
 
 # ---------------------------------------------------------------- catalogue
 
-BLACK: RGBA = (0.06, 0.06, 0.07, 1.0)
-WHITE: RGBA = (0.93, 0.93, 0.90, 1.0)
-WOOD: RGBA = (0.55, 0.36, 0.20, 1.0)
-WOOD_DARK: RGBA = (0.40, 0.25, 0.13, 1.0)
 
 
 def _bowl(kind: str, r: float, h: float, t: float, desc: str) -> ObjectModel:
     geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), BLACK)]
-    geoms += _ring(r - t / 2, t, h - t, t, BLACK)
+    geoms += ring(r - t / 2, t, h - t, t, BLACK)
     floor = Region((0, 0, -h / 2 + t), (r - t, r - t, 0))
     return ObjectModel(
         kind,
-        _shift(geoms, -h / 2),
+        shift(geoms, -h / 2),
         (r, r, h / 2),
         density=500.0,
         grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
@@ -267,10 +74,10 @@ def plate() -> ObjectModel:
 def ramekin() -> ObjectModel:
     r, h, t = 0.035, 0.04, 0.006
     rgba: RGBA = (0.90, 0.85, 0.70, 1.0)
-    geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), rgba)] + _ring(r - t / 2, t, h - t, t, rgba, n=12)
+    geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), rgba)] + ring(r - t / 2, t, h - t, t, rgba, n=12)
     return ObjectModel(
         "ramekin",
-        _shift(geoms, -h / 2),
+        shift(geoms, -h / 2),
         (r, r, h / 2),
         density=1500.0,
         regions={"top": Region((0, 0, h / 2), (r, r, 0))},
@@ -298,7 +105,7 @@ def basket() -> ObjectModel:
     inner, wall, height, floor = (0.10, 0.08), 0.01, 0.07, 0.01
     hz = (floor + height) / 2
     rgba: RGBA = (0.72, 0.55, 0.32, 1.0)
-    geoms = _open_box(inner, wall, height, floor, -hz, rgba)
+    geoms = open_box(inner, wall, height, floor, -hz, rgba)
     return ObjectModel(
         "basket",
         tuple(geoms),
@@ -344,7 +151,7 @@ def wooden_cabinet() -> ObjectModel:
     # decorative lower drawer fronts
     for z in (-0.055, 0.01):
         geoms.append(Geom("box", (0.002, hy * 0.9, 0.028), (-hx - 0.002, 0, z), WOOD_DARK, collide=False))
-    tray = _open_box(tray_inner, 0.01, 0.04, 0.01, drawer_floor_z, WOOD_DARK)
+    tray = open_box(tray_inner, 0.01, 0.04, 0.01, drawer_floor_z, WOOD_DARK)
     geoms += [Geom(g.type, g.size, (g.pos[0] + tray_x, g.pos[1], g.pos[2]), g.rgba) for g in tray]
     geoms.append(Geom("box", (0.006, 0.02, 0.008), (tray_x - tray_inner[0] - 0.016, 0, drawer_floor_z + 0.03), (0.8, 0.8, 0.8, 1.0)))
     return ObjectModel(
@@ -430,22 +237,6 @@ _GROCERIES: dict[str, Callable[[], ObjectModel]] = {
                                     "orange juice carton, green top"),
 }
 
-CATALOGUE: dict[str, Callable[[], ObjectModel]] = {
-    "black_bowl": black_bowl,
-    "large_black_bowl": large_black_bowl,
-    "plate": plate,
-    "ramekin": ramekin,
-    "cookie_box": cookie_box,
-    "basket": basket,
-    "flat_stove": flat_stove,
-    "wooden_cabinet": wooden_cabinet,
-    **_GROCERIES,
-}
-
-
-def build_model(kind: str) -> ObjectModel:
-    """Return the :class:`ObjectModel` of a catalogue entry (KeyError if unknown)."""
-    return CATALOGUE[kind]()
 
 
 # ---------------------------------------------------------------- articulated fixtures (Goal / Long suites)
@@ -456,7 +247,7 @@ def _drawer(name: str, z: float, inner: tuple[float, float], depth_front: float,
     """A drawer sliding out along -x: tray, front panel and a bar handle, origin at the tray centre."""
     ix, iy = inner
     wall, height, floor = 0.008, 0.05, 0.008
-    tray = _open_box((ix, iy), wall, height, floor, -height / 2 - floor, rgba)
+    tray = open_box((ix, iy), wall, height, floor, -height / 2 - floor, rgba)
     front_x = -ix - wall - 0.006
     front = Geom("box", (0.006, iy + wall + 0.012, (height + floor) / 2 + 0.014), (front_x, 0, -floor / 2 + 0.008),
                  rgba)
@@ -533,8 +324,6 @@ def knob_stove() -> ObjectModel:
     )
 
 
-CATALOGUE["drawer_cabinet"] = drawer_cabinet
-CATALOGUE["knob_stove"] = knob_stove
 
 
 def wine_bottle() -> ObjectModel:
@@ -569,7 +358,7 @@ def wine_rack() -> ObjectModel:
                               rgba))
     top_z = z0 + height
     geoms.append(Geom("box", (hx, hy, plate_t / 2), (0, 0, top_z - plate_t / 2), rgba))
-    geoms += _ring(0.056, 0.008, collar_h, top_z, (0.30, 0.18, 0.09, 1.0), n=12)
+    geoms += ring(0.056, 0.008, collar_h, top_z, (0.30, 0.18, 0.09, 1.0), n=12)
     return ObjectModel(
         "wine_rack",
         tuple(geoms),
@@ -580,8 +369,6 @@ def wine_rack() -> ObjectModel:
     )
 
 
-CATALOGUE["wine_bottle"] = wine_bottle
-CATALOGUE["wine_rack"] = wine_rack
 
 
 # ---------------------------------------------------------------- Long suite: pots, mugs, book, microwave, caddy
@@ -611,11 +398,11 @@ def moka_pot() -> ObjectModel:
     )
 
 
-def _mug(kind: str, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
+def mug(kind: str, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
     """A cup (floor + wall) with a handle on its +x side, pinched by the rim like a bowl."""
     r, h, t = 0.04, 0.09, 0.006
     geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), body)]
-    geoms += _ring(r - t / 2, t, h - t, t, body, n=14)
+    geoms += ring(r - t / 2, t, h - t, t, body, n=14)
     geoms.append(Geom("cylinder", (r + 0.0012, 0.012), (0, 0, h * 0.55), band, collide=False))
     geoms += [
         Geom("box", (0.006, 0.006, 0.024), (r + 0.018, 0, 0.045), body),  # handle grip
@@ -624,7 +411,7 @@ def _mug(kind: str, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
     ]
     return ObjectModel(
         kind,
-        _shift(geoms, -h / 2),
+        shift(geoms, -h / 2),
         (r + 0.024, r, h / 2),
         density=700.0,
         grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
@@ -634,11 +421,11 @@ def _mug(kind: str, body: RGBA, band: RGBA, desc: str) -> ObjectModel:
 
 
 def white_mug() -> ObjectModel:
-    return _mug("white_mug", WHITE, (0.80, 0.80, 0.78, 1.0), "white mug, 8 cm across, 9 cm tall, handle on one side")
+    return mug("white_mug", WHITE, (0.80, 0.80, 0.78, 1.0), "white mug, 8 cm across, 9 cm tall, handle on one side")
 
 
 def yellow_white_mug() -> ObjectModel:
-    return _mug("yellow_white_mug", (0.96, 0.80, 0.15, 1.0), WHITE,
+    return mug("yellow_white_mug", (0.96, 0.80, 0.15, 1.0), WHITE,
                 "yellow mug with a white band, 8 cm across, 9 cm tall")
 
 
@@ -807,21 +594,27 @@ def white_cabinet() -> ObjectModel:
                        "towards the robot; flat pulls on the upper two, a long pull on the bottom one", tuple(parts))
 
 
-CATALOGUE["white_cabinet"] = white_cabinet
-CATALOGUE["moka_pot"] = moka_pot
-CATALOGUE["white_mug"] = white_mug
-CATALOGUE["yellow_white_mug"] = yellow_white_mug
-CATALOGUE["book"] = book
-CATALOGUE["microwave"] = microwave
-CATALOGUE["desk_caddy"] = desk_caddy
-CATALOGUE["two_burner_stove"] = two_burner_stove
-CATALOGUE["plate"] = _plate_with_sides
-
-
-def _register_kitchen() -> None:
-    from gdbench.sim.kitchen import KITCHEN_CATALOGUE
-
-    CATALOGUE.update(KITCHEN_CATALOGUE)
-
-
-_register_kitchen()
+# every table-top object and fixture, by the stable name suite files use
+TABLETOP: dict[str, Callable[[], ObjectModel]] = {
+    "black_bowl": black_bowl,
+    "large_black_bowl": large_black_bowl,
+    "plate": _plate_with_sides,  # a plate with a low rim (the flat one is the base of it)
+    "ramekin": ramekin,
+    "cookie_box": cookie_box,
+    "basket": basket,
+    "flat_stove": flat_stove,
+    "wooden_cabinet": wooden_cabinet,
+    **_GROCERIES,
+    "drawer_cabinet": drawer_cabinet,
+    "knob_stove": knob_stove,
+    "wine_bottle": wine_bottle,
+    "wine_rack": wine_rack,
+    "white_cabinet": white_cabinet,
+    "moka_pot": moka_pot,
+    "white_mug": white_mug,
+    "yellow_white_mug": yellow_white_mug,
+    "book": book,
+    "microwave": microwave,
+    "desk_caddy": desk_caddy,
+    "two_burner_stove": two_burner_stove,
+}

@@ -17,7 +17,6 @@ import numpy as np
 
 from gdbench.errors import InitStateError
 from gdbench.paths import suites_dir
-from gdbench.seeding import trial_seed
 from gdbench.sim.scene import state_hash
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
@@ -30,35 +29,12 @@ def manifest_path(suite: str, root: Path | None = None) -> Path:
     return (root or suites_dir()) / "init_states" / f"{suite}.json"
 
 
-def generate_task_states(task: TaskSpec, env=None) -> tuple[np.ndarray, np.ndarray]:
-    """Sample the ``task.trials`` frozen states of a task (builds the scene unless ``env`` is given).
+def generate_task_states(task: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Sample the ``task.trials`` frozen states of a task and their seeds (its family says how:
+    a scene's integration state, a Meta-World configuration vector)."""
+    from gdbench.families.registry import family_of
 
-    Meta-World tasks freeze the package's configuration vector (``rand_vec``) of each trial."""
-    from gdbench.sim.env import GdbenchEnv
-
-    if task.family == "metaworld":
-        from gdbench.suites.metaworld import generate_rand_vecs
-
-        seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
-        return generate_rand_vecs(task.env, [int(s) for s in seeds]), seeds
-    own = env is None
-    if env is None:
-        if task.family == "robocasa":
-            from gdbench.sim.kitchen_env import KitchenEnv
-
-            env = KitchenEnv(task, cameras=())
-        else:
-            env = GdbenchEnv(task, cameras=())
-    try:
-        seeds = np.array([trial_seed(task.suite, task.name, i) for i in range(task.trials)], dtype=np.uint64)
-        if task.family == "robocasa":  # each trial in its kitchen scene
-            states = np.stack([env.sample_state(np.random.default_rng(int(s)), trial=i) for i, s in enumerate(seeds)])
-        else:
-            states = np.stack([env.sample_state(np.random.default_rng(int(s))) for s in seeds])
-    finally:
-        if own:
-            env.close()
-    return states, seeds
+    return family_of(task).sample_states(task)
 
 
 def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> Path:

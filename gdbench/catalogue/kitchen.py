@@ -17,21 +17,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
-from gdbench.sim.objects import (
-    RGBA,
-    WHITE,
-    Geom,
-    Grasp,
-    ObjectModel,
-    Part,
-    Region,
-    _mug,
-    _open_box,
-    _ring,
-    _shift,
-    microwave,
-)
+from gdbench.catalogue.model import RGBA, WHITE, Geom, Grasp, ObjectModel, Part, Region, open_box, ring, shift
+from gdbench.catalogue.tabletop import microwave, mug
+
+RGB = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class KitchenStyle:
+    """Colours and textures of a kitchen: counter top, cabinet fronts, handles, floor (a two-colour
+    procedural texture, MuJoCo's ``builtin`` checker/gradient), walls. ``palette`` maps a fixture
+    colour (an RGBA of the fixture library) to this style's colour, so fixtures take the style too."""
+
+    name: str
+    counter: RGB
+    cabinet: RGB
+    handle: RGB
+    floor: tuple[RGB, RGB]
+    floor_builtin: str = "checker"
+    wall: RGB = (0.85, 0.85, 0.82)
+    palette: dict[tuple[float, float, float, float], tuple[float, float, float, float]] = field(default_factory=dict)
+
 
 CABINET: RGBA = (0.62, 0.45, 0.30, 1.0)
 CABINET_DOOR: RGBA = (0.58, 0.42, 0.28, 1.0)
@@ -107,7 +115,7 @@ def drawer_chest() -> ObjectModel:
     hx, hy, hz, t = 0.17, 0.20, 0.11, 0.012
     geoms = _carcass(hx, hy, hz, t)
     ix, iy, wall, height, floor = hx - 0.03, hy - 0.03, 0.008, 0.09, 0.008
-    tray = _open_box((ix, iy), wall, height, floor, -height / 2 - floor, CABINET_DOOR)
+    tray = open_box((ix, iy), wall, height, floor, -height / 2 - floor, CABINET_DOOR)
     front_x = -ix - wall - 0.008
     front = Geom("box", (0.008, hy - 0.016, hz - 0.02), (front_x + 0.004, 0, 0.0), CABINET_DOOR)
     hxh = front_x - 0.004 - 0.022
@@ -138,7 +146,7 @@ def kitchen_sink() -> ObjectModel:
     hx, hy, hz = 0.22, 0.24, 0.17  # bounding box including the faucet column
     basin_x, bhx, depth, t = -0.05, 0.17, 0.14, 0.015
     z0 = -hz
-    walls = _open_box((bhx - t, hy - t), t, depth - t, t, z0, STEEL)
+    walls = open_box((bhx - t, hy - t), t, depth - t, t, z0, STEEL)
     col_x = 0.17
     geoms = [*walls,
              Geom("cylinder", (0.025, 0.13), (col_x, 0, z0 + 0.13), STEEL, collide=False),
@@ -308,21 +316,21 @@ def _produce(kind: str, r: float, h: float, rgba: RGBA, desc: str, cap: RGBA = (
 
 
 def _mug_kind(kind: str, body: RGBA, band: RGBA, desc: str) -> Callable[[], ObjectModel]:
-    return lambda: _mug(kind, body, band, desc)
+    return lambda: mug(kind, body, band, desc)
 
 
 def saucepan() -> ObjectModel:
     """A short steel pan (16 cm across, 7 cm tall), pinched by its rim."""
     r, h, t = 0.07, 0.07, 0.006
     geoms = [Geom("cylinder", (r - t / 2, t / 2), (0, 0, t / 2), STEEL)]
-    geoms += _ring(r - t / 2, t, h - t, t, STEEL, n=18)
-    return ObjectModel("saucepan", _shift(geoms, -h / 2), (r, r, h / 2), density=500.0,
+    geoms += ring(r - t / 2, t, h - t, t, STEEL, n=18)
+    return ObjectModel("saucepan", shift(geoms, -h / 2), (r, r, h / 2), density=500.0,
                        grasp=Grasp("rim", z=h - 0.012, radius=r - t / 2),
                        regions={"top": Region((0, 0, -h / 2 + t), (r - t, r - t, 0))},
                        description="short steel saucepan, 14 cm across")
 
 
-KITCHEN_CATALOGUE: dict[str, Callable[[], ObjectModel]] = {
+KITCHEN: dict[str, Callable[[], ObjectModel]] = {
     "single_door_cabinet": single_door_cabinet,
     "double_door_cabinet": double_door_cabinet,
     "drawer_chest": drawer_chest,

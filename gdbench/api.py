@@ -1,0 +1,235 @@
+"""gdbench's Python API: run an evaluation from Python with the CLI's executor, store and resume.
+
+    import gdbench
+
+    run = gdbench.evaluate(suite="libero_spatial", policy="scripted", tasks=["on_stove"], trials=5,
+                           workers=2, out="results")
+    run.success_rate, run.rates()["on_stove"], run.run_dir
+    run = gdbench.evaluate(resume=run.run_dir)        # finish an interrupted run (as `gdbench run --resume`)
+
+``gdbench run`` is a thin wrapper around :func:`prepare_run` and :meth:`PreparedRun.execute`; a
+run made here is a run like any other (``gdbench report tables``, ``gdbench run --resume``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gdbench.errors import GdbenchError, UnknownNameError
+from gdbench.paths import results_dir
+from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
+from gdbench.protocol.results import EpisodeResult
+from gdbench.protocol.store import RunStore, new_run_id
+
+DEFAULT_VIDEO_MAX = 5
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished (or interrupted) run: where it is, its configuration and every episode stored."""
+
+    run_dir: Path
+    config: RunConfig
+    records: tuple[EpisodeResult, ...]
+
+    @property
+    def run_id(self) -> str:
+        return self.run_dir.name
+
+    def latest(self) -> dict[tuple[str, str, int], EpisodeResult]:
+        """The current record of each (suite, task, trial): a re-run supersedes an earlier error."""
+        return {r.key: r for r in self.records}
+
+    @property
+    def errors(self) -> int:
+        return sum(r.error is not None for r in self.latest().values())
+
+    @property
+    def success_rate(self) -> float:
+        """Successes over the episodes stored (errors count as episodes that did not succeed)."""
+        latest = self.latest().values()
+        return sum(r.success for r in latest) / len(latest) if latest else 0.0
+
+    def rates(self) -> dict[str, tuple[int, int]]:
+        """Per task: (successes, episodes)."""
+        out: dict[str, tuple[int, int]] = {}
+        for r in self.latest().values():
+            s, n = out.get(r.task, (0, 0))
+            out[r.task] = (s + int(r.success), n + 1)
+        return out
+
+
+@dataclass
+class PreparedRun:
+    """A validated run with its store created (or reopened), ready to execute the missing episodes."""
+
+    store: RunStore
+    config: RunConfig
+    jobs: list[Any]  # gdbench.protocol.executor.Job, one per missing episode
+    workers: int
+    save_actions: bool
+    resumed: bool
+    done: int  # episodes already done (a resumed run)
+    retried: int  # of the stored ones, those that ended with an error and run again
+    policy_name: str = ""  # the card's name
+
+    def execute(self, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
+        """Run every missing episode, storing each as it finishes; ``on_result`` sees each one."""
+        from gdbench.protocol.executor import prune_task_videos, run_jobs
+
+        rec = self.config.recording
+        for result in run_jobs(self.jobs, self.workers, self.config.batch):
+            if self.save_actions:
+                self.store.save_actions(result)
+            self.store.append(result)
+            if rec.video == "failures":  # keep the lowest-trial failures, whatever order workers finish in
+                prune_task_videos(self.store.run_dir, result.suite, result.task, rec.video_max)
+            if on_result is not None:
+                on_result(result)
+        return load_run(self.store.run_dir)
+
+
+def load_run(run_dir: str | os.PathLike[str]) -> Run:
+    """A stored run (its configuration and episodes)."""
+    store = RunStore.open(run_dir, repair=False)
+    return Run(store.run_dir, store.run_config, tuple(store.load()))
+
+
+def resolve_run_dir(run: str | os.PathLike[str], out: str | os.PathLike[str] | None = None) -> Path:
+    """A run given as its folder or as a run id under ``out/runs`` (default ``results/runs``)."""
+    rdir = Path(run)
+    if not (rdir / "run.json").is_file():
+        candidate = (Path(out) if out else results_dir()) / "runs" / str(run)
+        if (candidate / "run.json").is_file():
+            return candidate
+    return rdir
+
+
+def check_rerun() -> None:
+    """Fail early, with the fix, when rerun recordings are asked for and rerun-sdk is missing."""
+    try:
+        import rerun  # noqa: F401
+    except ImportError as e:
+        raise GdbenchError(f"--record rerun needs rerun-sdk (pip install 'rerun-sdk==0.22.1'): {e}") from None
+
+
+def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
+                trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
+                workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
+                save_actions: bool = True, video: str | None = None, video_max: int | None = None,
+                record: str | None = None, resume: str | os.PathLike[str] | None = None,
+                run_id: str | None = None, label: str | None = None) -> PreparedRun:
+    """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
+
+    Every mistake (an unknown suite, task or policy, more trials than are frozen, a policy that
+    the suite's robot cannot serve) is a :class:`GdbenchError` naming it, raised before any episode.
+    """
+    from gdbench.families import family_of, load_suite, load_task_states
+    from gdbench.policies.base import Requirements
+    from gdbench.policies.registry import load_card, make_policy
+    from gdbench.policies.remote import DEFAULT_CAMERAS
+    from gdbench.protocol.episode import check_policy_fits, supports_batching
+    from gdbench.protocol.executor import Job
+
+    tasks = tuple(tasks)
+    root = Path(out) if out else results_dir()
+    for name, value, valid in (("video", video, VIDEO_MODES), ("record", record, RECORD_MODES)):
+        if value is not None and value not in valid:
+            raise UnknownNameError(f"{name} mode", value, valid)
+    for name, value in (("trials", trials), ("workers", workers), ("batch", batch), ("video_max", video_max)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value <= 0):
+            raise GdbenchError(f"{name} must be a positive integer, got {value!r}")
+    store: RunStore | None = None
+    if resume is not None:
+        given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
+                                          ("policy_args", policy_args), ("batch", batch)) if value]
+        if given:
+            raise GdbenchError(f"a resumed run continues with its own settings; drop {', '.join(given)}")
+        store = RunStore.open(resolve_run_dir(resume, root))
+        cfg = store.run_config
+        suite, tasks, trials, policy_seed = cfg.suite, cfg.tasks, cfg.trials, cfg.policy_seed
+        card = dataclasses.replace(load_card(cfg.policy_card), params=dict(cfg.policy_params))  # the run's own
+        batch = cfg.batch
+        video, video_max, record = (video or cfg.recording.video, video_max or cfg.recording.video_max,
+                                    record or cfg.recording.record)
+    else:
+        if not suite:
+            raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
+        card = load_card(policy).with_overrides(dict(policy_args or {}))
+    recording = Recording(video or "none", video_max or DEFAULT_VIDEO_MAX, record or "none")
+    if recording.record == "rerun":
+        check_rerun()
+    spec = load_suite(suite)
+    task_specs = [spec.task(t) for t in dict.fromkeys(tasks)] if tasks else list(spec.tasks)
+    n_trials = trials or spec.trials
+    for t in task_specs:
+        if n_trials > t.trials:
+            raise GdbenchError(f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
+        load_task_states(t)  # fail now, not in a worker
+    family = family_of(spec)
+    if card.adapter == "remote" and card.params.get("convention") in DEFAULT_CAMERAS:
+        # a remote card says what it will ask for: refuse a suite that cannot give it before connecting
+        conv = card.params["convention"]
+        check_policy_fits(Requirements(cameras=tuple(card.params.get("cameras") or DEFAULT_CAMERAS[conv]),
+                                       convention=conv), family.name)
+    probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
+    try:
+        req = probe.requirements
+        check_policy_fits(req, family.name)
+        batch = batch or 1
+        if batch > 1 and not supports_batching(probe):
+            raise GdbenchError(f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
+                               f"queries cannot be batched; run without batching")
+    finally:
+        probe.close()
+    n_workers = workers or os.cpu_count() or 1
+    if store is None:
+        config = RunConfig(
+            suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
+            policy=label or card.name, policy_card=card.path or policy, policy_adapter=card.adapter,
+            policy_params=dict(card.params), policy_seed=policy_seed, workers=n_workers,
+            settle_steps=spec.settle_steps, max_steps={t.name: t.max_steps for t in task_specs}, batch=batch,
+            observation=req.record(),  # the convention (image orientation, size, state) the policy saw
+            protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
+                                   {t.name: t.group for t in spec.tasks if t.group}),
+            recording=recording)
+        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json())
+    else:
+        config = store.run_config
+        config = dataclasses.replace(config, recording=recording)
+    done = store.done_keys()
+    retried = len(store.done_keys(include_errors=True)) - len(done)
+    jobs = [
+        Job(spec.name, spec.version, os.environ.get("GDBENCH_SUITES_DIR"), t.name, i, card.name, card.adapter,
+            tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
+            recording.video_max, recording.record)
+        for t in task_specs for i in range(n_trials) if (spec.name, t.name, i) not in done
+    ]
+    return PreparedRun(store, config, jobs, n_workers, save_actions, resume is not None, len(done), retried,
+                       card.name)
+
+
+def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
+             trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
+             workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
+             save_actions: bool = True, video: str | None = None, video_max: int | None = None,
+             record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
+             label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
+    """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
+
+    ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
+    processes (default: every core); each episode is stored in ``out/runs/<run id>/`` as it finishes
+    (``out`` defaults to ``results/``). ``policy_args`` override the card's parameters (Python values).
+    ``resume`` (a run folder or id) runs only what is missing or ended with an error, with the
+    run's own settings. Returns the :class:`Run` with every stored episode.
+    """
+    prepared = prepare_run(suite, policy, tasks=tasks, trials=trials, policy_args=policy_args,
+                           policy_seed=policy_seed, workers=workers, out=out, batch=batch,
+                           save_actions=save_actions, video=video, video_max=video_max, record=record,
+                           resume=resume, run_id=run_id, label=label)
+    return prepared.execute(on_result)

@@ -1,0 +1,108 @@
+"""The typed configuration of a run, as ``run.json`` stores it and every reader reads it back.
+
+:class:`RunConfig` is written once when a run is created (``gdbench run``, :func:`gdbench.evaluate`)
+and read by resume, replay and reports through :meth:`RunConfig.from_json`, never key by key. Its
+JSON form is the ``config`` object of ``run.json`` (see ``results/README.md``); runs written before
+a field existed read back with that field's default.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from gdbench.errors import StoreError
+
+VIDEO_MODES = ("none", "failures", "all")
+RECORD_MODES = ("none", "rerun")
+
+
+@dataclass(frozen=True)
+class SuiteProtocol:
+    """The suite's protocol when the run was made: trials per task, every task, report groups."""
+
+    trials: int
+    tasks: tuple[str, ...]
+    groups: tuple[str, ...] = ()
+    task_groups: dict[str, str] = field(default_factory=dict)  # task -> group (tasks with one)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """What the run records beside its results (never changing an outcome)."""
+
+    video: str = "none"  # none | failures | all
+    video_max: int = 5  # videos kept per task (the lowest trials)
+    record: str = "none"  # none | rerun
+
+    def __post_init__(self) -> None:
+        if self.video not in VIDEO_MODES:
+            raise ValueError(f"video must be one of {', '.join(VIDEO_MODES)}, got {self.video!r}")
+        if self.record not in RECORD_MODES:
+            raise ValueError(f"record must be one of {', '.join(RECORD_MODES)}, got {self.record!r}")
+        if self.video_max <= 0:
+            raise ValueError(f"video_max must be positive, got {self.video_max}")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides a run's episodes, and how they are labelled in tables."""
+
+    suite: str
+    suite_version: str
+    tasks: tuple[str, ...]
+    trials: int
+    policy: str  # the label in tables (the card's name unless a label was given)
+    policy_card: str  # the card's name or path, to rebuild the policy on resume
+    policy_adapter: str
+    policy_params: dict[str, Any]
+    policy_seed: int
+    workers: int
+    settle_steps: int
+    max_steps: dict[str, int]
+    batch: int
+    observation: dict[str, Any]  # the policy's requirements and convention (Requirements.record())
+    protocol: SuiteProtocol
+    recording: Recording = Recording()
+
+    def __post_init__(self) -> None:
+        if self.trials <= 0 or self.batch <= 0 or self.workers <= 0:
+            raise ValueError(f"trials, batch and workers must be positive, got {self.trials}, {self.batch}, "
+                             f"{self.workers}")
+        if not self.tasks:
+            raise ValueError("a run needs at least one task")
+
+    @property
+    def replan_every(self) -> int:
+        """The chunk length the policy was asked for (what a replay re-executes)."""
+        return int(self.observation.get("replan_every", 5))
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``config`` object of ``run.json``."""
+        d = asdict(self)
+        d["tasks"] = list(self.tasks)
+        d["protocol"]["tasks"] = list(self.protocol.tasks)
+        d["protocol"]["groups"] = list(self.protocol.groups)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any], where: str = "run.json") -> RunConfig:
+        """Read a stored ``config`` back (a malformed one is a :class:`StoreError` naming ``where``)."""
+        try:
+            p = d.get("protocol") or {}
+            r = d.get("recording") or {}
+            return cls(
+                suite=str(d["suite"]), suite_version=str(d.get("suite_version", "")), tasks=tuple(d["tasks"]),
+                trials=int(d["trials"]), policy=str(d.get("policy", d.get("policy_card", ""))),
+                policy_card=str(d.get("policy_card", d.get("policy", ""))),
+                policy_adapter=str(d.get("policy_adapter", "")), policy_params=dict(d.get("policy_params", {})),
+                policy_seed=int(d.get("policy_seed", 0)), workers=int(d.get("workers", 1)),
+                settle_steps=int(d.get("settle_steps", 10)), max_steps=dict(d.get("max_steps", {})),
+                batch=int(d.get("batch", 1)), observation=dict(d.get("observation", {})),
+                protocol=SuiteProtocol(int(p.get("trials", d["trials"])), tuple(p.get("tasks", d["tasks"])),
+                                       tuple(p.get("groups", ())), dict(p.get("task_groups", {}))),
+                recording=Recording(str(r.get("video", "none")), int(r.get("video_max", 5)),
+                                    str(r.get("record", "none"))),
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise StoreError(f"{where}: not a gdbench run configuration ({type(e).__name__}: {e})") from None
