@@ -14,12 +14,12 @@ import time
 from pathlib import Path
 
 import gdbench.sim  # noqa: F401  (GL backend first)
+from gdbench.families import load_suite
+from gdbench.families.init_states import load_task_states
 from gdbench.policies.scripted import ScriptedExpert
 from gdbench.protocol.episode import run_episode
 from gdbench.record.hook import make_hook
 from gdbench.sim.env import GdbenchEnv
-from gdbench.families.init_states import load_task_states
-from gdbench.families import load_suite
 
 MODES = {"plain": ("none", "none"), "video": ("all", "none"), "rerun": ("none", "rerun"), "both": ("all", "rerun")}
 

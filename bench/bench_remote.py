@@ -23,14 +23,14 @@ from pathlib import Path
 import numpy as np
 
 import gdbench.sim  # noqa: F401  (GL backend first)
+from gdbench.families import load_suite
+from gdbench.families.init_states import load_task_states
 from gdbench.paths import REPO_DIR
 from gdbench.policies.conventions import get_convention
 from gdbench.policies.registry import load_card, make_policy
 from gdbench.policies.remote import RemotePolicy
 from gdbench.protocol.episode import task_info
 from gdbench.sim.env import GdbenchEnv
-from gdbench.families.init_states import load_task_states
-from gdbench.families import load_suite
 
 sys.path.insert(0, str(REPO_DIR / "tests"))
 from policy_module import SOURCE

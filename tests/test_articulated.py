@@ -14,8 +14,8 @@ from conftest import set_joint
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.errors import SuiteFileError
-from gdbench.sim.env import GdbenchEnv
 from gdbench.families import parse_suite
+from gdbench.sim.env import GdbenchEnv
 
 SUITE = textwrap.dedent('''
     [suite]

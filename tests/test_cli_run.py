@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from gdbench.paths import REPO_DIR
 from gdbench.families import load_suite
+from gdbench.paths import REPO_DIR
 
 SUITE = "libero_spatial"
 CLI = [sys.executable, "-m", "gdbench.cli"]

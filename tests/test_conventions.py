@@ -7,12 +7,12 @@ import pytest
 from openpi_client import image_tools
 
 from gdbench.errors import UnknownNameError
+from gdbench.families import load_suite
+from gdbench.families.init_states import load_task_states
 from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention, resize_with_pad
 from gdbench.protocol.episode import check_policy_fits
 from gdbench.sim.env import GdbenchEnv
-from gdbench.families.init_states import load_task_states
-from gdbench.families import load_suite
 
 
 @pytest.fixture(scope="module")

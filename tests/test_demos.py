@@ -11,11 +11,11 @@ import h5py
 import numpy as np
 
 from gdbench.demos.record import record_task_demos
+from gdbench.families import load_suite
+from gdbench.families.init_states import load_task_states
 from gdbench.paths import REPO_DIR
 from gdbench.sim.env import GdbenchEnv
 from gdbench.sim.scene import state_hash
-from gdbench.families.init_states import load_task_states
-from gdbench.families import load_suite
 
 TASK = load_suite("libero_spatial").task("on_stove")
 

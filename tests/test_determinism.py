@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
+from gdbench.families.gym import make_env
 from gdbench.paths import REPO_DIR, suites_dir
 from gdbench.sim.scene import state_hash
-from gdbench.families.gym import make_env
 
 SUITE, TASK, TRIAL, N_ACTIONS, ACTION_SEED = "libero_spatial", "table_center", 3, 30, 1234
 

@@ -12,11 +12,11 @@ from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
+from gdbench.families import available_suites, load_suite
+from gdbench.families.gym import make_env, register_envs
+from gdbench.families.init_states import manifest_path, states_dir
 from gdbench.policies.registry import load_card, make_policy
 from gdbench.protocol.episode import run_episode
-from gdbench.families.init_states import manifest_path, states_dir
-from gdbench.families.gym import make_env, register_envs
-from gdbench.families import available_suites, load_suite
 
 SUITE, TASK = "libero_spatial", "table_center"
 BOTH = ("agentview", "robot0_eye_in_hand")

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.families import load_suite
+from gdbench.families.gym import make_env
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.protocol.episode import run_episode
-from gdbench.families.gym import make_env
-from gdbench.families import load_suite
 
 SUITE, TASK = "libero_spatial", "table_center"
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
+from gdbench.families import load_suite
+from gdbench.families.gym import make_env
+from gdbench.families.init_states import manifest_path
 from gdbench.policies.baselines import RandomPolicy
 from gdbench.policies.scripted import ScriptedExpert
 from gdbench.protocol.episode import run_episode
-from gdbench.families.init_states import manifest_path
-from gdbench.families.gym import make_env
-from gdbench.families import load_suite
 
 CASES = [(s, t.name) for s in ("libero_spatial", "libero_object", "libero_goal", "libero_long") if manifest_path(s).is_file()
          for t in load_suite(s).tasks]

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import torch
 
+from gdbench.families import load_suite
 from gdbench.models.gaussiandream.config import GDConfig
 from gdbench.models.gaussiandream.data import Demo, DemoData, chained_scene_flow
 from gdbench.models.gaussiandream.train import TrainConfig, Trainer, load_data, train
 from gdbench.paths import REPO_DIR
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.policies.native import NativeGaussianDream
-from gdbench.families import load_suite
 
 SUITE, TASK_NAME = "libero_object", "alphabet_soup"
 TASK = load_suite(SUITE).task(TASK_NAME)

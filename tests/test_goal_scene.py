@@ -9,11 +9,11 @@ import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.catalogue import build_model
+from gdbench.families import load_suite
+from gdbench.families.gym import make_env
 from gdbench.geometry import quat_to_mat
 from gdbench.sim.env import GdbenchEnv
 from gdbench.sim.predicates import TABLE
-from gdbench.families.gym import make_env
-from gdbench.families import load_suite
 
 NOOP = np.array([0, 0, 0, 0, 0, 0, -1.0])
 

@@ -16,11 +16,11 @@ import pytest
 
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
 from gdbench.errors import SuiteFileError
+from gdbench.families import load_suite
+from gdbench.families.gym import make_env
+from gdbench.families.init_states import manifest_path
 from gdbench.paths import REPO_DIR, suites_dir
 from gdbench.policies.conventions import get_convention
-from gdbench.families.init_states import manifest_path
-from gdbench.families.gym import make_env
-from gdbench.families import load_suite
 
 SUITE = "robocasa_h50"
 CAMS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")

@@ -16,10 +16,10 @@ from conftest import set_joint
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.catalogue import build_model
 from gdbench.errors import SuiteFileError
+from gdbench.families import load_suite, parse_suite
 from gdbench.geometry import quat_to_mat
 from gdbench.sim.env import GdbenchEnv
 from gdbench.sim.scene import TABLE_TOP_Z
-from gdbench.families import load_suite, parse_suite
 
 SUITE = textwrap.dedent('''
     [suite]
@@ -225,9 +225,9 @@ def test_long_suite_shape() -> None:
 
 
 def test_expert_closes_the_microwave_door_by_pushing_it() -> None:
+    from gdbench.families.gym import make_env
     from gdbench.policies.scripted import ScriptedExpert
     from gdbench.protocol.episode import run_episode
-    from gdbench.families.gym import make_env
 
     env = make_env("libero_long", "mug_microwave_close", cameras=())
     try:

@@ -16,10 +16,10 @@ from gymnasium.utils.env_checker import check_env
 
 import gdbench.families.gym as reg
 from gdbench.errors import SuiteFileError
-from gdbench.paths import REPO_DIR
-from gdbench.families.init_states import verify_suite_states
-from gdbench.sim.metaworld_env import MetaWorldTaskEnv, sample_rand_vec
 from gdbench.families import load_suite
+from gdbench.families.init_states import verify_suite_states
+from gdbench.paths import REPO_DIR
+from gdbench.sim.metaworld_env import MetaWorldTaskEnv, sample_rand_vec
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 

@@ -187,13 +187,13 @@ class _Exploding:
 
 def test_a_failing_recorder_keeps_the_result_and_the_others_record_depth(tmp_path: Path,
                                                                       capfd: pytest.CaptureFixture[str]) -> None:
+    from gdbench.families import load_suite
+    from gdbench.families.init_states import load_task_states
     from gdbench.policies.baselines import NoopPolicy
     from gdbench.protocol.episode import run_episode
     from gdbench.record.hook import RecordingHook
     from gdbench.record.rerun_rec import RerunRecorder
     from gdbench.sim.env import GdbenchEnv
-    from gdbench.families.init_states import load_task_states
-    from gdbench.families import load_suite
 
     task = load_suite(SUITE).task(TASK)
     env = GdbenchEnv(task, init_states=load_task_states(task), cameras=(), depth=True)  # a policy asking depth

@@ -22,14 +22,14 @@ import websockets
 from openpi_client.websocket_client_policy import WebsocketClientPolicy
 from policy_module import SOURCE
 
+from gdbench.families import load_suite
+from gdbench.families.init_states import load_task_states
 from gdbench.paths import REPO_DIR
 from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import ConventionError, get_convention
 from gdbench.policies.remote import RemotePolicy, RemotePolicyError, ServerUnavailableError
 from gdbench.policies.wire import packb
 from gdbench.sim.env import GdbenchEnv
-from gdbench.families.init_states import load_task_states
-from gdbench.families import load_suite
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 KEY = "s3cret-key"

@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from gdbench.demos.sidecars import backproject, episode_sidecars, intrinsics, optical_flow, scene_flow
+from gdbench.demos.sidecars import episode_sidecars, optical_flow, scene_flow
+from gdbench.geometry import backproject, intrinsics
 
 H = W = 96
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from gdbench.errors import GdbenchError, SuiteFileError, UnknownNameError
-from gdbench.paths import suites_dir
 from gdbench.families import available_suites, load_suite
+from gdbench.paths import suites_dir
 
 SUITES = suites_dir()
 

@@ -43,7 +43,7 @@ def demo_seed(suite: str, task: str, attempt: int) -> int:
 
 
 def camera_intrinsics(env: Any, camera: str, size: int) -> np.ndarray:
-    from gdbench.demos.sidecars import intrinsics
+    from gdbench.geometry import intrinsics
 
     m = env.scene.mj_model
     return intrinsics(float(m.cam_fovy[m.camera(camera).id]), size, size)
