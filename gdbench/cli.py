@@ -253,11 +253,11 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
            workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
            steps: int, threads: int, model_sets: tuple[str, ...]) -> None:
     """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
-    from gdbench.errors import GdbenchError, ReportError
+    from gdbench.errors import GdbenchError
     from gdbench.paths import ablations_dir, reference_dir
     from gdbench.protocol.store import RunStore
-    from gdbench.report.ablation import grid, load_spec, to_csv, to_latex, to_markdown, to_text
-    from gdbench.report.tables import aggregate, load_episodes
+    from gdbench.report.ablation import load_spec
+    from gdbench.report.pipeline import ablation_report
 
     path = Path(spec_name)
     if path.suffix != ".toml":
@@ -306,16 +306,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
     if not run_dirs:
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
                            f"{spec_name}` first")
-    g = grid(spec, aggregate(load_episodes(run_dirs)), reference_dir())
-    click.echo(to_text(g), nl=False)
-    out_dir = root / "ablations" / spec.name
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for name, text in (("grid.csv", to_csv(g)), ("grid.md", to_markdown(g)), ("grid.tex", to_latex(g))):
-            (out_dir / name).write_text(text, encoding="utf-8")
-            click.echo(f"wrote {out_dir / name}")
-    except OSError as exc:
-        raise ReportError(f"cannot write the grid to {out_dir}: {exc.strerror or exc}") from exc
+    click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir()).output, nl=False)
 
 
 def _train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
@@ -625,15 +616,7 @@ def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ..
     """Success tables: the LIBERO table (Spatial/Object/Goal/Long/Average) with the paper's reported
     rows, group tables for suites with report groups, per-task tables, and flat CSV/Markdown data."""
     from gdbench.paths import reference_dir
-    from gdbench.report.layouts import load_protocols, paper_tables
-    from gdbench.report.render import to_text, write_layout_tables
-    from gdbench.report.tables import (
-        aggregate,
-        find_runs,
-        format_suite_table_text,
-        load_episodes,
-        write_tables,
-    )
+    from gdbench.report.pipeline import tables_report
 
     if reference == "none":
         ref_dir = None
@@ -644,17 +627,9 @@ def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ..
         if not ref_dir.is_dir():
             raise click.BadParameter(f"{reference!r} is not a folder (use 'paper', 'none' or a folder of CSVs)",
                                      param_hint="--reference")
-    paths = [Path(r) for r in runs] or [results_dir() / "runs"]
-    run_dirs = find_runs(paths)
-    agg = aggregate(load_episodes(run_dirs))
-    out_dir = Path(out) if out else results_dir() / "tables"
-    written = write_tables(agg, out_dir)
-    tables = paper_tables(agg, load_protocols(run_dirs, agg.suites), ref_dir)
-    written += write_layout_tables(tables, out_dir, formats, ci)
-    shown = [t for t in tables if not t.name.startswith("tasks_")]
-    click.echo("\n".join(to_text(t, ci) for t in shown) if shown else format_suite_table_text(agg))
-    for p in written:
-        click.echo(f"wrote {p}")
+    rep = tables_report([Path(r) for r in runs] or [results_dir() / "runs"],
+                        Path(out) if out else results_dir() / "tables", formats, ci, ref_dir)
+    click.echo(rep.output, nl=False)
 
 
 @report.command("plots")
@@ -664,16 +639,11 @@ def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ..
 @click.option("--out", type=click.Path(), help="Output folder (default: results/plots).")
 def report_plots(runs: tuple[str, ...], suites: tuple[str, ...], out: str | None) -> None:
     """Per-task success bars with 95% interval whiskers, one colour per policy (PNG and PDF)."""
-    from gdbench.report.plots import plot_all
-    from gdbench.report.tables import aggregate, find_runs, load_episodes
+    from gdbench.report.pipeline import plots_report
 
-    agg = aggregate(load_episodes(find_runs([Path(r) for r in runs] or [results_dir() / "runs"])))
-    bad = [s for s in suites if s not in agg.suites]
-    if bad:
-        raise click.BadParameter(f"no episodes of {bad} in these runs; suites there: {', '.join(agg.suites)}",
-                                 param_hint="--suite")
-    for p in plot_all(agg, Path(out) if out else results_dir() / "plots", list(suites) or None):
-        click.echo(f"wrote {p}")
+    rep = plots_report([Path(r) for r in runs] or [results_dir() / "runs"],
+                       Path(out) if out else results_dir() / "plots", list(suites))
+    click.echo(rep.output, nl=False)
 
 
 @report.command("all")
@@ -708,24 +678,10 @@ def report_all(ctx: click.Context, runs: tuple[str, ...], out: str | None, ci: b
 @click.option("--out", type=click.Path(), help="Also write compare.csv and compare.md into this folder.")
 def report_compare(run_a: str, run_b: str, out: str | None) -> None:
     """Paired comparison of two runs on the same trials: B - A with a 95% interval and McNemar's test."""
-    from gdbench.errors import ReportError
-    from gdbench.report.compare import compare_runs, to_csv, to_markdown, to_text
+    from gdbench.report.pipeline import compare_report
 
-    def resolve(r: str) -> Path:
-        p = Path(r)
-        return p if (p / "run.json").is_file() or not (results_dir() / "runs" / r).is_dir() else results_dir() / "runs" / r
-
-    c = compare_runs(resolve(run_a), resolve(run_b))
-    click.echo(to_text(c), nl=False)
-    if out:
-        d = Path(out)
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            (d / "compare.csv").write_text(to_csv(c), encoding="utf-8")
-            (d / "compare.md").write_text(to_markdown(c), encoding="utf-8")
-        except OSError as exc:
-            raise ReportError(f"cannot write to {d}: {exc.strerror or exc}") from exc
-        click.echo(f"wrote {d / 'compare.csv'}\nwrote {d / 'compare.md'}")
+    rep = compare_report(run_a, run_b, results_dir() / "runs", Path(out) if out else None)
+    click.echo(rep.output, nl=False)
 
 
 # ---------------------------------------------------------------------------- list

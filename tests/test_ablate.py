@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 
 from gdbench.paths import REPO_DIR, ablations_dir, reference_dir
-from gdbench.report.ablation import AblationSpecError, grid, load_spec, to_latex
-from gdbench.report.render import latex_document
-from gdbench.report.tables import aggregate
+from gdbench.report.ablation import AblationSpecError, grid, load_spec
+from gdbench.report.aggregate import aggregate
+from gdbench.report.layouts import grid_table
+from gdbench.report.render import latex_document, to_csv, to_latex
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 SLICE = ["--suite", "libero_spatial", "--task", "on_stove", "--trials", "2", "--workers", "2"]
@@ -61,9 +62,10 @@ def test_the_papers_spec_and_its_reported_averages() -> None:
     assert spec.variants[0].on == ("Current Reconstruction",) and len(spec.variants[4].on) == 4
     g = grid(spec, aggregate([]), reference_dir())
     assert g.reported == pytest.approx({"A": 0.970, "B": 0.973, "C": 0.975, "D": 0.972, "full": 0.984})
-    _header, rows = g.rows()
-    assert rows[0] == ["Current Reconstruction", "yes", "yes", "yes", "yes", "yes"]
-    assert rows[1] == ["Future Prediction", "no", "no", "yes", "yes", "yes"]
+    header, *rows = csv.reader(to_csv(grid_table(g)).splitlines())
+    assert header == ["row", "A", "B", "C", "D", "full"]
+    assert rows[0] == ["Current Reconstruction", "1", "1", "1", "1", "1"]
+    assert rows[1] == ["Future Prediction", "0", "0", "1", "1", "1"]
     assert rows[-1] == ["Reported average", "97.0", "97.3", "97.5", "97.2", "98.4"]
     assert rows[-2][0] == "Average" and set(rows[-2][1:]) == {"-"}  # nothing measured yet
 
@@ -71,7 +73,7 @@ def test_the_papers_spec_and_its_reported_averages() -> None:
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no LaTeX engine (make setup installs one)")
 def test_grid_latex_compiles(tmp_path: Path) -> None:
     spec = load_spec(ablations_dir() / "gaussiandream_libero.toml")
-    (tmp_path / "grid.tex").write_text(latex_document([to_latex(grid(spec, aggregate([]), reference_dir()))]))
+    (tmp_path / "grid.tex").write_text(latex_document([to_latex(grid_table(grid(spec, aggregate([]), reference_dir())))]))
     p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "grid.tex"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120, check=False)
     assert p.returncode == 0, p.stdout[-2000:]

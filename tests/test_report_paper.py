@@ -13,14 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gdbench.errors import ReportError
 from gdbench.paths import REPO_DIR, reference_dir
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.store import RunStore
+from gdbench.report.aggregate import aggregate
 from gdbench.report.compare import compare_runs
-from gdbench.report.layouts import load_protocols, paper_tables
-from gdbench.report.render import cell_text, to_csv, to_latex, to_markdown, write_layout_tables
+from gdbench.report.layouts import paper_tables
+from gdbench.report.load import load_episodes, load_protocols
+from gdbench.report.render import cell_text, table_files, to_csv, to_latex, to_markdown, write_files
 from gdbench.report.stats import Paired, mcnemar_exact, paired_difference, wilson_interval
-from gdbench.report.tables import ReportError, aggregate, load_episodes
 
 LIBERO = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
 
@@ -90,7 +92,7 @@ def libero_runs(tmp_path: Path) -> list[Path]:
 
 def test_libero_table_layout_average_and_reported_rows(libero_runs: list[Path]) -> None:
     agg = aggregate(load_episodes(libero_runs))
-    tables = paper_tables(agg, load_protocols(libero_runs, agg.suites), reference_dir())
+    tables = paper_tables(agg, load_protocols(libero_runs), reference_dir())
     lib = tables[0]
     assert lib.name == "libero" and lib.columns == ["Spatial", "Object", "Goal", "Long", "Average"]
     p = next(r for r in lib.rows if r.label == "P")
@@ -126,7 +128,7 @@ def test_group_table_from_a_suite_that_declares_groups(tmp_path: Path) -> None:
     ref.mkdir()
     (ref / "kitchen.csv").write_text("method,Pick&Place,Doors/Drawers,average,source\nX,10.0,20.0,14.0,paper\n")
     agg = aggregate(load_episodes([run]))
-    (table,) = [t for t in paper_tables(agg, load_protocols([run], agg.suites), ref) if t.name == "kitchen_groups"]
+    (table,) = [t for t in paper_tables(agg, load_protocols([run]), ref) if t.name == "kitchen_groups"]
     assert table.columns == ["Pick&Place", "Doors/Drawers", "Average"]
     assert [c.value for c in table.rows[0].cells] == [0.75, 0.0, pytest.approx(0.5)]
     assert table.rows[1].label == "X (reported)" and table.rows[1].cells[2].value == pytest.approx(0.14)
@@ -147,9 +149,9 @@ def test_reference_none_and_bad_reference_file(libero_runs: list[Path], tmp_path
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no LaTeX engine (make setup installs one)")
 def test_latex_tables_compile(libero_runs: list[Path], tmp_path: Path) -> None:
     agg = aggregate(load_episodes(libero_runs))
-    tables = paper_tables(agg, load_protocols(libero_runs, agg.suites), reference_dir())
+    tables = paper_tables(agg, load_protocols(libero_runs), reference_dir())
     out = tmp_path / "tex"
-    write_layout_tables(tables, out, ("tex",), ci=True)
+    write_files(out, table_files(tables, ("tex",), ci=True))
     p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "tables.tex"], cwd=out,
                        capture_output=True, text=True, timeout=120, check=False)
     assert p.returncode == 0, p.stdout[-2000:]

@@ -1,4 +1,5 @@
-"""Tests of the success tables (gdbench.report.tables) built from real run directories."""
+"""Tests of loading, aggregation and the flat success tables (per_task, per_suite) built from real
+run directories."""
 
 from __future__ import annotations
 
@@ -9,17 +10,15 @@ from pathlib import Path
 
 import pytest
 
+from gdbench.errors import ReportError
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 from gdbench.protocol.store import RunStore
-from gdbench.report.tables import (
-    ReportError,
-    aggregate,
-    find_runs,
-    format_suite_table_text,
-    load_episodes,
-    wilson_interval,
-    write_tables,
-)
+from gdbench.report.aggregate import Aggregates, aggregate
+from gdbench.report.load import find_runs, load_episodes
+from gdbench.report.pipeline import data_files
+from gdbench.report.pipeline import suite_summary as format_suite_table_text
+from gdbench.report.render import write_files
+from gdbench.report.stats import wilson_interval
 
 Z = 1.959963984540054
 
@@ -45,6 +44,10 @@ def make_run(root: Path, run_id: str, policy: str, episodes: list[EpisodeResult]
         meta["created"] = created
         (store.run_dir / "run.json").write_text(json.dumps(meta))
     return store.run_dir
+
+
+def write_tables(agg: Aggregates, out: Path) -> list[Path]:
+    return write_files(out, data_files(agg))
 
 
 def reference_wilson(k: int, n: int, z: float = Z) -> tuple[float, float]:

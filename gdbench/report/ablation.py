@@ -16,26 +16,21 @@ checkpoint, a local checkpoint, any policy) with parameter overrides and the swi
     on = ["Current Reconstruction"]
 
 ``gdbench ablate`` runs (or resumes) the protocol of each variant on each suite into the run
-``ablate-<name>-<variant>-<suite>``; :func:`grid` turns those runs into the table: the switches
-as check/cross rows, one column per variant, the measured rate per suite and their average
-beneath (and the reported average when the spec names reference numbers).
+``ablate-<name>-<variant>-<suite>``; :func:`grid` gathers those runs' rates per variant and suite
+(and the reported averages when the spec names reference numbers);
+:func:`gdbench.report.layouts.grid_table` lays them out as the paper prints the grid.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from gdbench.errors import AblationSpecError, choices_text, did_you_mean
-from gdbench.report.render import tex_escape
-from gdbench.report.tables import Aggregates, ReportError, Stats
-
-SUITE_TITLES = {"libero_spatial": "LIBERO-Spatial", "libero_object": "LIBERO-Object", "libero_goal": "LIBERO-Goal",
-                "libero_long": "LIBERO-Long"}
+from gdbench.report.aggregate import Aggregates, Stats
+from gdbench.report.load import load_reference
 
 
 @dataclass(frozen=True)
@@ -143,37 +138,23 @@ def load_spec(path: Path) -> AblationSpec:
 
 @dataclass
 class Grid:
+    """The measured rates of an ablation's variants on its suites, and published averages."""
+
     spec: AblationSpec
     rates: dict[tuple[str, str], Stats]  # (variant, suite) -> pooled stats
     reported: dict[str, float] = field(default_factory=dict)  # variant -> published average (fraction)
 
     def average(self, variant: str) -> float | None:
+        """Mean of the variant's suite rates; None unless it has results on every suite."""
         stats = [self.rates.get((variant, s)) for s in self.spec.suites]
         if any(s is None for s in stats):
             return None
         return sum(s.rate for s in stats if s is not None) / len(stats)
 
-    def rows(self, check: str = "yes", cross: str = "no") -> tuple[list[str], list[list[str]]]:
-        """Header and rows as the paper prints the grid (text cells)."""
-        header = ["", *(v.name for v in self.spec.variants)]
-        rows = [[sw, *(check if sw in v.on else cross for v in self.spec.variants)] for sw in self.spec.switches]
-        for s in self.spec.suites:
-            cells = []
-            for v in self.spec.variants:
-                st = self.rates.get((v.name, s))
-                cells.append("-" if st is None else f"{100 * st.rate:.1f} ({st.trials})")
-            rows.append([SUITE_TITLES.get(s, s), *cells])
-        if len(self.spec.suites) > 1:
-            rows.append(["Average", *("-" if (a := self.average(v.name)) is None else f"{100 * a:.1f}"
-                                      for v in self.spec.variants)])
-        if self.reported:
-            rows.append(["Reported average", *(f"{100 * self.reported[v.name]:.1f}" if v.name in self.reported
-                                               else "-" for v in self.spec.variants)])
-        return header, rows
-
 
 def grid(spec: AblationSpec, agg: Aggregates, reference_dir: Path | None) -> Grid:
-    """The grid from aggregated runs (policy names ``<spec>:<variant>``) and optional published averages."""
+    """The grid from aggregated runs (policy names ``<spec>:<variant>``) and optional published averages
+    (``<reference_dir>/<spec.reference>.csv``: a ``variant`` and an ``average`` column, in percent)."""
     rates = {}
     for v in spec.variants:
         for s in spec.suites:
@@ -182,62 +163,6 @@ def grid(spec: AblationSpec, agg: Aggregates, reference_dir: Path | None) -> Gri
                 rates[(v.name, s)] = st
     reported: dict[str, float] = {}
     if spec.reference and reference_dir is not None:
-        path = reference_dir / f"{spec.reference}.csv"
-        try:
-            with open(path, newline="", encoding="utf-8") as f:
-                for row in csv.DictReader(f):
-                    if row.get("variant") and row.get("average"):
-                        reported[row["variant"]] = float(row["average"]) / 100.0
-        except OSError as exc:
-            raise ReportError(f"cannot read reference numbers {path}: {exc.strerror or exc}") from exc
-        except ValueError as exc:
-            raise ReportError(f"{path}: 'average' must be a percentage ({exc})") from exc
+        refs = load_reference(reference_dir / f"{spec.reference}.csv", key="variant", columns=("average",))
+        reported = {r.method: r.values["average"] for r in refs if "average" in r.values}
     return Grid(spec, rates, reported)
-
-
-def to_csv(g: Grid) -> str:
-    header, rows = g.rows("1", "0")
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["row", *header[1:]])
-    w.writerows(rows)
-    return buf.getvalue()
-
-
-def to_markdown(g: Grid) -> str:
-    header, rows = g.rows("✓", "✗")
-    lines = ["| " + " | ".join(header) + " |", "| --- |" + " :---: |" * (len(header) - 1)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return f"**Ablation {g.spec.name}**\n\n" + "\n".join(lines) + "\n"
-
-
-def to_text(g: Grid) -> str:
-    header, rows = g.rows("✓", "✗")
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    lines = ["  ".join([r[0].ljust(widths[0]), *(c.center(w) for c, w in zip(r[1:], widths[1:], strict=True))])
-             for r in [header, *rows]]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return f"ablation {g.spec.name}\n" + "\n".join(x.rstrip() for x in lines) + "\n"
-
-
-def to_latex(g: Grid) -> str:
-    """A booktabs grid (needs ``booktabs`` and ``amssymb``); the best measured average in bold."""
-    header, rows = g.rows(r"\checkmark", r"$\times$")
-    n = len(header) - 1
-    avgs = [g.average(v.name) for v in g.spec.variants]
-    best = max((a for a in avgs if a is not None), default=None)
-    out = [r"\begin{table}[t]", r"\centering", rf"\caption{{Ablation {tex_escape(g.spec.name)}}}",
-           r"\begin{tabular}{l" + "c" * n + "}", r"\toprule",
-           " & ".join(["", *(tex_escape(h) for h in header[1:])]) + r" \\", r"\midrule"]
-    k = len(g.spec.switches)
-    for i, r in enumerate(rows):
-        if i == k:
-            out.append(r"\midrule")
-        label = tex_escape(r[0])
-        cells = r[1:] if i < k else [tex_escape(c) for c in r[1:]]
-        if r[0] == "Average" and best is not None:
-            cells = [rf"\textbf{{{c}}}" if a is not None and abs(a - best) < 1e-12 else c
-                     for c, a in zip(cells, avgs, strict=True)]
-        out.append(" & ".join([label, *cells]) + r" \\")
-    out += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-    return "\n".join(out) + "\n"

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gdbench.report.tables import Aggregates, ReportError
+from gdbench.errors import ReportError
+from gdbench.report.aggregate import Aggregates
 
 
 def plot_suite(agg: Aggregates, suite: str, out_dir: Path) -> list[Path]:

@@ -1,9 +1,11 @@
-"""Render a :class:`gdbench.report.layouts.Table` as CSV, Markdown, LaTeX (booktabs), HTML or text.
+"""Render a :class:`gdbench.report.table.Table` as CSV, Markdown, LaTeX (booktabs), HTML or text.
 
-A measured cell reads ``98.4 (500)``: the success rate in percent and the number of trials,
-with ``--ci`` its 95% Wilson interval ``98.4 [97.1, 99.2] (500)``, and ``†`` when it has fewer
-trials than the protocol asks for. Reported cells show the published rate. The best value of
-each column is bold in Markdown, LaTeX and HTML. CSV keeps every number in its own column.
+Every report (success tables, ablation grids, paired comparisons) is written by these functions.
+A measured cell reads ``98.4 (500)``: the success rate in percent and the number of trials, with
+``ci`` its 95% Wilson interval ``98.4 [97.1, 99.2] (500)``, and ``†`` when it has fewer trials
+than the protocol asks for. Reported and mean cells show the rate alone, a missing cell ``-``, a
+switch a check or a cross. The cells a layout marks best are bold in Markdown, LaTeX and HTML. In
+CSV a table with ``csv_stats`` keeps every number in its own column.
 """
 
 from __future__ import annotations
@@ -11,99 +13,116 @@ from __future__ import annotations
 import csv
 import html
 import io
+from collections.abc import Callable
 from pathlib import Path
 
-from gdbench.report.layouts import Cell, Table
-from gdbench.report.tables import ReportError
+from gdbench.errors import ReportError
+from gdbench.report.table import Cell, Table, pct
 
 FORMATS = ("csv", "md", "tex", "html")
 
 
-def _pct(x: float) -> str:
-    return f"{100.0 * x:.1f}"
-
-
-def cell_text(cell: Cell, ci: bool, dagger: str = "†", interval: tuple[str, str] = ("[", "]")) -> str:
+def cell_text(cell: Cell, ci: bool, dagger: str = "†", marks: tuple[str, str] = ("✓", "✗")) -> str:
+    """A cell as plain text (not escaped for any format)."""
+    if cell.text is not None:
+        return cell.text
+    if cell.mark is not None:
+        return marks[0] if cell.mark else marks[1]
     v = cell.value
     if v is None:
         return "-"
     if cell.reported is not None or cell.stats is None:
-        return _pct(v)
-    text = _pct(v)
+        return pct(v)
+    text = pct(v)
     if ci and cell.mean is None:
         lo, hi = cell.stats.ci
-        text += f" {interval[0]}{_pct(lo)}, {_pct(hi)}{interval[1]}"
+        text += f" [{pct(lo)}, {pct(hi)}]"
     text += f" ({cell.stats.trials})"
     return text + (dagger if cell.short else "")
-
-
-def _is_best(table: Table, col: int, cell: Cell) -> bool:
-    if not table.bold_best:
-        return False
-    best = table.best(col)
-    return best is not None and cell.value is not None and f"{cell.value:.4f}" == f"{best:.4f}" \
-        and sum(1 for r in table.rows if r.cells[col].value is not None) > 1
 
 
 # ----------------------------------------------------------------------------- CSV
 
 
+def _stats_fields(cell: Cell) -> list[str]:
+    v = cell.value
+    rate = pct(v) if v is not None else ""
+    if cell.stats is None or cell.reported is not None:
+        return [rate, "", "", "", "", ""]
+    lo, hi = cell.stats.ci
+    exact = cell.mean is None
+    return [rate, str(cell.stats.successes), str(cell.stats.trials), pct(lo) if exact else "",
+            pct(hi) if exact else "", "1" if cell.short else "0"]
+
+
 def to_csv(table: Table) -> str:
+    """One line per row. With ``csv_stats`` each value column becomes ``<col>_rate``, ``_successes``,
+    ``_trials``, ``_ci_low``, ``_ci_high``, ``_short`` after a ``kind`` (measured/reported) column."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    header = [table.corner.lower(), "kind"]
-    for c in table.columns:
-        header += [f"{c}_rate", f"{c}_successes", f"{c}_trials", f"{c}_ci_low", f"{c}_ci_high", f"{c}_short"]
-    w.writerow(header)
-    for row in table.rows:
-        out = [row.label.removesuffix(" (reported)") if row.reported else row.label,
-               "reported" if row.reported else "measured"]
-        for cell in row.cells:
-            v = cell.value
-            if cell.stats is not None and cell.reported is None:
-                lo, hi = cell.stats.ci
-                exact = cell.mean is None
-                out += [_pct(v) if v is not None else "", str(cell.stats.successes), str(cell.stats.trials),
-                        _pct(lo) if exact else "", _pct(hi) if exact else "", "1" if cell.short else "0"]
-            else:
-                out += [_pct(v) if v is not None else "", "", "", "", "", ""]
-        w.writerow(out)
+    corner = table.corner.lower() or "row"
+    if table.csv_stats:
+        header = [corner, "kind"]
+        for c in table.columns:
+            header += [f"{c}_{x}" for x in ("rate", "successes", "trials", "ci_low", "ci_high", "short")]
+        w.writerow(header)
+        for row in table.rows:
+            out = [row.label.removesuffix(" (reported)") if row.reported else row.label,
+                   "reported" if row.reported else "measured"]
+            for cell in row.cells:
+                out += _stats_fields(cell)
+            w.writerow(out)
+    else:
+        w.writerow([corner, *table.columns])
+        for row in table.rows:
+            w.writerow([row.label, *(cell_text(c, ci=False, dagger="", marks=("1", "0")) for c in row.cells)])
     return buf.getvalue()
 
 
 # ----------------------------------------------------------------------------- Markdown and text
 
 
-def _md_escape(text: str) -> str:
+def md_escape(text: str) -> str:
+    """Text safe inside a Markdown table cell."""
     return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
 
 
+_MD_ALIGN = {"l": "---", "r": "---:", "c": ":---:"}
+
+
 def to_markdown(table: Table, ci: bool = False) -> str:
-    lines = [f"**{_md_escape(table.title)}**", "",
-             "| " + " | ".join(_md_escape(h) for h in [table.corner, *table.columns]) + " |",
-             "| --- |" + " ---: |" * len(table.columns)]
+    """A GitHub-flavoured Markdown table under its bold title, notes as a list beneath."""
+    lines = [f"**{md_escape(table.title)}**", ""] if table.title else []
+    if table.legend:
+        lines += [", ".join(f"{k} = `{v}`" for k, v in table.legend), ""]
+    lines += ["| " + " | ".join(md_escape(h) for h in [table.corner, *table.columns]) + " |",
+              "| " + " | ".join(_MD_ALIGN[a] for a in table.alignment) + " |"]
     for row in table.rows:
         cells = []
-        for i, c in enumerate(row.cells):
-            t = _md_escape(cell_text(c, ci))
-            cells.append(f"**{t}**" if _is_best(table, i, c) else t)
-        label = f"*{_md_escape(row.label)}*" if row.reported else _md_escape(row.label)
+        for c in row.cells:
+            t = md_escape(cell_text(c, ci))
+            cells.append(f"**{t}**" if c.best else t)
+        label = f"*{md_escape(row.label)}*" if row.reported else md_escape(row.label)
         lines.append("| " + " | ".join([label, *cells]) + " |")
     if table.notes:
-        lines += ["", *(f"- {_md_escape(n)}" for n in table.notes)]
+        lines += ["", *([table.notes_heading, ""] if table.notes_heading else []),
+                  *(f"- {md_escape(n)}" for n in table.notes)]
     return "\n".join(lines) + "\n"
 
 
 def to_text(table: Table, ci: bool = False) -> str:
+    """Aligned columns for a terminal: title, legend, header, a rule, rows, then ``note:`` lines."""
     header = [table.corner, *table.columns]
     rows = [[r.label, *(cell_text(c, ci) for c in r.cells)] for r in table.rows]
     widths = [max(len(x[i]) for x in [header, *rows]) for i in range(len(header))]
+    just = {"l": str.ljust, "r": str.rjust, "c": str.center}
+    aligns = [just[a] for a in table.alignment]
 
     def fmt(cells: list[str]) -> str:
-        return "  ".join([cells[0].ljust(widths[0]), *(c.rjust(w) for c, w in zip(cells[1:], widths[1:],
-                                                                                     strict=True))]).rstrip()
+        return "  ".join(a(c, w) for a, c, w in zip(aligns, cells, widths, strict=True)).rstrip()
 
-    lines = [table.title, fmt(header), "  ".join("-" * w for w in widths), *(fmt(r) for r in rows)]
+    lines = ([table.title] if table.title else []) + [f"{k} = {v}" for k, v in table.legend]
+    lines += [fmt(header), "  ".join("-" * w for w in widths), *(fmt(r) for r in rows)]
     return "\n".join(lines + [f"note: {n}" for n in table.notes]) + "\n"
 
 
@@ -114,36 +133,43 @@ _TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#
 
 
 def tex_escape(text: str) -> str:
+    """Text safe in LaTeX (its ten special characters escaped)."""
     return "".join(_TEX.get(ch, ch) for ch in text)
 
 
+def _tex_cell(c: Cell, ci: bool) -> str:
+    if c.mark is not None:
+        return r"\checkmark" if c.mark else r"$\times$"
+    t = tex_escape(cell_text(c, ci, dagger=""))
+    if c.text is None and " (" in t:  # trials in small print
+        rate, _, n = t.partition(" (")
+        t = rf"{rate} {{\scriptsize ({n}}}"
+    if c.short:
+        t += r"$^\dagger$"
+    return rf"\textbf{{{t}}}" if c.best else t
+
+
 def to_latex(table: Table, ci: bool = False) -> str:
-    """A ``table`` environment with a booktabs ``tabular`` (needs ``\\usepackage{booktabs}``)."""
+    """A ``table`` environment with a booktabs ``tabular`` (needs ``booktabs``, and ``amssymb`` for
+    switch marks)."""
     ncol = len(table.columns)
     lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{tex_escape(table.title)}}}",
              rf"\label{{tab:{tex_escape(table.name).replace(chr(92) + '_', '-')}}}",
-             r"\begin{tabular}{l" + "r" * ncol + "}", r"\toprule",
+             r"\begin{tabular}{" + table.alignment + "}", r"\toprule",
              " & ".join(tex_escape(h) for h in [table.corner, *table.columns]) + r" \\", r"\midrule"]
-    shown_reported = False
     for row in table.rows:
-        if row.reported and not shown_reported:
-            shown_reported = True
-            lines += [r"\midrule", rf"\multicolumn{{{ncol + 1}}}{{l}}{{\emph{{Reported}}}} \\"]
-        cells = []
-        for i, c in enumerate(row.cells):
-            t = tex_escape(cell_text(c, ci, dagger="", interval=("[", "]")))
-            if " (" in t:  # trials in small print
-                rate, _, n = t.partition(" (")
-                t = rf"{rate} {{\scriptsize ({n}}}"
-            if c.short:
-                t += r"$^\dagger$"
-            cells.append(rf"\textbf{{{t}}}" if _is_best(table, i, c) else t)
+        if row.section is not None:
+            lines.append(r"\midrule")
+            if row.section:
+                lines.append(rf"\multicolumn{{{ncol + 1}}}{{l}}{{\emph{{{tex_escape(row.section)}}}}} \\")
         label = tex_escape(row.label.removesuffix(" (reported)") if row.reported else row.label)
-        lines.append(" & ".join([label, *cells]) + r" \\")
+        lines.append(" & ".join([label, *(_tex_cell(c, ci) for c in row.cells)]) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
-    if table.notes:
-        notes = " ".join(tex_escape(n).replace("†", r"$^\dagger$") for n in table.notes)
-        lines.append(rf"\par\smallskip{{\footnotesize {notes}}}")
+    small = [", ".join(f"{tex_escape(k)} = \\texttt{{{tex_escape(v)}}}" for k, v in table.legend)] \
+        if table.legend else []
+    small += [tex_escape(n).replace("†", r"$^\dagger$") for n in table.notes]
+    if small:
+        lines.append(rf"\par\smallskip{{\footnotesize {' '.join(small)}}}")
     lines.append(r"\end{table}")
     return "\n".join(lines) + "\n"
 
@@ -159,18 +185,21 @@ def latex_document(fragments: list[str]) -> str:
 
 
 def to_html(table: Table, ci: bool = False) -> str:
+    """A ``<table class="gdbench">`` with its caption, notes as a list beneath."""
     e = html.escape
     out = [f"<table class=\"gdbench\">\n<caption>{e(table.title)}</caption>",
            "<thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in [table.corner, *table.columns]) + "</tr></thead>",
            "<tbody>"]
     for row in table.rows:
         tds = []
-        for i, c in enumerate(row.cells):
+        for c in row.cells:
             t = e(cell_text(c, ci))
-            tds.append(f"<td><b>{t}</b></td>" if _is_best(table, i, c) else f"<td>{t}</td>")
+            tds.append(f"<td><b>{t}</b></td>" if c.best else f"<td>{t}</td>")
         cls = " class=\"reported\"" if row.reported else ""
         out.append(f"<tr{cls}><th>{e(row.label)}</th>" + "".join(tds) + "</tr>")
     out.append("</tbody>\n</table>")
+    if table.legend:
+        out.append("<p>" + ", ".join(f"{e(k)} = <code>{e(v)}</code>" for k, v in table.legend) + "</p>")
     if table.notes:
         out.append("<ul>" + "".join(f"<li>{e(n)}</li>" for n in table.notes) + "</ul>")
     return "\n".join(out) + "\n"
@@ -184,28 +213,39 @@ def html_document(fragments: list[str]) -> str:
             f"<style>{style}</style></head><body>\n" + "\n".join(fragments) + "</body></html>\n")
 
 
-def write_layout_tables(tables: list[Table], out_dir: Path, formats: tuple[str, ...], ci: bool) -> list[Path]:
-    """Write each table in each format (``<name>.<fmt>``), plus ``tables.tex`` / ``tables.html``
-    documents holding all of them. Returns the paths written."""
+# ----------------------------------------------------------------------------- files
+
+RENDERERS: dict[str, Callable[[Table, bool], str]] = {
+    "csv": lambda t, ci: to_csv(t), "md": to_markdown, "tex": to_latex, "html": to_html, "txt": to_text,
+}
+
+
+def render(table: Table, fmt: str, ci: bool = False) -> str:
+    """The table in one of :data:`FORMATS` (or ``txt``)."""
+    return RENDERERS[fmt](table, ci)
+
+
+def write_files(out_dir: Path, files: dict[str, str]) -> list[Path]:
+    """Write ``{file name: text}`` into ``out_dir`` (created if needed); returns the paths written.
+    Raises :class:`ReportError` naming the folder if it cannot be created or written."""
     out = Path(out_dir)
     written: list[Path] = []
     try:
         out.mkdir(parents=True, exist_ok=True)
-        for t in tables:
-            for fmt in formats:
-                text = {"csv": lambda t=t: to_csv(t), "md": lambda t=t: to_markdown(t, ci),
-                        "tex": lambda t=t: to_latex(t, ci), "html": lambda t=t: to_html(t, ci)}[fmt]()
-                p = out / f"{t.name}.{fmt}"
-                p.write_text(text, encoding="utf-8")
-                written.append(p)
-        if tables and "tex" in formats:
-            p = out / "tables.tex"
-            p.write_text(latex_document([rf"\input{{{t.name}.tex}}" for t in tables]), encoding="utf-8")
-            written.append(p)
-        if tables and "html" in formats:
-            p = out / "tables.html"
-            p.write_text(html_document([to_html(t, ci) for t in tables]), encoding="utf-8")
-            written.append(p)
+        for name, text in files.items():
+            (out / name).write_text(text, encoding="utf-8")
+            written.append(out / name)
     except OSError as exc:
-        raise ReportError(f"cannot write tables to {out}: {exc.strerror or exc}") from exc
+        raise ReportError(f"cannot write to {out}: {exc.strerror or exc}") from exc
     return written
+
+
+def table_files(tables: list[Table], formats: tuple[str, ...], ci: bool) -> dict[str, str]:
+    """Each table in each format (``<name>.<fmt>``), plus ``tables.tex`` / ``tables.html`` documents
+    holding all of them."""
+    files = {f"{t.name}.{fmt}": render(t, fmt, ci) for t in tables for fmt in formats}
+    if tables and "tex" in formats:
+        files["tables.tex"] = latex_document([rf"\input{{{t.name}.tex}}" for t in tables])
+    if tables and "html" in formats:
+        files["tables.html"] = html_document([to_html(t, ci) for t in tables])
+    return files

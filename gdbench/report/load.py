@@ -1,0 +1,209 @@
+"""Find stored runs and read them, through :class:`gdbench.protocol.store.RunStore` only.
+
+Typical use::
+
+    runs = load_runs(find_runs([Path("results/runs")]))
+    agg = aggregate(episodes_of(runs))          # gdbench.report.aggregate
+    protocols = protocols_of(runs)
+
+A run's configuration (``run.json`` ``config``) is read in one place, :func:`run_info`, which
+turns it into what reports need (the policy's name in tables, the suite, its protocol). Published
+numbers (``results/reference/*.csv``) are read by :func:`load_reference`.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from gdbench.errors import ReportError, StoreError
+from gdbench.protocol.results import EpisodeResult
+from gdbench.protocol.store import RUN_FILE, RunStore
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """What the protocol asks of a suite: trials per task, its tasks and their groups."""
+
+    trials: int
+    tasks: tuple[str, ...]
+    groups: tuple[str, ...] = ()
+    task_groups: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What reports know of a run besides its episodes."""
+
+    run_id: str
+    run_dir: Path
+    created: float  # POSIX time of the run: run.json "created", else the directory's mtime
+    policy: str | None  # the policy's name in tables (None: take each episode's own)
+    suite: str | None
+    protocol: Protocol | None  # None for a run written before run.json recorded it
+
+
+@dataclass(frozen=True)
+class Run:
+    """One stored run, read."""
+
+    info: RunInfo
+    results: list[EpisodeResult]
+
+
+@dataclass(frozen=True)
+class RunEpisode:
+    """One episode together with the run it came from."""
+
+    result: EpisodeResult
+    policy: str  # the run's policy name (the episode's own ``policy`` if the run has none)
+    run_id: str
+    run_dir: Path
+    created: float  # POSIX time of the run
+
+
+# ----------------------------------------------------------------------------- finding runs
+
+
+def find_runs(paths: list[Path]) -> list[Path]:
+    """Return run directories: each path is a run dir or a folder searched recursively for run dirs.
+
+    Raises :class:`ReportError` naming the path if it does not exist or contains no run.
+    """
+    found: list[Path] = []
+    seen: set[Path] = set()
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            raise ReportError(f"path does not exist: {path}")
+        if path.is_file() and path.name == RUN_FILE:
+            runs = [path.parent]
+        elif path.is_dir() and (path / RUN_FILE).is_file():
+            runs = [path]
+        elif path.is_dir():
+            runs = sorted(p.parent for p in path.rglob(RUN_FILE) if p.is_file())
+        else:
+            runs = []
+        if not runs:
+            raise ReportError(f"no run directory (a folder with {RUN_FILE}) found at {path}")
+        for run in runs:
+            resolved = run.resolve()
+            if resolved not in seen:
+                seen.add(resolved)
+                found.append(run)
+    return found
+
+
+def resolve_run(ref: str, runs_root: Path) -> Path:
+    """A run named on the command line: a run directory, else a run id under ``runs_root``."""
+    path = Path(ref)
+    if (path / RUN_FILE).is_file() or not (runs_root / ref).is_dir():
+        return path
+    return runs_root / ref
+
+
+# ----------------------------------------------------------------------------- reading runs
+
+
+def _run_time(store: RunStore) -> float:
+    """POSIX time of a run, from run.json ``created`` or else the directory's mtime."""
+    if store.created:
+        try:
+            return datetime.fromisoformat(store.created).timestamp()
+        except ValueError:
+            pass
+    return os.stat(store.run_dir).st_mtime
+
+
+def run_info(store: RunStore) -> RunInfo:
+    """What reports need of a run. The only function that reads the run's configuration."""
+    cfg = store.config
+    policy = cfg.get("policy")
+    proto = cfg.get("protocol")
+    protocol = None
+    if isinstance(proto, dict):
+        try:
+            protocol = Protocol(int(proto["trials"]), tuple(proto["tasks"]), tuple(proto.get("groups", ())),
+                                dict(proto.get("task_groups", {})))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ReportError(f"{store.run_dir / RUN_FILE}: config 'protocol' needs trials and tasks "
+                              f"({type(exc).__name__}: {exc})") from None
+    suite = cfg.get("suite")
+    return RunInfo(store.run_id, store.run_dir, _run_time(store),
+                   str(policy) if policy not in (None, "") else None, str(suite) if suite else None, protocol)
+
+
+def load_runs(run_dirs: list[Path]) -> list[Run]:
+    """Read every run (read-only). A partial last line of a run (a run still being written, or
+    killed) is skipped with a warning."""
+    out = []
+    for run_dir in run_dirs:
+        try:
+            store = RunStore.open(run_dir, repair=False)
+            results = store.load()
+        except StoreError as exc:
+            raise ReportError(str(exc)) from exc
+        out.append(Run(run_info(store), results))
+    return out
+
+
+def episodes_of(runs: list[Run]) -> list[RunEpisode]:
+    """Every episode of the runs, tagged with its run's policy name, id and time."""
+    return [RunEpisode(r, run.info.policy or r.policy, run.info.run_id, run.info.run_dir, run.info.created)
+            for run in runs for r in run.results]
+
+
+def protocols_of(runs: list[Run]) -> dict[str, Protocol]:
+    """Each suite's protocol, from the first run of the suite that records one."""
+    out: dict[str, Protocol] = {}
+    for run in runs:
+        if run.info.suite and run.info.protocol is not None and run.info.suite not in out:
+            out[run.info.suite] = run.info.protocol
+    return out
+
+
+def load_episodes(run_dirs: list[Path]) -> list[RunEpisode]:
+    """:func:`episodes_of` the runs in ``run_dirs``."""
+    return episodes_of(load_runs(run_dirs))
+
+
+def load_protocols(run_dirs: list[Path]) -> dict[str, Protocol]:
+    """:func:`protocols_of` the runs in ``run_dirs``."""
+    return protocols_of(load_runs(run_dirs))
+
+
+# ----------------------------------------------------------------------------- published numbers
+
+
+@dataclass(frozen=True)
+class Reference:
+    method: str
+    values: dict[str, float]  # column key -> rate (fraction)
+    source: str
+
+
+def load_reference(path: Path, key: str = "method", columns: tuple[str, ...] | None = None) -> list[Reference]:
+    """Read a reference CSV: a ``key`` column naming the row, one column per table column (percent),
+    an optional ``average`` and ``source``; only ``columns`` are read when given."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as exc:
+        raise ReportError(f"cannot read reference numbers {path}: {exc.strerror or exc}") from exc
+    out = []
+    for i, row in enumerate(rows, start=2):
+        if not row.get(key):
+            raise ReportError(f"{path}:{i}: missing {key!r}")
+        values = {}
+        for k, v in row.items():
+            if k in (key, "source", "note") or v in (None, "") or (columns is not None and k not in columns):
+                continue
+            try:
+                values[k] = float(v) / 100.0
+            except ValueError:
+                raise ReportError(f"{path}:{i}: column {k!r}: expected a percentage, got {v!r}") from None
+        out.append(Reference(row[key], values, row.get("source") or ""))
+    return out

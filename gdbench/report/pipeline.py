@@ -1,0 +1,93 @@
+"""The report commands end to end: load -> aggregate -> layout -> render -> files.
+
+Each function returns a :class:`Report`: the text to print and the files it wrote. The CLI
+(``gdbench report tables|plots|compare``, the grid of ``gdbench ablate``) only prints them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gdbench.errors import ReportError
+from gdbench.report.ablation import AblationSpec, grid
+from gdbench.report.aggregate import Aggregates, aggregate
+from gdbench.report.compare import compare_runs
+from gdbench.report.layouts import (
+    comparison_summary,
+    comparison_table,
+    grid_table,
+    paper_tables,
+    suite_data_table,
+    suite_table,
+    task_data_table,
+)
+from gdbench.report.load import episodes_of, find_runs, load_runs, protocols_of, resolve_run
+from gdbench.report.render import table_files, to_csv, to_latex, to_markdown, to_text, write_files
+
+
+@dataclass
+class Report:
+    """What a report command prints and the files it wrote."""
+
+    text: str
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def output(self) -> str:
+        """The text, then a ``wrote <path>`` line per file."""
+        return self.text + "".join(f"wrote {p}\n" for p in self.written)
+
+
+def suite_summary(agg: Aggregates) -> str:
+    """The per-suite table as text (one row per policy, one column per suite) with its notes."""
+    return to_text(suite_table(agg)) if agg.per_suite else "no episodes\n"
+
+
+def data_files(agg: Aggregates) -> dict[str, str]:
+    """``per_task.{csv,md}`` and ``per_suite.{csv,md}``: every count, rate and interval (percent)."""
+    task = task_data_table(agg)
+    return {"per_task.csv": to_csv(task), "per_task.md": to_markdown(task),
+            "per_suite.csv": to_csv(suite_data_table(agg)), "per_suite.md": to_markdown(suite_table(agg))}
+
+
+def tables_report(paths: list[Path], out_dir: Path, formats: tuple[str, ...], ci: bool,
+                  reference_dir: Path | None) -> Report:
+    """``per_task`` and ``per_suite`` data (CSV, Markdown) and the paper's tables in ``formats``;
+    prints the paper's tables (else the per-suite table)."""
+    runs = load_runs(find_runs(paths))
+    agg = aggregate(episodes_of(runs))
+    tables = paper_tables(agg, protocols_of(runs), reference_dir)
+    written = write_files(out_dir, data_files(agg) | table_files(tables, formats, ci))
+    shown = [t for t in tables if not t.name.startswith("tasks_")]
+    text = "\n".join(to_text(t, ci) for t in shown) + "\n" if shown else suite_summary(agg) + "\n"
+    return Report(text, written)
+
+
+def plots_report(paths: list[Path], out_dir: Path, suites: list[str]) -> Report:
+    """Per-task success bars of ``suites`` (default: every suite in the runs)."""
+    from gdbench.report.plots import plot_all  # matplotlib only when plotting
+
+    agg = aggregate(episodes_of(load_runs(find_runs(paths))))
+    bad = [s for s in suites if s not in agg.suites]
+    if bad:
+        raise ReportError(f"no episodes of {bad} in these runs; suites there: {', '.join(agg.suites)}")
+    return Report("", plot_all(agg, out_dir, suites or None))
+
+
+def compare_report(run_a: str, run_b: str, runs_root: Path, out_dir: Path | None) -> Report:
+    """The paired comparison of two runs (directories, or run ids under ``runs_root``); with
+    ``out_dir`` also ``compare.csv`` and ``compare.md``."""
+    c = compare_runs(resolve_run(run_a, runs_root), resolve_run(run_b, runs_root))
+    table = comparison_table(c)
+    written = write_files(out_dir, {"compare.csv": to_csv(table), "compare.md": to_markdown(table)}) \
+        if out_dir is not None else []
+    return Report(to_text(comparison_summary(c)), written)
+
+
+def ablation_report(spec: AblationSpec, run_dirs: list[Path], out_dir: Path, reference_dir: Path | None) -> Report:
+    """The grid of an ablation from its runs: printed, and ``grid.{csv,md,tex}`` in ``out_dir``."""
+    table = grid_table(grid(spec, aggregate(episodes_of(load_runs(run_dirs))), reference_dir))
+    written = write_files(out_dir, {"grid.csv": to_csv(table), "grid.md": to_markdown(table),
+                                    "grid.tex": to_latex(table)})
+    return Report(to_text(table), written)
