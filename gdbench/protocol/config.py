@@ -62,7 +62,7 @@ class RunConfig:
     max_steps: dict[str, int]
     batch: int
     observation: dict[str, Any]  # the policy's requirements and convention (Requirements.record())
-    protocol: SuiteProtocol
+    protocol: SuiteProtocol | None  # None in runs written before run.json recorded it
     recording: Recording = Recording()
 
     def __post_init__(self) -> None:
@@ -81,8 +81,9 @@ class RunConfig:
         """The ``config`` object of ``run.json``."""
         d = asdict(self)
         d["tasks"] = list(self.tasks)
-        d["protocol"]["tasks"] = list(self.protocol.tasks)
-        d["protocol"]["groups"] = list(self.protocol.groups)
+        if self.protocol is not None:
+            d["protocol"]["tasks"] = list(self.protocol.tasks)
+            d["protocol"]["groups"] = list(self.protocol.groups)
         return d
 
     @classmethod
@@ -99,8 +100,8 @@ class RunConfig:
                 policy_seed=int(d.get("policy_seed", 0)), workers=int(d.get("workers", 1)),
                 settle_steps=int(d.get("settle_steps", 10)), max_steps=dict(d.get("max_steps", {})),
                 batch=int(d.get("batch", 1)), observation=dict(d.get("observation", {})),
-                protocol=SuiteProtocol(int(p.get("trials", d["trials"])), tuple(p.get("tasks", d["tasks"])),
-                                       tuple(p.get("groups", ())), dict(p.get("task_groups", {}))),
+                protocol=SuiteProtocol(int(p["trials"]), tuple(p["tasks"]), tuple(p.get("groups", ())),
+                                       dict(p.get("task_groups", {}))) if p else None,
                 recording=Recording(str(r.get("video", "none")), int(r.get("video_max", 5)),
                                     str(r.get("record", "none"))),
             )
