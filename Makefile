@@ -1,11 +1,12 @@
-# gdbench: `make setup` installs everything a fresh machine lacks; `make test` runs the tests.
+# gdbench: `make setup` installs everything a fresh machine lacks; `make test` runs the layering contracts and
+# every test (what CI runs); `make test-fast` the contracts, the unit tests and one real episode per family.
 PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup system venv test lint spatial object kitchen bench clean
+.PHONY: setup system venv test test-fast lint lint-imports spatial object kitchen bench clean
 
 setup: system venv
 
@@ -28,8 +29,14 @@ $(BIN)/gdbench: pyproject.toml
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $@
 
-test: setup
+test: setup lint-imports
 	$(BIN)/python -m pytest -q -ra
+
+test-fast: venv lint-imports
+	$(BIN)/python -m pytest -q -ra -m "not slow"
+
+lint-imports: venv
+	$(BIN)/lint-imports
 
 lint: venv
 	$(BIN)/ruff check gdbench tests bench

@@ -130,10 +130,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     the suite's robot cannot serve) is a :class:`GdbenchError` naming it, raised before any episode.
     """
     from gdbench.families import family_of, load_suite, load_task_states
-    from gdbench.policies.base import Requirements
-    from gdbench.policies.registry import load_card, make_policy
-    from gdbench.policies.remote import DEFAULT_CAMERAS
-    from gdbench.protocol.episode import check_policy_fits, supports_batching
+    from gdbench.policies.registry import load_card
     from gdbench.protocol.executor import Job
 
     tasks = tuple(tasks)
@@ -172,21 +169,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             raise GdbenchError(f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
         load_task_states(t)  # fail now, not in a worker
     family = family_of(spec)
-    if card.adapter == "remote" and card.params.get("convention") in DEFAULT_CAMERAS:
-        # a remote card says what it will ask for: refuse a suite that cannot give it before connecting
-        conv = card.params["convention"]
-        check_policy_fits(Requirements(cameras=tuple(card.params.get("cameras") or DEFAULT_CAMERAS[conv]),
-                                       convention=conv), family.name)
-    probe = make_policy(card)  # validates the card (and reaches a remote server) before anything runs
-    try:
-        req = probe.requirements
-        check_policy_fits(req, family.name)
-        batch = batch or 1
-        if batch > 1 and not supports_batching(probe):
-            raise GdbenchError(f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
-                               f"queries cannot be batched; run without batching")
-    finally:
-        probe.close()
+    req, batch = _check_policy(card, family.name, batch or 1)
     n_workers = workers or os.cpu_count() or 1
     if store is None:
         config = RunConfig(
@@ -212,6 +195,31 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions, resume is not None, len(done), retried,
                        card.name)
+
+
+def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
+    """Build the policy once to validate it (a remote one is reached), refuse one the family's robot
+    cannot serve or that cannot batch; returns its requirements and the batch size."""
+    from gdbench.policies.base import Requirements
+    from gdbench.policies.registry import make_policy
+    from gdbench.policies.remote import DEFAULT_CAMERAS
+    from gdbench.protocol.episode import check_policy_fits, supports_batching
+
+    if card.adapter == "remote" and card.params.get("convention") in DEFAULT_CAMERAS:
+        # a remote card says what it will ask for: refuse a suite that cannot give it before connecting
+        conv = card.params["convention"]
+        check_policy_fits(Requirements(cameras=tuple(card.params.get("cameras") or DEFAULT_CAMERAS[conv]),
+                                       convention=conv), family)
+    probe = make_policy(card)
+    try:
+        req = probe.requirements
+        check_policy_fits(req, family)
+        if batch > 1 and not supports_batching(probe):
+            raise GdbenchError(f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
+                               f"queries cannot be batched; run without batching")
+    finally:
+        probe.close()
+    return req, batch
 
 
 def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),

@@ -139,8 +139,6 @@ def _number(ctx: Any, t: dict, key: str, where: str, task: str | None = None, de
 
 def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead) -> SuiteSpec:
     """A kitchen suite (see the module docstring); every mistake names the file, task and field."""
-    name, version, max_steps, settle, trials, groups = (head.name, head.version, head.max_steps, head.settle_steps,
-                                                        head.trials, list(head.groups))
     check_keys(ctx, data, {"suite", "kitchen", "fixtures", "scenes", "tasks"}, "", None)
     k = get_field(ctx, data, "kitchen", dict, "")
     check_keys(ctx, k, {"counter_depth", "counter_length", "counter_height"}, "kitchen.", None)
@@ -156,94 +154,104 @@ def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead
     raw_scenes = get_field(ctx, data, "scenes", list, "")
     if not raw_scenes:
         raise ctx.err("a kitchen suite needs at least one [[scenes]] entry", None, "scenes")
-    if trials % len(raw_scenes):
-        raise ctx.err(f"{trials} trials do not split evenly over {len(raw_scenes)} scenes", None, "suite.trials")
-    scenes = []
-    for i, sc in enumerate(raw_scenes):
-        where = f"scenes[{i}]"
-        if not isinstance(sc, dict):
-            raise ctx.err("expected a table", None, where)
-        check_keys(ctx, sc, {"name", "layout", "style", "positions"}, where + ".", None)
-        sname = get_field(ctx, sc, "name", str, where + ".")
-        layout = get_field(ctx, sc, "layout", int, where + ".")
-        style = _style(ctx, get_field(ctx, sc, "style", dict, where + "."), where + ".style")
-        pos = get_field(ctx, sc, "positions", dict, where + ".")
-        missing = [f for f in kinds if f not in pos]
-        if missing:
-            raise ctx.err(f"no position for fixture(s) {missing}; every scene places every fixture", None,
-                          where + ".positions")
-        poses: dict[str, tuple[float, float, float]] = {}
-        spans = []
-        for fname, y in pos.items():
-            if fname not in kinds:
-                raise ctx.err(f"unknown fixture {fname!r}{did_you_mean(fname, kinds)}; fixtures: {choices_text(kinds)}",
-                              None, f"{where}.positions.{fname}")
-            if not isinstance(y, (int, float)) or isinstance(y, bool):
-                raise ctx.err(f"expected a number (metres along the counter), got {y!r}", None,
-                              f"{where}.positions.{fname}")
-            m = build_model(kinds[fname])
-            hx, hy = m.half_size[0], m.half_size[1]
-            if abs(y) + hy > counter[1] / 2:
-                raise ctx.err(f"{fname} at y={y} sticks out of the {counter[1]} m counter", None,
-                              f"{where}.positions.{fname}")
-            poses[fname] = (counter[0] / 2 - hx - 0.01, float(y), 0.0)
-            spans.append((float(y) - hy, float(y) + hy, fname))
-        spans.sort()
-        for (lo1, hi1, a), (lo2, _, b) in itertools.pairwise(spans):
-            if lo2 < hi1 + 0.02:
-                raise ctx.err(f"fixtures {a} and {b} overlap (less than 2 cm apart)", None, where + ".positions")
-        scenes.append((sname, layout, style, poses))
+    if head.trials % len(raw_scenes):
+        raise ctx.err(f"{head.trials} trials do not split evenly over {len(raw_scenes)} scenes", None, "suite.trials")
+    scenes = [_scene(ctx, sc, i, kinds, counter) for i, sc in enumerate(raw_scenes)]
     raw_tasks = get_field(ctx, data, "tasks", list, "")
     if not raw_tasks:
         raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
-    tasks = []
     seen: set[str] = set()
-    for i, t in enumerate(raw_tasks):
-        tname, template = task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "robot_back", "goal", "joints",
-                                                       "objects"}, camel=True)
-        robot_at = get_field(ctx, t, "robot_at", str, "", tname)
-        if robot_at not in kinds:
-            raise ctx.err(f"unknown fixture {robot_at!r}{did_you_mean(robot_at, kinds)}; fixtures: {choices_text(kinds)}",
-                          tname, "robot_at")
-        offset = _number(ctx, t, "robot_offset", "", tname, default=0.0)
-        back = _number(ctx, t, "robot_back", "", tname, default=ROBOT_BACK)
-        if not 0.0 <= back <= 0.4:
-            raise ctx.err(f"expected metres within [0, 0.4] (the robot's stand behind robosuite's), got {back!r}",
-                          tname, "robot_back")
-        joints = _task_joints(ctx, get_field(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
-        objects = _task_objects(ctx, get_field(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
-        goal = _goal(ctx, get_field(ctx, t, "goal", list, "", tname), kinds, objects, tname)
-        group = get_field(ctx, t, "group", str, "", tname, default="")
-        if (groups and group not in groups) or (group and not groups):
-            raise ctx.err(f"group {group!r}{did_you_mean(group, groups)} is not one of the suite's groups "
-                          f"{', '.join(groups) or '(none declared)'}", tname, "group")
-        tmax = get_field(ctx, t, "max_steps", int, "", tname, default=max_steps)
-        try:
-            template.format(**dict.fromkeys(objects, ""))
-        except (KeyError, IndexError, ValueError) as e:
-            raise ctx.err(f"the instruction template {template!r} names {e} which is not an object of the task "
-                          f"(objects: {choices_text(objects) or 'none'})", tname, "instruction") from None
-        concrete = []
-        for s_idx, (sname, layout, style, poses) in enumerate(scenes):
-            fixtures = tuple(ObjectSpec(f, kinds[f], fixed_pose=poses[f], joints=joints.get(f, ()))
-                             for f in kinds)
-            objs = []
-            names = {}
-            for oname, (okinds, at, yaw, area) in objects.items():
-                kind = okinds[0]  # (each trial's own: TaskSpec.for_trial)
-                names[oname] = kind.replace("_", " ")
-                objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
-            setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset, back=back)
-            concrete.append(KitchenTask(suite=name, suite_version=version, index=i, name=tname,
-                                        instruction=template.format(**names), objects=(*fixtures, *objs), goal=goal,
-                                        max_steps=tmax, settle_steps=settle, trials=trials, group=group,
-                                        kitchen=setting))
-        first = concrete[0]
-        variants = tuple((oname, tuple(okinds)) for oname, (okinds, *_) in objects.items())
-        tasks.append(KitchenTask(suite=name, suite_version=version, index=i, name=tname, instruction=template,
-                                 objects=first.objects, goal=goal, max_steps=tmax, settle_steps=settle, trials=trials,
-                                 group=group, scenes=tuple(concrete), variants=variants))
+    tasks = [_task(ctx, t, i, seen, head, kinds, counter, scenes) for i, t in enumerate(raw_tasks)]
     return head.suite(tasks)
+
+
+def _scene(ctx: SuiteContext, sc: Any, i: int, kinds: dict[str, str], counter: tuple[float, float, float]
+           ) -> tuple[str, int, KitchenStyle, dict[str, tuple[float, float, float]]]:
+    """One ``[[scenes]]`` entry: its name, layout, style and every fixture's pose along the counter."""
+    where = f"scenes[{i}]"
+    if not isinstance(sc, dict):
+        raise ctx.err("expected a table", None, where)
+    check_keys(ctx, sc, {"name", "layout", "style", "positions"}, where + ".", None)
+    sname = get_field(ctx, sc, "name", str, where + ".")
+    layout = get_field(ctx, sc, "layout", int, where + ".")
+    style = _style(ctx, get_field(ctx, sc, "style", dict, where + "."), where + ".style")
+    pos = get_field(ctx, sc, "positions", dict, where + ".")
+    missing = [f for f in kinds if f not in pos]
+    if missing:
+        raise ctx.err(f"no position for fixture(s) {missing}; every scene places every fixture", None,
+                      where + ".positions")
+    poses: dict[str, tuple[float, float, float]] = {}
+    spans = []
+    for fname, y in pos.items():
+        if fname not in kinds:
+            raise ctx.err(f"unknown fixture {fname!r}{did_you_mean(fname, kinds)}; fixtures: {choices_text(kinds)}",
+                          None, f"{where}.positions.{fname}")
+        if not isinstance(y, (int, float)) or isinstance(y, bool):
+            raise ctx.err(f"expected a number (metres along the counter), got {y!r}", None,
+                          f"{where}.positions.{fname}")
+        m = build_model(kinds[fname])
+        hx, hy = m.half_size[0], m.half_size[1]
+        if abs(y) + hy > counter[1] / 2:
+            raise ctx.err(f"{fname} at y={y} sticks out of the {counter[1]} m counter", None,
+                          f"{where}.positions.{fname}")
+        poses[fname] = (counter[0] / 2 - hx - 0.01, float(y), 0.0)
+        spans.append((float(y) - hy, float(y) + hy, fname))
+    spans.sort()
+    for (lo1, hi1, a), (lo2, _, b) in itertools.pairwise(spans):
+        if lo2 < hi1 + 0.02:
+            raise ctx.err(f"fixtures {a} and {b} overlap (less than 2 cm apart)", None, where + ".positions")
+    return sname, layout, style, poses
+
+
+def _task(ctx: SuiteContext, t: Any, i: int, seen: set[str], head: SuiteHead, kinds: dict[str, str],
+          counter: tuple[float, float, float], scenes: list[tuple[str, int, KitchenStyle, dict[str, tuple[float, float, float]]]]) -> KitchenTask:
+    """One ``[[tasks]]`` entry: the suite's task, with its concrete task in every scene."""
+    name, version, max_steps, settle, trials, groups = (head.name, head.version, head.max_steps, head.settle_steps,
+                                                        head.trials, list(head.groups))
+    tname, template = task_head(ctx, t, i, seen, {"robot_at", "robot_offset", "robot_back", "goal", "joints",
+                                                   "objects"}, camel=True)
+    robot_at = get_field(ctx, t, "robot_at", str, "", tname)
+    if robot_at not in kinds:
+        raise ctx.err(f"unknown fixture {robot_at!r}{did_you_mean(robot_at, kinds)}; fixtures: {choices_text(kinds)}",
+                      tname, "robot_at")
+    offset = _number(ctx, t, "robot_offset", "", tname, default=0.0)
+    back = _number(ctx, t, "robot_back", "", tname, default=ROBOT_BACK)
+    if not 0.0 <= back <= 0.4:
+        raise ctx.err(f"expected metres within [0, 0.4] (the robot's stand behind robosuite's), got {back!r}",
+                      tname, "robot_back")
+    joints = _task_joints(ctx, get_field(ctx, t, "joints", dict, "", tname, default={}), kinds, tname)
+    objects = _task_objects(ctx, get_field(ctx, t, "objects", dict, "", tname, default={}), kinds, tname)
+    goal = _goal(ctx, get_field(ctx, t, "goal", list, "", tname), kinds, objects, tname)
+    group = get_field(ctx, t, "group", str, "", tname, default="")
+    if (groups and group not in groups) or (group and not groups):
+        raise ctx.err(f"group {group!r}{did_you_mean(group, groups)} is not one of the suite's groups "
+                      f"{', '.join(groups) or '(none declared)'}", tname, "group")
+    tmax = get_field(ctx, t, "max_steps", int, "", tname, default=max_steps)
+    try:
+        template.format(**dict.fromkeys(objects, ""))
+    except (KeyError, IndexError, ValueError) as e:
+        raise ctx.err(f"the instruction template {template!r} names {e} which is not an object of the task "
+                      f"(objects: {choices_text(objects) or 'none'})", tname, "instruction") from None
+    concrete = []
+    for s_idx, (sname, layout, style, poses) in enumerate(scenes):
+        fixtures = tuple(ObjectSpec(f, kinds[f], fixed_pose=poses[f], joints=joints.get(f, ()))
+                         for f in kinds)
+        objs = []
+        names = {}
+        for oname, (okinds, at, yaw, area) in objects.items():
+            kind = okinds[0]  # (each trial's own: TaskSpec.for_trial)
+            names[oname] = kind.replace("_", " ")
+            objs.append(ObjectSpec(oname, kind, placement=Placement(yaw=yaw, on=at, area=area)))
+        setting = KitchenSetting(sname, layout, style, counter, poses[robot_at][1] + offset, back=back)
+        concrete.append(KitchenTask(suite=name, suite_version=version, index=i, name=tname,
+                                    instruction=template.format(**names), objects=(*fixtures, *objs), goal=goal,
+                                    max_steps=tmax, settle_steps=settle, trials=trials, group=group,
+                                    kitchen=setting))
+    first = concrete[0]
+    variants = tuple((oname, tuple(okinds)) for oname, (okinds, *_) in objects.items())
+    return KitchenTask(suite=name, suite_version=version, index=i, name=tname, instruction=template,
+                       objects=first.objects, goal=goal, max_steps=tmax, settle_steps=settle, trials=trials,
+                       group=group, scenes=tuple(concrete), variants=variants)
 
 
 def _task_joints(ctx: Any, table: dict, kinds: dict[str, str], task: str) -> dict[str, tuple[tuple[str, float], ...]]:
