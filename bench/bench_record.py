@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import gdbench.sim  # noqa: F401  (GL backend first)
-from gdbench.policies.scripted import ScriptedExpert
+from gdbench.policies.expert import ScriptedExpert
 from gdbench.protocol.episode import run_episode
 from gdbench.record.hook import make_hook
 from gdbench.sim.env import GdbenchEnv

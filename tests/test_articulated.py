@@ -131,7 +131,7 @@ def _front_env(goals: str, budget: int = 400) -> GdbenchEnv:
 
 
 def test_expert_pulls_a_drawer_open_and_turns_a_knob_on() -> None:
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
 
     env = _front_env('"Open(drawer_cabinet.top_drawer)", "TurnOn(knob_stove.knob)"')
@@ -149,7 +149,7 @@ def test_expert_pulls_a_drawer_open_and_turns_a_knob_on() -> None:
 
 
 def test_expert_pushes_a_drawer_shut_and_turns_a_knob_off() -> None:
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
 
     env = _front_env('"Close(drawer_cabinet.middle_drawer)", "TurnOff(knob_stove.knob)"')
@@ -171,7 +171,7 @@ def test_expert_pushes_a_drawer_shut_and_turns_a_knob_off() -> None:
 
 
 def test_expert_opens_a_drawer_and_puts_a_bowl_inside() -> None:
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
 
     env = _front_env('"Open(drawer_cabinet.top_drawer)", "In(black_bowl, drawer_cabinet.top_drawer)"', budget=520)

@@ -225,7 +225,7 @@ def test_long_suite_shape() -> None:
 
 
 def test_expert_closes_the_microwave_door_by_pushing_it() -> None:
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.suites.registry import make_env
 

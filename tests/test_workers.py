@@ -16,7 +16,7 @@ CLI = [sys.executable, "-m", "gdbench.cli"]
 POLICY_MODULE = '''
 import os, signal
 from gdbench.policies.baselines import RandomPolicy
-from gdbench.policies.scripted import ScriptedExpert
+from gdbench.policies.expert import ScriptedExpert
 from gdbench.seeding import policy_episode_seed
 
 CRASH_SEED = policy_episode_seed(0, "libero_spatial", "table_center", 1)

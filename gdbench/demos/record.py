@@ -125,7 +125,7 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     import h5py
 
     from gdbench.errors import GdbenchError
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.env import GdbenchEnv
     from gdbench.sim.scene import state_hash

@@ -22,7 +22,7 @@ from gdbench.errors import PolicySetupError, UnknownNameError, choices_text, did
 from gdbench.paths import policies_dir
 
 ADAPTERS: dict[str, str] = {
-    "scripted": "gdbench.policies.scripted:ScriptedExpert",
+    "scripted": "gdbench.policies.expert:ScriptedExpert",
     "random": "gdbench.policies.baselines:RandomPolicy",
     "noop": "gdbench.policies.baselines:NoopPolicy",
     "replay": "gdbench.policies.baselines:ReplayPolicy",

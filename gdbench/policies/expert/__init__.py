@@ -1,0 +1,144 @@
+"""Scripted expert: privileged-state skills composed per task by walking its goal predicates.
+
+It reads poses from ``obs["privileged"]`` and object geometry from ``TaskInfo.objects`` and drives
+the OSC_POSE controller with one closed-loop skill per goal: pick and place for ``On`` / ``In``
+(:mod:`.place`, :mod:`.grasp`; pushing when the object has no grasp, :mod:`.push`), joint goals
+with the family's joint skills (:mod:`.articulated`, :mod:`.doors`, :mod:`.kitchen`). ``Away``
+goals are met last by taking the hand back towards home and up.
+
+What differs between families is one :class:`Robot` record per family (:data:`ROBOTS`): the
+action layout (the kitchens' PandaOmron keeps its base still and its torso held), where "home"
+is, whether RoboCasa-style fixture rules apply (cavities entered and emptied from the front), and
+which joint skills are tried, in order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from gdbench.errors import PolicySetupError, did_you_mean
+from gdbench.geometry import quat_to_mat, rot_z
+from gdbench.policies.base import Requirements, TaskInfo
+from gdbench.policies.expert.articulated import TableJoints
+from gdbench.policies.expert.kitchen import KitchenJoints
+from gdbench.policies.expert.motion import HOME, JOINT_SKILLS, OPEN, Goal, Hand, Phase, Scene, Step
+from gdbench.policies.expert.place import PickPlace
+from gdbench.policies.expert.push import Push
+
+
+class JointSkills(Protocol):
+    """A set of joint skills: a step for the goal, or None when another set serves it."""
+
+    def step(self, scene: Scene, hand: Hand, ph: Phase, goal: Goal, pos: np.ndarray, rot: np.ndarray
+             ) -> Step | None: ...
+
+
+@dataclass(frozen=True)
+class Robot:
+    """How the expert drives one family's robot and which of its skills apply."""
+
+    action_dim: int
+    base_action: tuple[float, ...]  # the action's leading entries the arm's 7 follow (a mobile base's)
+    home_at_start: bool  # home is where the hand starts (a mobile robot's stand), not HOME
+    kitchen_fixtures: bool  # RoboCasa-style fixtures: cavities entered (and emptied) from the front
+    joint_skills: tuple[Callable[[], JointSkills], ...]  # tried in order for a joint goal
+
+
+ROBOTS: dict[str, Robot] = {
+    "libero": Robot(7, (), home_at_start=False, kitchen_fixtures=False, joint_skills=(TableJoints,)),
+    # PandaOmron: base still (arm mode), torso held
+    "robocasa": Robot(12, (0.0, 0.0, 0.0, 0.0, -1.0), home_at_start=True, kitchen_fixtures=True,
+                      joint_skills=(KitchenJoints, TableJoints)),
+}
+RELATION_GOALS = ("On", "In")
+
+
+class ExpertTaskError(PolicySetupError, ValueError):
+    """A task the scripted expert cannot serve (its family, action size or a goal predicate)."""
+
+
+class ScriptedExpert:
+    """Privileged scripted expert (see the package docstring)."""
+
+    requirements = Requirements(cameras=(), privileged=True, replan_every=1)
+
+    def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0) -> None:
+        self.carry_clearance = float(carry_clearance)
+        self.noise = float(noise)
+        self.base_seed = int(seed)
+        self.task: TaskInfo | None = None
+
+    def reset(self, task: TaskInfo) -> None:
+        robot = ROBOTS.get(task.family)
+        if robot is None:
+            raise ExpertTaskError(f"the scripted expert serves the families {', '.join(ROBOTS)}, not "
+                                  f"{task.family!r}{did_you_mean(task.family, ROBOTS)} (task {task.task})")
+        for g in task.goal:
+            if g[0] not in (*RELATION_GOALS, "Away", *JOINT_SKILLS):
+                raise ExpertTaskError(f"the scripted expert has no skill for predicate {g[0]!r} (task {task.task})")
+        if task.action_dim != robot.action_dim:
+            raise ExpertTaskError(f"the scripted expert drives the {task.family} robot with a {robot.action_dim}-D "
+                                  f"action, but task {task.task} has a {task.action_dim}-D one")
+        self.robot = robot
+        self.away = any(g[0] == "Away" for g in task.goal)
+        self.goals = tuple(g for g in task.goal if g[0] != "Away")
+        self.task = dataclasses.replace(task, goal=self.goals)
+        self.rng = np.random.default_rng(task.seed)
+        self.goal_index = 0
+        self.phase = Phase()
+        self.hand: Hand | None = None
+        self.pick = PickPlace(self.carry_clearance, robot.kitchen_fixtures)
+        self.push = Push()
+        self.joints = tuple(make() for make in robot.joint_skills)
+
+    def close(self) -> None:
+        pass
+
+    def act(self, obs: dict[str, Any]) -> np.ndarray:
+        assert self.task is not None, "reset(task) must be called before act()"
+        priv = obs["privileged"]
+        eef = np.asarray(priv["eef"], dtype=np.float64)
+        pos, rot = eef[:3], quat_to_mat(eef[3:])
+        if self.hand is None:
+            # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
+            self.hand = Hand(pos.copy() if self.robot.home_at_start else np.asarray(HOME, dtype=np.float64))
+        hand = self.hand
+        hand.rot = rot
+        if self.goal_index >= len(self.goals):
+            # done: hold, or (Away goals) take the hand back towards home and up
+            target = hand.home + np.array([-0.08, 0.0, 0.12]) if self.away else pos
+            r_des, grip = rot, OPEN
+        else:
+            target, r_des, grip = self._step(Scene(self.task.objects, priv), hand, pos, rot)
+            if self.phase.finished:
+                self.phase.finished = False
+                self.goal_index += 1
+        action = hand.servo(pos, rot, target, r_des, grip)
+        if self.noise > 0:
+            action[:6] += self.rng.normal(0.0, self.noise, 6)
+        action = np.clip(action, -1.0, 1.0)
+        if self.robot.base_action:
+            action = np.concatenate([self.robot.base_action, action])
+        return action[None]
+
+    def _step(self, scene: Scene, hand: Hand, pos: np.ndarray, rot: np.ndarray) -> Step:
+        """One step of the skill for the current goal; the orientation as a matrix."""
+        goal = Goal(*self.goals[self.goal_index], index=self.goal_index, goals=self.goals)
+        if goal.pred in JOINT_SKILLS:
+            for skills in self.joints:
+                step = skills.step(scene, hand, self.phase, goal, pos, rot)
+                if step is not None:
+                    return step
+            raise AssertionError(f"no joint skill for {goal}")  # the table's set serves every joint goal
+        skill = self.push if scene.objects[goal.subject]["grasp"] is None else self.pick
+        target, yaw, grip = skill.step(scene, hand, self.phase, goal, pos)
+        # a yaw about the top-down hand, or (while turning between skills) a full orientation
+        return target, yaw if isinstance(yaw, np.ndarray) else rot_z(yaw) @ hand.r0, grip
+
+
+__all__ = ["ROBOTS", "ExpertTaskError", "Robot", "ScriptedExpert"]
