@@ -6,18 +6,26 @@ import pytest
 
 import gdbench.sim  # noqa: F401 - headless GL backend first
 from gdbench.policies.baselines import RandomPolicy
-from gdbench.policies.scripted import ScriptedExpert
+from gdbench.policies.expert import ScriptedExpert
 from gdbench.protocol.episode import run_episode
 from gdbench.suites.init_states import manifest_path
 from gdbench.suites.registry import make_env
 from gdbench.suites.spec import load_suite
 
-CASES = [(s, t.name) for s in ("libero_spatial", "libero_object", "libero_goal", "libero_long") if manifest_path(s).is_file()
-         for t in load_suite(s).tasks]
+# the tasks the suite files declare: a task whose frozen states are missing fails, it does not vanish
+SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
+CASES = [(s, t.name) for s in SUITES for t in load_suite(s).tasks]
+
+
+def test_every_suite_declares_tasks_and_has_frozen_states() -> None:
+    for suite in SUITES:
+        assert load_suite(suite).tasks, suite
+        assert manifest_path(suite).is_file(), f"frozen init states of {suite} missing: {manifest_path(suite)}"
 
 
 @pytest.mark.parametrize(("suite", "task"), CASES)
 def test_expert_solves_task_and_random_does_not(suite: str, task: str) -> None:
+    assert manifest_path(suite).is_file(), f"frozen init states of {suite} missing"
     env = make_env(suite, task, cameras=())
     spec = env.task
     try:
