@@ -226,7 +226,7 @@ def test_long_suite_shape() -> None:
 
 def test_expert_closes_the_microwave_door_by_pushing_it() -> None:
     from gdbench.families.gym import make_env
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
 
     env = make_env("libero_long", "mug_microwave_close", cameras=())

@@ -126,7 +126,7 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
 
     from gdbench.errors import GdbenchError
     from gdbench.families import FAMILIES, family_of, load_task_states
-    from gdbench.policies.scripted import ScriptedExpert
+    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.scene import state_hash
 
