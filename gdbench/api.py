@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gdbench.errors import GdbenchError, UnknownNameError
+from gdbench.errors import GdbenchError, SettingError, UnknownNameError
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.results import EpisodeResult
@@ -140,7 +140,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             raise UnknownNameError(f"{name} mode", value, valid)
     for name, value in (("trials", trials), ("workers", workers), ("batch", batch), ("video_max", video_max)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value <= 0):
-            raise GdbenchError(f"{name} must be a positive integer, got {value!r}")
+            raise SettingError(name, f"{name} must be a positive integer, got {value!r}")
     store: RunStore | None = None
     if resume is not None:
         given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
@@ -166,7 +166,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     n_trials = trials or spec.trials
     for t in task_specs:
         if n_trials > t.trials:
-            raise GdbenchError(f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
+            raise SettingError("trials", f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
         load_task_states(t)  # fail now, not in a worker
     family = family_of(spec)
     req, batch = _check_policy(card, family.name, batch or 1)
@@ -215,8 +215,8 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
         req = probe.requirements
         check_policy_fits(req, family)
         if batch > 1 and not supports_batching(probe):
-            raise GdbenchError(f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so its "
-                               f"queries cannot be batched; run without batching")
+            raise SettingError("batch", f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so "
+                                        f"its queries cannot be batched; run without batching")
     finally:
         probe.close()
     return req, batch

@@ -94,6 +94,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     from tqdm import tqdm
 
     from gdbench.api import prepare_run
+    from gdbench.errors import SettingError
     from gdbench.policies.registry import parse_policy_args
     from gdbench.report.aggregate import aggregate
     from gdbench.report.load import load_episodes
@@ -106,10 +107,13 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
             raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
     elif not suite_name:
         raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
-    prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
-                           policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
-                           out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
-                           record=record_mode, resume=resume, run_id=run_id, label=label)
+    try:
+        prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
+                               policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
+                               out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
+                               record=record_mode, resume=resume, run_id=run_id, label=label)
+    except SettingError as e:  # name the option it came from
+        raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
     store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
     if prepared.resumed:
         click.echo(f"resuming {store.run_dir} ({prepared.done} episodes already done"

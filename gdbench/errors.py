@@ -10,6 +10,7 @@ The tree::
 
     GdbenchError
       UnknownNameError   (also a KeyError)     an unknown suite, task, policy, object, ... name
+      SettingError                             a run setting out of range (names the setting)
       SuiteError                               suite files and frozen trials
         SuiteFileError                         a mistake located by file, task and field
         InitStateError                         frozen init states missing, corrupt or stale
@@ -64,6 +65,14 @@ class UnknownNameError(GdbenchError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
+
+
+class SettingError(GdbenchError):
+    """A run setting out of range or not possible (``setting`` names it: ``trials``, ``batch``, ...)."""
+
+    def __init__(self, setting: str, message: str) -> None:
+        self.setting = setting
+        super().__init__(message)
 
 
 class SuiteError(GdbenchError):

@@ -1,6 +1,28 @@
-"""Test session set-up: gdbench selects the headless GL backend before any test module imports MuJoCo."""
+"""Test session set-up: gdbench selects the headless GL backend before any test module imports MuJoCo.
+
+Tiers: ``make test`` runs everything (CI); ``make test-fast`` (``-m "not slow"``) the unit tests and
+one real episode per suite family. A module listed in :data:`SLOW_MODULES` runs many real
+simulations, subprocesses or training steps and is marked ``slow`` as a whole; a new test module
+is fast unless listed here.
+"""
+
+from __future__ import annotations
+
+import pytest
 
 import gdbench.sim  # noqa: F401
+
+SLOW_MODULES = {
+    "test_ablate", "test_api", "test_articulated", "test_baselines", "test_cli_run", "test_demos",
+    "test_determinism", "test_env", "test_expert", "test_gaussiandream_train", "test_goal_scene", "test_kitchen",
+    "test_long_fixtures", "test_record", "test_remote", "test_workers",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.module is not None and item.module.__name__.rpartition(".")[2] in SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)
 
 
 def set_joint(env, key: str, value: float) -> None:
