@@ -22,7 +22,7 @@ from gdbench.record.frames import VIEW_SIZE
 
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.contract import TaskEnv as GdbenchEnv
+    from gdbench.sim.contract import TaskEnv
     from gdbench.suites.spec import TaskSpec
 
 VIDEO_MODES = ("none", "failures", "all")
@@ -34,7 +34,7 @@ class Recorder(Protocol):
 
     depth: bool  # whether its frames need depth
 
-    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None: ...
+    def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None: ...
 
     def wants_frame(self, step: int) -> bool: ...
 
@@ -42,7 +42,7 @@ class Recorder(Protocol):
 
     def on_query(self, step: int, obs: dict[str, Any], actions: np.ndarray) -> None: ...
 
-    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None: ...
+    def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None: ...
 
     def finish(self, result: EpisodeResult) -> Path | None: ...
 
@@ -60,21 +60,21 @@ class RecordingHook:
         self._last = -1
         self._where = ""
 
-    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None:
+    def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None:
         self._framed, self._last, self.written = -1, -1, []
         self._where = f"{task.suite}/{task.name} trial {trial}"
         self._each("start", env, task, trial)
 
-    def on_query(self, env: GdbenchEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None:
+    def on_query(self, env: TaskEnv, step: int, obs: dict[str, Any], actions: np.ndarray) -> None:
         self._frame(env, step)
         self._each("on_query", step, obs, actions)
 
-    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
+    def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
         self._last = step
         self._each("on_step", env, step, action, info)
         self._frame(env, step)
 
-    def finish(self, env: GdbenchEnv, result: EpisodeResult) -> None:
+    def finish(self, env: TaskEnv, result: EpisodeResult) -> None:
         if self._last >= 0:
             self._frame(env, self._last, force=True)  # the final state is always in the recordings
         for rec in list(self.recorders):
@@ -84,7 +84,7 @@ class RecordingHook:
         self.recorders = []
 
     # ------------------------------------------------------------------ internals
-    def _frame(self, env: GdbenchEnv, step: int, force: bool = False) -> None:
+    def _frame(self, env: TaskEnv, step: int, force: bool = False) -> None:
         if step <= self._framed:
             return
         wanting = [r for r in self.recorders if force or r.wants_frame(step)]

@@ -31,7 +31,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.contract import TaskEnv as GdbenchEnv
+    from gdbench.sim.contract import TaskEnv
     from gdbench.suites.spec import TaskSpec
 
 APPLICATION_ID = "gdbench"
@@ -60,7 +60,7 @@ class RerunRecorder:
         self.actions: list[np.ndarray] = []
         self.subgoals: dict[str, list[float]] = {}
 
-    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None:
+    def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None:
         import rerun as rr
 
         self.depth = bool(env.depth)
@@ -96,7 +96,7 @@ class RerunRecorder:
         self.rec.set_time_sequence(TIMELINE, step)
         self.rec.log("action_chunk", rr.Tensor(np.asarray(actions, dtype=np.float32), dim_names=("chunk", "action")))
 
-    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
+    def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
 
         self.step = step
         self.steps.append(step)
@@ -105,7 +105,7 @@ class RerunRecorder:
             self.subgoals.setdefault(entity_name(text), []).append(1.0 if held else 0.0)
         self._log_eef(env, strip=step % 2 == 0)
 
-    def _log_eef(self, env: GdbenchEnv, strip: bool = True) -> None:
+    def _log_eef(self, env: TaskEnv, strip: bool = True) -> None:
         import rerun as rr
 
         pos = env.eef_position()

@@ -21,7 +21,7 @@ from gdbench.paths import episode_video_path
 
 if TYPE_CHECKING:
     from gdbench.protocol.results import EpisodeResult
-    from gdbench.sim.contract import TaskEnv as GdbenchEnv
+    from gdbench.sim.contract import TaskEnv
     from gdbench.suites.spec import TaskSpec
 
 CONTROL_HZ = 20
@@ -127,7 +127,7 @@ class VideoRecorder:
         self.key: tuple[str, str, int] = ("", "", 0)
         self._held = 0
 
-    def start(self, env: GdbenchEnv, task: TaskSpec, trial: int) -> None:
+    def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None:
         self.views, self.held = [], []
         self.instruction, self.key = task.instruction, (task.suite, task.name, trial)
         self.n_goals = len(task.goal)
@@ -143,7 +143,7 @@ class VideoRecorder:
     def on_query(self, step: int, obs: dict[str, Any], actions: np.ndarray) -> None:
         pass
 
-    def on_step(self, env: GdbenchEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
+    def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
         self._held = sum(bool(v) for v in info["subgoals"].values())
 
     def finish(self, result: EpisodeResult) -> Path | None:

@@ -38,7 +38,7 @@ from gdbench.sim.scene import SceneObject, TableScene, state_hash
 from gdbench.suites.goals import AWAY_OBJECT, AWAY_PART
 
 if TYPE_CHECKING:
-    from gdbench.suites.spec import TabletopTask as TaskSpec
+    from gdbench.suites.spec import TabletopTask
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")
 INSTRUCTION_CHARSET = string.ascii_letters + string.digits + " ,.;:'-_()&/"
@@ -92,7 +92,7 @@ class GdbenchEnv(gym.Env):
 
     def __init__(
         self,
-        task: TaskSpec,
+        task: TabletopTask,
         init_states: np.ndarray | None = None,
         cameras: tuple[str, ...] | list[str] = CAMERAS,
         image_size: int | tuple[int, int] = 256,
@@ -146,7 +146,7 @@ class GdbenchEnv(gym.Env):
         self._init_hash = ""
 
     # ------------------------------------------------------------------ set-up
-    def _make_scene(self, task: TaskSpec) -> TableScene:
+    def _make_scene(self, task: TabletopTask) -> TableScene:
         """The robosuite scene of ``task`` (built once; trials restore states into it)."""
         return TableScene(tuple(SceneObject(o.name, o.model(), o.fixed_pose) for o in task.objects))
 

@@ -1,10 +1,10 @@
 """``KitchenEnv``: a RoboCasa-style kitchen task as a Gymnasium environment (PandaOmron).
 
-The task's kitchens (its :attr:`~gdbench.suites.spec.TaskSpec.scenes`) are built lazily, once
+The task's kitchens (its :attr:`~gdbench.suites.kitchen.KitchenTask.scenes`) are built lazily, once
 each, and kept: trial ``i`` restores its frozen state into the scene it is set in
-(:meth:`TaskSpec.scene_of`). A fresh scene (``reset`` without a trial) uses the ``scene`` option
+(:meth:`KitchenTask.scene_of`). A fresh scene (``reset`` without a trial) uses the ``scene`` option
 (default 0). Each kitchen holds one instance of every kind a task's object comes in (scene names
-``obj__apple``, ``obj__lemon``, ...); a trial's state puts its kind (:meth:`TaskSpec.kinds_of`)
+``obj__apple``, ``obj__lemon``, ...); a trial's state puts its kind (:meth:`KitchenTask.kinds_of`)
 in the kitchen and the others on the floor behind the kitchen's wall, out of every camera's
 sight, and the env casts the instance in the kitchen as the task's ``obj`` (predicates,
 privileged poses, the instruction) whenever a state is restored.
@@ -40,7 +40,7 @@ from gdbench.sim.placement import DROP, footprint
 from gdbench.sim.scene import Arena, SceneObject, TableScene
 
 if TYPE_CHECKING:
-    from gdbench.suites.kitchen import KitchenTask as TaskSpec
+    from gdbench.suites.kitchen import KitchenTask
 
 KITCHEN_CAMERAS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
 # where the instances of an object's kinds a trial does not use wait: on the floor behind the
@@ -85,14 +85,14 @@ class KitchenEnv(GdbenchEnv):
     noop_action = NOOP
     view_cameras = ("robot0_agentview_left", "robot0_eye_in_hand")
 
-    def __init__(self, task: TaskSpec, init_states: np.ndarray | None = None,
+    def __init__(self, task: KitchenTask, init_states: np.ndarray | None = None,
                  cameras: tuple[str, ...] | list[str] = KITCHEN_CAMERAS, image_size: int | tuple[int, int] = 128,
                  depth: bool = False, privileged: bool = True, render_mode: str | None = None) -> None:
         if not task.scenes:
             raise ValueError(f"{task.suite}/{task.name} is not a kitchen task (it has no scenes)")
         self.kitchen_task = task
         self._built: dict[int, TableScene] = {}
-        self._cast: dict[tuple, tuple[TaskSpec, dict[str, str], list]] = {}
+        self._cast: dict[tuple, tuple[KitchenTask, dict[str, str], list]] = {}
         self._scene_index = 0
         first = task.for_trial(0)
         self._instances = {o.name: _instance(o.name, o.kind) for o in first.objects if not o.fixture}
@@ -109,7 +109,7 @@ class KitchenEnv(GdbenchEnv):
         self.init_states = init_states
 
     # ------------------------------------------------------------------ scenes
-    def _make_scene(self, task: TaskSpec) -> TableScene:
+    def _make_scene(self, task: KitchenTask) -> TableScene:
         k = task.kitchen
         kinds = dict(self.kitchen_task.variants)
         objs = []
@@ -188,7 +188,7 @@ class KitchenEnv(GdbenchEnv):
         base = (-k.back + float(rng.uniform(-k.jitter, k.jitter)), k.robot_y + float(rng.uniform(-k.jitter, k.jitter)), 0.0)
         return scene.compose_state(poses, joints, base=base)
 
-    def _sample_objects(self, task: TaskSpec, rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    def _sample_objects(self, task: KitchenTask, rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         top = task.kitchen.counter[2]
         fixtures = {o.name: o for o in task.objects if o.fixture}
         placed = []
