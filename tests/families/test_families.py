@@ -10,6 +10,7 @@ import pytest
 
 from gdbench.errors import UnknownNameError
 from gdbench.families import FAMILIES, family_of, get_family, load_suite, open_task
+from gdbench.families.init_states import states_dir
 from gdbench.paths import suites_dir
 from gdbench.policies.registry import load_card, make_policy
 from gdbench.protocol.episode import run_episode, task_info
@@ -21,6 +22,22 @@ SUITE_FILES = sorted(suites_dir().glob("*.toml"))
 ONE_PER_FAMILY = {"libero": ("libero_spatial", "on_stove", "scripted"),
                   "robocasa": ("robocasa_h50", "OpenSingleDoor", "scripted"),
                   "metaworld": ("metaworld_mt10", "reach", "metaworld-expert")}
+
+
+SHIPPED = {"libero_spatial": 10, "libero_object": 10, "libero_goal": 10, "libero_long": 10, "robocasa_h50": 24,
+           "metaworld_mt10": 10, "metaworld_mt50": 50}
+
+
+def test_the_shipped_suites_and_their_frozen_trials_exist() -> None:
+    """Tests built from the suite files would vanish with a missing file: this one fails instead."""
+    assert {p.stem for p in SUITE_FILES} >= set(SHIPPED), f"suite files missing from {suites_dir()}"
+    for name, n_tasks in SHIPPED.items():
+        suite = load_suite(name)
+        assert len(suite.tasks) == n_tasks, name
+        manifest = states_dir(name).parent / f"{name}.json"
+        assert manifest.is_file(), manifest
+        for t in suite.tasks:
+            assert (states_dir(name) / f"{t.name}.npz").is_file(), (name, t.name)
 
 
 def test_every_suite_file_names_a_registered_family() -> None:

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
 import gdbench.sim  # noqa: F401 - selects the headless GL backend before MuJoCo loads
-from gdbench.families import available_suites, load_suite
+from gdbench.families import available_suites, family_of, load_suite
 from gdbench.families.gym import make_env, register_envs
 from gdbench.families.init_states import manifest_path, states_dir
 from gdbench.policies.registry import load_card, make_policy
@@ -44,11 +44,8 @@ def test_every_task_is_registered() -> None:
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_check_env(env_id: str) -> None:
     suite = _suite_of(env_id)
-    if not _has_states(suite):
-        pytest.skip(f"{suite} has no frozen init states yet")
-    family = load_suite(suite).family
-    cams = {"libero": BOTH, "robocasa": ("robot0_agentview_left", "robot0_eye_in_hand")}.get(
-        family, ("corner", "gripperPOV"))  # Meta-World's cameras
+    assert _has_states(suite), f"{suite} has no frozen init states (gdbench plan --suite {suite} --write)"
+    cams = family_of(load_suite(suite)).robot.video_views  # two of each family's robot's cameras
     wrapped = gym.make(env_id, cameras=cams, image_size=32)
     env = wrapped.unwrapped
     try:

@@ -25,8 +25,7 @@ SHIPPED = [
 
 @pytest.mark.parametrize(("name", "budget", "pattern"), SHIPPED, ids=[s[0] for s in SHIPPED])
 def test_shipped_suite_loads(name: str, budget: int, pattern: re.Pattern[str]) -> None:
-    if not (SUITES / f"{name}.toml").is_file():
-        pytest.skip(f"{name}.toml is not written yet")
+    assert (SUITES / f"{name}.toml").is_file(), f"{name}.toml is missing from {SUITES}"
     suite = load_suite(name)
     assert suite.name == name
     assert name in available_suites()
@@ -62,8 +61,6 @@ def test_spatial_goal_and_fixtures() -> None:
 
 
 def test_object_goals_use_basket() -> None:
-    if not (SUITES / "libero_object.toml").is_file():
-        pytest.skip("libero_object.toml is not written yet")
     suite = load_suite("libero_object")
     for t in suite.tasks:
         assert len(t.goal) == 1
