@@ -1,0 +1,283 @@
+"""``gdbench run``, ``gdbench ablate`` and ``gdbench replay``: evaluations and stored episodes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+from gdbench.cli.base import cli, positive
+from gdbench.cli.training import model_config
+from gdbench.paths import results_dir
+from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
+
+
+@cli.command()
+@click.option("--suite", "suite_name", help="Suite to evaluate (see `gdbench list suites`).")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
+@click.option("--trials", type=int, callback=positive, help="Trials per task (default: the suite's, 50).")
+@click.option("--policy", "policy_name", default="scripted", show_default=True,
+              help="Policy card name or path to a card .toml (see `gdbench list policies`).")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE", help="Override a card parameter.")
+@click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed for stochastic policies.")
+@click.option("--workers", type=int, callback=positive, help="Worker processes (default: all cores).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
+@click.option("--batch", type=int, callback=positive, help="Episodes of a task each worker runs at once, their "
+              "policy queries answered in one batched call (policies with act_batch; default 1).")
+@click.option("--save-actions/--no-save-actions", default=True, show_default=True,
+              help="Keep each episode's actions in the run (actions/), for the replay policy.")
+@click.option("--video", type=click.Choice(VIDEO_MODES), help="Write mp4s of the agent and wrist views with the "
+              "instruction and outcome to videos/<suite>/<task>/ (default: none; a resumed run keeps its own).")
+@click.option("--video-max", type=int, callback=positive, help="At most this many videos per task, the lowest "
+              "trials (default 5).")
+@click.option("--record", "record_mode", type=click.Choice(RECORD_MODES), help="'rerun': one .rrd per episode in "
+              "recordings/<suite>/<task>/ (cameras, eef path, actions, chunks, subgoals, outcome; default: none).")
+@click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
+              "that ended with an error are run again.")
+@click.option("--run-id", hidden=True, help="Name of the new run (default: <time>-<suite>-<policy>-<random>).")
+@click.option("--label", hidden=True, help="Policy name in tables (default: the card's name).")
+def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
+        policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
+        batch: int | None, save_actions: bool, video: str | None, video_max: int | None,
+        record_mode: str | None, resume: str | None, run_id: str | None = None,
+        label: str | None = None) -> None:
+    """Evaluate a policy on a suite: every task x trial, results appended as they finish.
+
+    Recording (``--video``, ``--record``) renders extra views but never changes an outcome. The
+    same run from Python: :func:`gdbench.evaluate`.
+    """
+    from tqdm import tqdm
+
+    from gdbench.api import prepare_run
+    from gdbench.errors import SettingError
+    from gdbench.policies.registry import parse_policy_args
+    from gdbench.report.aggregate import aggregate
+    from gdbench.report.load import load_episodes
+    from gdbench.report.pipeline import suite_summary
+
+    if resume:
+        given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
+                                          ("--policy-arg", policy_args), ("--batch", batch)) if value]
+        if given:
+            raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
+    elif not suite_name:
+        raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
+    try:
+        prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
+                               policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
+                               out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
+                               record=record_mode, resume=resume, run_id=run_id, label=label)
+    except SettingError as e:  # name the option it came from
+        raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
+    store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
+    if prepared.resumed:
+        click.echo(f"resuming {store.run_dir} ({prepared.done} episodes already done"
+                   + (f", {prepared.retried} that ended with an error run again)" if prepared.retried else ")"))
+    click.echo(f"run {store.run_id}: {cfg.suite}, {len(cfg.tasks)} tasks x {cfg.trials} trials, policy "
+               f"{prepared.policy_name} (convention {cfg.observation['convention']['name']}), {prepared.workers} workers"
+               + (f", batches of {cfg.batch}" if cfg.batch > 1 else "") + f" -> {store.run_dir}")
+    if rec.video != "none" or rec.record != "none":
+        click.echo("recording: " + ", ".join(
+            ([f"videos ({rec.video}, at most {rec.video_max} per task)"] if rec.video != "none" else [])
+            + (["rerun .rrd per episode"] if rec.record != "none" else [])))
+    counts = {"success": 0, "errors": 0}
+    t0 = time.time()
+    bar = tqdm(total=len(prepared.jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
+
+    def progress(result: Any) -> None:
+        counts["success"] += result.success
+        counts["errors"] += result.error is not None
+        bar.update(1)
+        bar.set_postfix(success=f"{counts['success']}/{bar.n}", errors=counts["errors"])
+
+    try:
+        prepared.execute(progress)
+    except KeyboardInterrupt:
+        bar.close()
+        click.echo(f"\ninterrupted; every finished episode is saved. Resume with: gdbench run --resume {store.run_dir}",
+                   err=True)
+        sys.exit(130)
+    bar.close()
+    click.echo(f"done in {time.time() - t0:.1f} s")
+    agg = aggregate(load_episodes([store.run_dir]))
+    click.echo(suite_summary(agg))
+    if counts["errors"]:
+        click.echo(f"{counts['errors']} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run "
+                   f"them again with: gdbench run --resume {store.run_dir}", err=True)
+
+
+# ---------------------------------------------------------------------------- ablate
+
+
+@cli.command()
+@click.option("--spec", "spec_name", required=True, help="Ablation spec: a name in ablations/ or a .toml path.")
+@click.option("--suite", "suites", multiple=True, help="Only these of the spec's suites (repeatable).")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: the spec's, else all).")
+@click.option("--trials", type=int, callback=positive, help="Trials per task (default: the spec's, else the suite's).")
+@click.option("--workers", type=int, callback=positive, help="Worker processes (default: all cores).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
+@click.option("--report-only", is_flag=True, help="Only build the grid from the runs that exist.")
+@click.option("--train", "train_variants", is_flag=True,
+              help="Train every variant natively first (gdbench train on --data, the same seed and steps; the "
+                   "variant's switches pick the objective), then evaluate its checkpoint in-process.")
+@click.option("--data", "data_dir", type=click.Path(exists=True), help="With --train: the demos folder.")
+@click.option("--steps", type=int, default=3000, show_default=True, callback=positive,
+              help="With --train: optimiser steps per variant.")
+@click.option("--threads", type=int, default=1, show_default=True, callback=positive,
+              help="With --train: torch CPU threads.")
+@click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
+              help="With --train: override a model size of the small preset (JSON value).")
+@click.pass_context
+def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: tuple[str, ...], trials: int | None,
+           workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
+           steps: int, threads: int, model_sets: tuple[str, ...]) -> None:
+    """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
+    from gdbench.errors import GdbenchError
+    from gdbench.paths import ablations_dir, reference_dir
+    from gdbench.protocol.store import RunStore
+    from gdbench.report.ablation import load_spec
+    from gdbench.report.pipeline import ablation_report
+
+    path = Path(spec_name)
+    if path.suffix != ".toml":
+        path = ablations_dir() / f"{spec_name}.toml"
+        if not path.is_file():
+            from gdbench.errors import UnknownNameError
+
+            raise UnknownNameError("ablation spec", spec_name, [p.stem for p in ablations_dir().glob("*.toml")])
+    spec = load_spec(path)
+    bad = [s for s in suites if s not in spec.suites]
+    if bad:
+        raise click.BadParameter(f"{bad} not in the spec's suites ({', '.join(spec.suites)})", param_hint="--suite")
+    spec = dataclasses.replace(spec, suites=tuple(suites) or spec.suites, tasks=tuple(tasks) or spec.tasks,
+                               trials=trials or spec.trials)
+    root = Path(out) if out else results_dir()
+    if train_variants and not report_only:
+        if not data_dir:
+            raise click.BadParameter("--train needs --data DIR (demos from gdbench demos + gdbench sidecars)",
+                                     param_hint="--data")
+        model_cfg = model_config("small", model_sets)
+        spec = dataclasses.replace(spec, variants=tuple(
+            _train_ablation_variant(spec.name, v, Path(data_dir), root, steps, threads, model_cfg)
+            for v in spec.variants))
+    run_dirs = []
+    for v in spec.variants:
+        for suite in spec.suites:
+            rdir = root / "runs" / spec.run_id(v.name, suite)
+            if report_only:
+                if (rdir / "run.json").is_file():
+                    run_dirs.append(rdir)
+                continue
+            click.echo(f"== {spec.name}: variant {v.name} on {suite}")
+            if (rdir / "run.json").is_file():
+                cfg = RunStore.open(rdir).run_config
+                want_tasks = tuple(spec.tasks) if spec.tasks else None
+                if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
+                    raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
+                                       f"ablation asks for other ones. Delete that run or choose another --out")
+                ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers)
+            else:
+                ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
+                           policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
+                           policy_seed=v.seed, workers=workers, out=str(root), run_id=rdir.name,
+                           label=spec.label(v.name))
+            run_dirs.append(rdir)
+    if not run_dirs:
+        raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
+                           f"{spec_name}` first")
+    click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir()).output, nl=False)
+
+
+def _train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
+                            model_cfg: Any) -> Any:
+    """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
+    runs that checkpoint through the gaussiandream-native card."""
+    import torch
+    from tqdm import tqdm
+
+    from gdbench.errors import GdbenchError
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
+    from gdbench.models.gaussiandream.train import train as run_training
+
+    torch.set_num_threads(threads)
+    ckpt = root / "checkpoints" / spec / v.name
+    cfg = TrainConfig(variant="full", steps=steps, seed=v.seed, switches=switches_for(v.on))
+    done = 0
+    if (ckpt / "checkpoint.json").is_file():
+        meta = read_meta(ckpt)
+        if int(meta["train"]["steps"]) != steps:
+            raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
+                               f"--steps {meta['train']['steps']} or delete it")
+        done = int(meta["step"])
+    if done < steps:
+        click.echo(f"== {spec}: training variant {v.name} ({', '.join(v.on) or 'no Gaussian objective'}) "
+                   f"-> {ckpt}")
+        bar = tqdm(total=steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
+        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0,
+                     progress=lambda logs: bar.update(1))
+        bar.close()
+    return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
+
+
+# ---------------------------------------------------------------------------- replay
+
+
+@cli.command()
+@click.argument("run_ref", metavar="RUN")
+@click.option("--task", "task_name", required=True, help="Task of the episode (one of the run's tasks).")
+@click.option("--trial", type=click.IntRange(min=0), required=True, help="Trial index of the episode.")
+@click.option("--out", type=click.Path(dir_okay=False), help="Where to write the .rrd (default: "
+              "RUN/recordings/<suite>/<task>/<trial>.rrd).")
+@click.option("--open", "open_viewer", is_flag=True, help="Also open the recording in the rerun viewer (needs a "
+              "display; headless, the file is only written).")
+def replay(run_ref: str, task_name: str, trial: int, out: str | None, open_viewer: bool) -> None:
+    """Re-run a stored episode from its recorded actions and write its rerun recording (.rrd).
+
+    RUN is a run directory or a run id under results/runs/. The replay must end exactly as the
+    stored episode did; if it does not, that is reported and the exit code is 1.
+    """
+    import shutil
+    import subprocess
+
+    from gdbench.api import check_rerun
+    from gdbench.protocol.replay import replay_episode
+
+    check_rerun()
+    rdir = Path(run_ref)
+    if not (rdir / "run.json").is_file() and (results_dir() / "runs" / run_ref / "run.json").is_file():
+        rdir = results_dir() / "runs" / run_ref
+    rep = replay_episode(rdir, task_name, trial, out)
+    r = rep.result
+    outcome = f"error {r.error.type}: {r.error.message}" if r.error else ("success" if r.success else "failure")
+    click.echo(f"replayed {r.suite}/{r.task} trial {r.trial}: {outcome} after {r.steps} steps")
+    for p in rep.written:
+        click.echo(f"wrote {p}")
+    if not any(p.suffix == ".rrd" for p in rep.written):
+        click.echo("the recording could not be written (see the warning above)", err=True)
+        sys.exit(1)
+    if rep.stored is None:
+        click.echo("note: the run has no stored record of this episode to compare with", err=True)
+    elif not rep.reproduced:
+        s = rep.stored
+        click.echo(f"warning: the replay differs from the stored episode (stored: success={s.success}, steps={s.steps},"
+                   f" final state {s.final_state_hash[:12]}; replay: success={r.success}, steps={r.steps}, final "
+                   f"state {r.final_state_hash[:12]})", err=True)
+        sys.exit(1)
+    else:
+        click.echo("identical to the stored episode (success, steps, final state hash)")
+    if open_viewer:
+        rrd = next(p for p in rep.written if p.suffix == ".rrd")
+        viewer = shutil.which("rerun")
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or viewer is None:
+            click.echo(f"no display or rerun viewer here; open it elsewhere with: rerun {rrd}", err=True)
+        else:
+            subprocess.Popen([viewer, str(rrd)], start_new_session=True)
+
+
+# ---------------------------------------------------------------------------- demos

@@ -1,0 +1,113 @@
+"""``gdbench report tables|plots|all|compare``: the report pipeline's commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from gdbench.cli.base import cli
+from gdbench.cli.evaluation import ablate
+from gdbench.paths import results_dir
+
+
+@cli.group()
+def report() -> None:
+    """Tables, plots and paired comparisons from stored runs."""
+
+
+def _formats(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    from gdbench.report.render import FORMATS
+
+    chosen = tuple(f.strip() for f in value.split(",") if f.strip())
+    bad = [f for f in chosen if f not in FORMATS]
+    if bad or not chosen:
+        raise click.BadParameter(f"unknown format(s) {bad or value!r}; valid: {', '.join(FORMATS)} "
+                                 f"(comma-separated)")
+    return chosen
+
+
+@report.command("tables")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--out", type=click.Path(), help="Output folder (default: results/tables).")
+@click.option("--format", "formats", default="csv,md,tex,html", show_default=True, callback=_formats,
+              help="Formats of the paper-layout tables (comma-separated: csv, md, tex, html).")
+@click.option("--ci", is_flag=True, help="Show the 95% Wilson interval in every measured cell.")
+@click.option("--reference", default="paper", show_default=True,
+              help="Published rows printed beside measured ones: 'paper' (results/reference/), 'none', or a folder "
+                   "of reference CSVs.")
+def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ...], ci: bool,
+                  reference: str) -> None:
+    """Success tables: the LIBERO table (Spatial/Object/Goal/Long/Average) with the paper's reported
+    rows, group tables for suites with report groups, per-task tables, and flat CSV/Markdown data."""
+    from gdbench.paths import reference_dir
+    from gdbench.report.pipeline import tables_report
+
+    if reference == "none":
+        ref_dir = None
+    elif reference == "paper":
+        ref_dir = reference_dir()
+    else:
+        ref_dir = Path(reference)
+        if not ref_dir.is_dir():
+            raise click.BadParameter(f"{reference!r} is not a folder (use 'paper', 'none' or a folder of CSVs)",
+                                     param_hint="--reference")
+    rep = tables_report([Path(r) for r in runs] or [results_dir() / "runs"],
+                        Path(out) if out else results_dir() / "tables", formats, ci, ref_dir)
+    click.echo(rep.output, nl=False)
+
+
+@report.command("plots")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--suite", "suites", multiple=True, help="Only these suites (default: every suite in the runs).")
+@click.option("--out", type=click.Path(), help="Output folder (default: results/plots).")
+def report_plots(runs: tuple[str, ...], suites: tuple[str, ...], out: str | None) -> None:
+    """Per-task success bars with 95% interval whiskers, one colour per policy (PNG and PDF)."""
+    from gdbench.report.pipeline import plots_report
+
+    rep = plots_report([Path(r) for r in runs] or [results_dir() / "runs"],
+                       Path(out) if out else results_dir() / "plots", list(suites))
+    click.echo(rep.output, nl=False)
+
+
+@report.command("all")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs "
+              "(default: results/runs).")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root to write tables/, plots/ and "
+              "ablations/ into (default: results/).")
+@click.option("--ci", is_flag=True, help="Show the 95% Wilson interval in every measured cell.")
+@click.pass_context
+def report_all(ctx: click.Context, runs: tuple[str, ...], out: str | None, ci: bool) -> None:
+    """Everything at once: tables (with the paper's rows), plots, and the grid of every ablation in
+    ablations/ whose runs exist under the results root."""
+    from gdbench.paths import ablations_dir
+
+    root = Path(out) if out else results_dir()
+    run_args = runs or (str(root / "runs"),)
+    from gdbench.report.render import FORMATS
+
+    ctx.invoke(report_tables, runs=run_args, out=str(root / "tables"), ci=ci, formats=FORMATS)
+    ctx.invoke(report_plots, runs=run_args, out=str(root / "plots"))
+    for spec in sorted(ablations_dir().glob("*.toml")):
+        from gdbench.report.ablation import load_spec
+
+        s = load_spec(spec)
+        if any((root / "runs" / s.run_id(v.name, suite)).is_dir() for v in s.variants for suite in s.suites):
+            ctx.invoke(ablate, spec_name=str(spec), out=str(root), report_only=True)
+
+
+@report.command("compare")
+@click.argument("run_a", type=click.Path())
+@click.argument("run_b", type=click.Path())
+@click.option("--out", type=click.Path(), help="Also write compare.csv and compare.md into this folder.")
+def report_compare(run_a: str, run_b: str, out: str | None) -> None:
+    """Paired comparison of two runs on the same trials: B - A with a 95% interval and McNemar's test."""
+    from gdbench.report.pipeline import compare_report
+
+    rep = compare_report(run_a, run_b, results_dir() / "runs", Path(out) if out else None)
+    click.echo(rep.output, nl=False)
+
+
+# ---------------------------------------------------------------------------- list

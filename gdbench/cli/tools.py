@@ -1,0 +1,158 @@
+"""``gdbench serve``, ``gdbench list``, ``gdbench plan`` and ``gdbench doctor``."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import click
+
+from gdbench.cli.base import cli
+
+
+@cli.command()
+@click.option("--policy", "policy_name", required=True, help="Policy card name, card .toml or module:factory.")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE", help="Override a card parameter.")
+@click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed the policy is built with.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind (0.0.0.0 to accept other machines; then set an API key).")
+@click.option("--port", type=click.IntRange(0, 65535), default=8000, show_default=True,
+              help="Port (0 picks a free one and prints it).")
+@click.option("--api-key", envvar="GDBENCH_API_KEY", default="", help="Require 'Authorization: Api-Key KEY' "
+              "(default: $GDBENCH_API_KEY; none when unset).")
+def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host: str, port: int,
+          api_key: str) -> None:
+    """Serve a gdbench policy over the openpi / GaussianDream websocket protocol (and /healthz)."""
+    import signal
+    import threading
+
+    from gdbench.errors import GdbenchError
+    from gdbench.policies.registry import load_card, make_policy, parse_policy_args
+    from gdbench.policies.server import PolicyServer
+
+    card = load_card(policy_name).with_overrides(parse_policy_args(policy_args))
+    try:
+        server = PolicyServer(lambda: make_policy(card, seed=policy_seed), card.name, card.adapter, host, port,
+                              api_key)
+    except OSError as e:
+        raise GdbenchError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
+    conv = server.requirements.convention
+    click.echo(f"serving policy {card.name} ({card.adapter}, convention {conv}) on ws://{server.host}:{server.port}"
+               f" (health: http://{server.host}:{server.port}/healthz"
+               + (", API key required)" if api_key else ")"), err=False)
+    if host not in ("127.0.0.1", "localhost", "::1") and not api_key:
+        click.echo(f"warning: listening on {host} without an API key: anyone who reaches it can query the policy",
+                   err=True)
+    sys.stdout.flush()
+    signal.signal(signal.SIGTERM, lambda *_: threading.Thread(target=server.shutdown, daemon=True).start())
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        server.shutdown()
+    click.echo(f"stopped after {server.requests} request(s)")
+
+
+# ---------------------------------------------------------------------------- report
+
+
+@cli.group("list")
+def list_() -> None:
+    """What exists: suites, tasks, policies."""
+
+
+@list_.command("suites")
+def list_suites() -> None:
+    from gdbench.families import available_suites, load_suite
+
+    for name in available_suites():
+        s = load_suite(name)
+        click.echo(f"{name:18s} {len(s.tasks):3d} tasks  budget {s.max_steps:4d} steps  {s.description}")
+
+
+@list_.command("tasks")
+@click.option("--suite", "suite_name", required=True, help="Suite name.")
+def list_tasks(suite_name: str) -> None:
+    from gdbench.families import load_suite
+
+    s = load_suite(suite_name)
+    for t in s.tasks:
+        click.echo(f"{t.name:24s} {t.instruction}")
+
+
+@list_.command("policies")
+def list_policies() -> None:
+    from gdbench.policies.registry import available_policies, load_card
+
+    for name in available_policies():
+        c = load_card(name)
+        click.echo(f"{name:21s} adapter={c.adapter:21s} {c.description}")
+
+
+# ---------------------------------------------------------------------------- plan
+
+
+@cli.command()
+@click.option("--suite", "suites", multiple=True, help="Suite(s) (default: all).")
+@click.option("--verify", "mode", flag_value="verify", default=True, help="Regenerate and compare (default).")
+@click.option("--write", "mode", flag_value="write", help="Regenerate and overwrite the frozen init states.")
+def plan(suites: tuple[str, ...], mode: str) -> None:
+    """Frozen init states: verify (regenerate and compare) or write them."""
+    from gdbench.families import available_suites, load_suite
+    from gdbench.families.init_states import verify_suite_states, write_suite_states
+
+    names = list(suites) or available_suites()
+    bad = 0
+    for name in names:
+        s = load_suite(name)
+        if mode == "write":
+            path = write_suite_states(s, progress=lambda t, n=name: click.echo(f"  {n}/{t}"))
+            click.echo(f"wrote {len(s.tasks)} x {s.trials} init states of {name}; manifest {path}")
+            continue
+        diffs = verify_suite_states(s, progress=lambda t: None)
+        if diffs:
+            bad += len(diffs)
+            for d in diffs:
+                where = f"{name}/{d.task}" + (f" trial {d.trial}" if d.trial is not None else "")
+                click.echo(f"DIFFERENT {where}: {d.message}")
+        else:
+            click.echo(f"ok {name}: {len(s.tasks)} tasks x {s.trials} trials identical to the committed states")
+    if bad:
+        sys.exit(1)
+
+
+# ---------------------------------------------------------------------------- doctor
+
+
+@cli.command()
+def doctor() -> None:
+    """Report the GL backend, versions, and a test render."""
+    from gdbench.sim.gl import select_backend
+
+    choice = select_backend()
+    click.echo(f"GL backend: {choice.backend} ({choice.reason})")
+    from gdbench.protocol.store import collect_versions
+
+    for k, v in collect_versions().items():
+        click.echo(f"  {k:10s} {v}")
+    import mujoco
+    import numpy as np
+
+    t0 = time.perf_counter()
+    try:
+        m = mujoco.MjModel.from_xml_string(
+            '<mujoco><worldbody><light pos="0 0 2"/><geom type="box" size=".2 .2 .2" rgba="1 0 0 1"/>'
+            '<camera name="c" pos="0 -1 0.3" xyaxes="1 0 0 0 0.3 1"/></worldbody></mujoco>')
+        r = mujoco.Renderer(m, 64, 64)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        r.update_scene(d, camera="c")
+        img = r.render()
+        r.close()
+    except Exception as e:  # noqa: BLE001 - doctor reports, it does not crash
+        click.echo(f"test render: FAILED ({type(e).__name__}: {e})")
+        click.echo(f"hint: {choice.hint()}")
+        sys.exit(1)
+    red = float(np.mean(img[..., 0] > 128))
+    click.echo(f"test render: ok, 64x64 in {1000 * (time.perf_counter() - t0):.0f} ms, red box covers {red:.0%}")
+    click.echo(json.dumps({"backend": choice.backend, "render_ok": True}))

@@ -1,0 +1,156 @@
+"""``gdbench demos``, ``gdbench sidecars`` and ``gdbench train``: data and the native model."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+from gdbench.cli.base import cli, positive
+
+
+@cli.command()
+@click.option("--suite", "suite_name", required=True, help="Suite whose tasks to demonstrate.")
+@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
+@click.option("--episodes", type=int, default=50, show_default=True, callback=positive,
+              help="Successful demos per task.")
+@click.option("--image-size", type=int, default=96, show_default=True, callback=positive,
+              help="Render size (the small native model's input size, 96; it must match the model's).")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for <suite>/<task>.hdf5.")
+def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int, out: str) -> None:
+    """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
+    the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file."""
+    from tqdm import tqdm
+
+    from gdbench.demos.record import record_task_demos
+    from gdbench.families import load_suite
+
+    suite = load_suite(suite_name)
+    specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
+    bar = tqdm(total=episodes * len(specs), unit="demo", dynamic_ncols=True, file=sys.stderr)
+    for t in specs:
+        path = record_task_demos(t, episodes, Path(out), size=image_size, progress=bar.update)
+        bar.write(f"{t.name}: {path}")
+    bar.close()
+
+
+@cli.command()
+@click.argument("demo_dir", type=click.Path(exists=True))
+def sidecars(demo_dir: str) -> None:
+    """Depth, optical-flow and pseudo scene-flow sidecars of every demo file under DEMO_DIR."""
+    from tqdm import tqdm
+
+    from gdbench.demos.sidecars import write_sidecars
+
+    root = Path(demo_dir)
+    files = [root] if root.is_file() else sorted(p for p in root.rglob("*.hdf5") if not p.name.endswith(".sidecars.hdf5"))
+    if not files:
+        raise click.BadParameter(f"no demo files (*.hdf5) under {demo_dir}; record some with `gdbench demos`")
+    bar = tqdm(unit="demo", dynamic_ncols=True, file=sys.stderr)
+    for f in files:
+        bar.write(f"{f.name}: {write_sidecars(f, progress=bar.update)}")
+    bar.close()
+
+
+# ---------------------------------------------------------------------------- train
+
+
+def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    from gdbench.models.gaussiandream.train import VARIANTS
+
+    if value not in VARIANTS:
+        raise click.BadParameter(f"unknown variant {value!r}; valid: {', '.join(VARIANTS)} (full: the whole "
+                                 f"objective; A-D: the paper's ablation rows; base: the policy without Z)")
+    return value
+
+
+def model_config(scale: str, sets: tuple[str, ...]) -> Any:
+    """The preset's GDConfig with ``--set FIELD=VALUE`` overrides (usage errors name the field)."""
+    from gdbench.errors import did_you_mean
+    from gdbench.models.gaussiandream.config import GDConfig
+    from gdbench.policies.registry import parse_policy_args
+
+    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
+    bad = [a for a in sets if "=" not in a]
+    if bad:
+        raise click.BadParameter(f"{bad[0]!r}: expected FIELD=VALUE", param_hint="--set")
+    overrides = parse_policy_args(sets)
+    for k in overrides:
+        if k not in fields:
+            raise click.BadParameter(f"unknown model field {k!r}{did_you_mean(k, sorted(fields))}; valid: "
+                                     f"{', '.join(sorted(fields))}", param_hint="--set")
+    try:
+        return GDConfig.from_dict({**GDConfig.preset(scale).to_dict(), **overrides})
+    except (TypeError, ValueError) as e:
+        raise click.BadParameter(str(e), param_hint="--set") from None
+
+
+@cli.command()
+@click.option("--data", "data_dir", required=True, type=click.Path(exists=True),
+              help="Demos folder (gdbench demos, with gdbench sidecars unless --variant base).")
+@click.option("--variant", default="full", show_default=True, callback=_train_variant,
+              help="full | A | B | C | D (the paper's ablation rows) | base (no Z, no Gaussian objective).")
+@click.option("--steps", type=int, default=3000, show_default=True, callback=positive, help="Optimiser steps.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Checkpoint folder.")
+@click.option("--scale", type=click.Choice(["small", "paper"]), default="small", show_default=True,
+              help="Model sizes: small (a CPU) or the paper's.")
+@click.option("--resume", is_flag=True, help="Continue the checkpoint in --out exactly where it stopped.")
+@click.option("--batch", type=int, default=16, show_default=True, callback=positive)
+@click.option("--lr", type=float, default=3e-4, show_default=True, help="Peak learning rate (AdamW).")
+@click.option("--stage1-fraction", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.25, show_default=True,
+              help="Share of the steps in Stage I (Gaussian objective only, horizons growing 1..5).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--task", "tasks", multiple=True, help="Only these tasks' demo files (repeatable).")
+@click.option("--max-demos", type=int, callback=positive, help="At most this many demos per task.")
+@click.option("--threads", type=int, default=1, show_default=True, callback=positive, help="torch CPU threads.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda / cuda:N when torch sees a GPU.")
+@click.option("--checkpoint-every", type=int, default=200, show_default=True, callback=positive)
+@click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
+              help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
+def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
+          stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int,
+          device: str, checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
+    """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
+    import torch
+    from tqdm import tqdm
+
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta
+    from gdbench.models.gaussiandream.train import train as run_training
+
+    model_cfg = model_config(scale, model_sets)
+    if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
+        raise click.BadParameter(f"{device!r} is not available here (torch {torch.__version__}, CUDA "
+                                 f"{'available' if torch.cuda.is_available() else 'not available'}); use cpu",
+                                 param_hint="--device")
+    torch.set_num_threads(threads)
+    cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed, stage1_fraction=stage1_fraction,
+                      render_batch=min(TrainConfig.render_batch, batch))
+    start = int(read_meta(Path(out))["step"]) if resume else 0
+    if resume:
+        steps = int(read_meta(Path(out))["train"]["steps"])
+    bar = tqdm(total=steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
+    stamps: list[float] = []  # after each step (the data loading before the first is not training)
+
+    def progress(logs: dict[str, float]) -> None:
+        stamps.append(time.perf_counter())
+        bar.update(1)
+        keys = ("stage", "loss", "action", "render", "depth", "flow", "render_future", "depth_future")
+        bar.set_postfix({k: (int(logs[k]) if k == "stage" else f"{logs[k]:.3f}") for k in keys if k in logs})
+
+    tr = run_training(Path(data_dir), Path(out), model_cfg, cfg, resume=resume,
+                      checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress,
+                      device=device)
+    bar.close()
+    rate = ""
+    if len(stamps) > 1:
+        dt = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
+        rate = f"; {dt:.2f} s per step, {tr.cfg.batch / dt:.1f} samples/s"
+    click.echo(f"{out}: variant {tr.cfg.variant}, step {tr.step}, {len(tr.data)} samples from "
+               f"{len(tr.data.demos)} demos{rate}")
+
+
+# ---------------------------------------------------------------------------- serve
