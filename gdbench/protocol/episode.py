@@ -18,6 +18,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -130,74 +131,27 @@ def episode_steps(
     (see the module docstring).
     """
     t_start = time.perf_counter()
-    convention = get_convention(req.convention)
     seed = policy_episode_seed(policy_seed, task.suite, task.name, trial)
-    policy_time = 0.0
-    calls = 0
+    progress = _Progress()
     steps = 0
     error: EpisodeError | None = None
     success = False
-    truth: dict[str, bool] = {}
-    ever: dict[str, bool] = {}
     init_hash = ""
-    executed: list[np.ndarray] = []
     record = _Guarded(recorder, f"{task.suite}/{task.name} trial {trial}")
     try:
-        truth = env.restore_trial({"trial": trial})["subgoals"]  # no render: nothing reads this frame
+        progress.saw(env.restore_trial({"trial": trial})["subgoals"])  # no render: nothing reads this frame
         init_hash = env.init_state_hash
-        ever = dict(truth)
         record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
     if error is None:
         try:
             _, dt = yield ("reset", task_info(task, seed, trial))
-            policy_time += dt
+            progress.policy_time += dt
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
     if error is None:
-        frames = _Frames(env, tuple(req.cameras), tuple(req.history))
-        chunk: list[np.ndarray] = []
-        done = False
-        where = "simulator"
-        try:
-            for _ in range(task.settle_steps):
-                _, done, _, info = env.advance(env.noop_action)
-            t = 0  # policy step counter (after settling)
-            while not done:
-                if not chunk:
-                    where = "policy"
-                    obs = env.observe(cameras=())
-                    if req.cameras:
-                        if t not in frames.frames:
-                            frames.capture(t)
-                        obs.update(frames.stacked(t))
-                    if not req.privileged:
-                        obs.pop("privileged", None)
-                    reply, dt = yield ("act", convention.encode(obs))
-                    actions = check_actions(reply, env.action_space.shape[0])
-                    policy_time += dt
-                    calls += 1
-                    chunk = list(actions[: req.replan_every])
-                    record("on_query", env, t, obs, actions)
-                    frames.plan(t, len(chunk))
-                    where = "simulator"
-                action = chunk.pop(0)
-                executed.append(action)
-                _, term, trunc, info = env.advance(action)
-                t += 1
-                truth = info["subgoals"]
-                for k, v in truth.items():
-                    ever[k] = ever.get(k, False) or v
-                if on_step is not None:
-                    on_step(env, info)
-                record("on_step", env, t, action, info)
-                done = term or trunc
-                if not done:
-                    frames.maybe_capture(t)
-            success = bool(info["success"])
-        except Exception as e:  # noqa: BLE001
-            error = EpisodeError(type(e).__name__, str(e), where, traceback.format_exc(limit=8))
+        success, error = yield from _settle_and_act(env, req, task, progress, on_step, record)
         steps = env.steps
     result = EpisodeResult(
         suite=task.suite,
@@ -210,17 +164,89 @@ def episode_steps(
         policy_seed=policy_seed,
         success=success and error is None,
         steps=steps,
-        subgoals=truth,
-        subgoals_ever=ever,
+        subgoals=progress.truth,
+        subgoals_ever=progress.ever,
         wall_time_s=time.perf_counter() - t_start,
-        policy_time_s=policy_time,
-        policy_calls=calls,
+        policy_time_s=progress.policy_time,
+        policy_calls=progress.calls,
         final_state_hash=env.state_hash() if error is None else "",
         error=error,
-        actions=np.array(executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
+        actions=np.array(progress.executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
     )
     record("finish", env, result)
     return result
+
+
+@dataclass
+class _Progress:
+    """What an episode has done so far: what its result reports."""
+
+    truth: dict[str, bool] = field(default_factory=dict)  # each subgoal now
+    ever: dict[str, bool] = field(default_factory=dict)  # each subgoal at any step
+    executed: list[np.ndarray] = field(default_factory=list)
+    policy_time: float = 0.0
+    calls: int = 0
+
+    def saw(self, truth: dict[str, bool]) -> None:
+        self.truth = truth
+        for k, v in truth.items():
+            self.ever[k] = self.ever.get(k, False) or v
+
+
+def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _Progress,
+                    on_step: Callable[[TaskEnv, dict[str, Any]], None] | None, record: _Guarded
+                    ) -> Generator[Request, tuple[Any, float], tuple[bool, EpisodeError | None]]:
+    """Settle with the robot's no-op action, then step the policy's chunks until the episode ends;
+    returns (success, error). An exception is an error of the policy or of the simulator,
+    whichever was running."""
+    convention = get_convention(req.convention)
+    frames = _Frames(env, tuple(req.cameras), tuple(req.history))
+    chunk: list[np.ndarray] = []
+    done = False
+    where = "simulator"
+    try:
+        for _ in range(task.settle_steps):
+            _, done, _, info = env.advance(env.noop_action)
+        t = 0  # policy step counter (after settling)
+        while not done:
+            if not chunk:
+                where = "policy"
+                obs = _observation(env, req, frames, t)
+                reply, dt = yield ("act", convention.encode(obs))
+                actions = check_actions(reply, env.action_space.shape[0])
+                progress.policy_time += dt
+                progress.calls += 1
+                chunk = list(actions[: req.replan_every])
+                record("on_query", env, t, obs, actions)
+                frames.plan(t, len(chunk))
+                where = "simulator"
+            action = chunk.pop(0)
+            progress.executed.append(action)
+            _, term, trunc, info = env.advance(action)
+            t += 1
+            progress.saw(info["subgoals"])
+            if on_step is not None:
+                on_step(env, info)
+            record("on_step", env, t, action, info)
+            done = term or trunc
+            if not done:
+                frames.maybe_capture(t)
+        return bool(info["success"]), None
+    except Exception as e:  # noqa: BLE001
+        return False, EpisodeError(type(e).__name__, str(e), where, traceback.format_exc(limit=8))
+
+
+def _observation(env: TaskEnv, req: Requirements, frames: _Frames, t: int) -> dict[str, Any]:
+    """The observation at policy step ``t``: state, the frames the policy reads (rendered only
+    now, or earlier for its history), privileged state only if it asks for it."""
+    obs = env.observe(cameras=())
+    if req.cameras:
+        if t not in frames.frames:
+            frames.capture(t)
+        obs.update(frames.stacked(t))
+    if not req.privileged:
+        obs.pop("privileged", None)
+    return obs
 
 
 def run_episode(
