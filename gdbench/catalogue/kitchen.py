@@ -19,8 +19,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from gdbench.catalogue.articulated import microwave, mug
 from gdbench.catalogue.model import RGBA, WHITE, Geom, Grasp, ObjectModel, Part, Region, open_box, ring, shift
-from gdbench.catalogue.tabletop import microwave, mug
 
 RGB = tuple[float, float, float]
 
