@@ -19,7 +19,7 @@ from dataclasses import replace
 
 import torch
 
-from gdbench.demos.sidecars import intrinsics
+from gdbench.geometry import intrinsics
 from gdbench.models.gaussiandream.config import GDConfig
 from gdbench.models.gaussiandream.data import scaled_intrinsics
 from gdbench.models.gaussiandream.decoder import GaussianDecoder, unproject
