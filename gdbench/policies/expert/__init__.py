@@ -6,7 +6,7 @@ the OSC_POSE controller with one closed-loop skill per goal: pick and place for 
 with the family's joint skills (:mod:`.articulated`, :mod:`.doors`, :mod:`.kitchen`). ``Away``
 goals are met last by taking the hand back towards home and up.
 
-What differs between families is one :class:`Robot` record per family (:data:`ROBOTS`): the
+What differs between families is one :class:`RobotSkills` record per family (:data:`ROBOTS`): the
 action layout (the kitchens' PandaOmron keeps its base still and its torso held), where "home"
 is, whether RoboCasa-style fixture rules apply (cavities entered and emptied from the front), and
 which joint skills are tried, in order.
@@ -39,7 +39,7 @@ class JointSkills(Protocol):
 
 
 @dataclass(frozen=True)
-class Robot:
+class RobotSkills:
     """How the expert drives one family's robot and which of its skills apply."""
 
     action_dim: int
@@ -49,10 +49,10 @@ class Robot:
     joint_skills: tuple[Callable[[], JointSkills], ...]  # tried in order for a joint goal
 
 
-ROBOTS: dict[str, Robot] = {
-    "libero": Robot(7, (), home_at_start=False, kitchen_fixtures=False, joint_skills=(TableJoints,)),
+ROBOTS: dict[str, RobotSkills] = {
+    "libero": RobotSkills(7, (), home_at_start=False, kitchen_fixtures=False, joint_skills=(TableJoints,)),
     # PandaOmron: base still (arm mode), torso held
-    "robocasa": Robot(12, (0.0, 0.0, 0.0, 0.0, -1.0), home_at_start=True, kitchen_fixtures=True,
+    "robocasa": RobotSkills(12, (0.0, 0.0, 0.0, 0.0, -1.0), home_at_start=True, kitchen_fixtures=True,
                       joint_skills=(KitchenJoints, TableJoints)),
 }
 RELATION_GOALS = ("On", "In")
@@ -141,4 +141,4 @@ class ScriptedExpert:
         return target, yaw if isinstance(yaw, np.ndarray) else rot_z(yaw) @ hand.r0, grip
 
 
-__all__ = ["ROBOTS", "ExpertTaskError", "Robot", "ScriptedExpert"]
+__all__ = ["ROBOTS", "ExpertTaskError", "RobotSkills", "ScriptedExpert"]
