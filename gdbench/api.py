@@ -77,6 +77,7 @@ class PreparedRun:
     done: int  # episodes already done (a resumed run)
     retried: int  # of the stored ones, those that ended with an error and run again
     policy_name: str = ""  # the card's name
+    convention: str = "gdbench"  # the observation convention the policy is served
 
     def execute(self, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
         """Run every missing episode, storing each as it finishes; ``on_result`` sees each one."""
@@ -194,7 +195,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         for t in task_specs for i in range(n_trials) if (spec.name, t.name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions, resume is not None, len(done), retried,
-                       card.name)
+                       card.name, req.convention)
 
 
 def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:

@@ -80,7 +80,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         click.echo(f"resuming {store.run_dir} ({prepared.done} episodes already done"
                    + (f", {prepared.retried} that ended with an error run again)" if prepared.retried else ")"))
     click.echo(f"run {store.run_id}: {cfg.suite}, {len(cfg.tasks)} tasks x {cfg.trials} trials, policy "
-               f"{prepared.policy_name} (convention {cfg.observation['convention']['name']}), {prepared.workers} workers"
+               f"{prepared.policy_name} (convention {prepared.convention}), {prepared.workers} workers"
                + (f", batches of {cfg.batch}" if cfg.batch > 1 else "") + f" -> {store.run_dir}")
     if rec.video != "none" or rec.record != "none":
         click.echo("recording: " + ", ".join(
