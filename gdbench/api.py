@@ -143,6 +143,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value <= 0):
             raise SettingError(name, f"{name} must be a positive integer, got {value!r}")
     store: RunStore | None = None
+    cfg: RunConfig | None = None
     if resume is not None:
         given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
                                           ("policy_args", policy_args), ("batch", batch)) if value]
@@ -172,7 +173,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     family = family_of(spec)
     req, batch = _check_policy(card, family.name, batch or 1)
     n_workers = workers or os.cpu_count() or 1
-    if store is None:
+    if store is None or cfg is None:
         config = RunConfig(
             suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
             policy=label or card.name, policy_card=card.path or policy, policy_adapter=card.adapter,
@@ -184,8 +185,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             recording=recording)
         store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json())
     else:
-        config = store.run_config
-        config = dataclasses.replace(config, recording=recording)
+        config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()
     retried = len(store.done_keys(include_errors=True)) - len(done)
     jobs = [

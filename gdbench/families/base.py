@@ -18,7 +18,7 @@ import numpy as np
 
 from gdbench.seeding import trial_seed
 from gdbench.sim.contract import TaskEnv
-from gdbench.suites.reader import SuiteContext, SuiteHead
+from gdbench.suites.reader import SuiteContext
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
 
@@ -51,7 +51,7 @@ class Family:
     description: str
     robot: Robot
     conventions: tuple[str, ...]  # observation conventions its robot can serve
-    parse: Callable[[SuiteContext, dict[str, Any], SuiteHead], SuiteSpec]
+    parse: Callable[[SuiteContext, dict[str, Any], SuiteSpec], SuiteSpec]
     env_class: Callable[..., TaskEnv]  # (task, init_states=None, cameras=..., image_size=..., depth=..., ...)
     # trial ``trial``'s frozen state drawn from ``seed``: (sampling env, task, trial, seed) -> state
     sample_state: Callable[[Any, TaskSpec, int, int], np.ndarray]

@@ -9,11 +9,11 @@ import numpy as np
 from gdbench.families.base import Family, Robot
 from gdbench.sim import metaworld_env as mw
 from gdbench.suites.metaworld import MetaWorldTask, parse_metaworld_suite
-from gdbench.suites.reader import SuiteContext, SuiteHead
+from gdbench.suites.reader import SuiteContext
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
 
-def _parse(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead) -> SuiteSpec:
+def _parse(ctx: SuiteContext, data: dict[str, Any], head: SuiteSpec) -> SuiteSpec:
     return parse_metaworld_suite(ctx, data, head, mw.env_names)
 
 

@@ -113,12 +113,14 @@ def run_info(store: RunStore) -> RunInfo:
     """What reports need of a run. The only function that reads the run's configuration: the typed
     :class:`~gdbench.protocol.config.RunConfig`; a run folder written by another tool with only a
     ``policy`` label in its config is read for that label alone."""
-    try:
-        cfg = store.run_config
-    except StoreError:
+    if not {"suite", "tasks", "trials"} <= store.config.keys():
         raw = store.config.get("policy")
         label = str(raw) if raw not in (None, "") else None
         return RunInfo(store.run_id, store.run_dir, _run_time(store), label, None, None)
+    try:
+        cfg = store.run_config
+    except StoreError as exc:  # a gdbench run whose configuration is damaged: say so, never guess
+        raise ReportError(str(exc)) from exc
     return RunInfo(store.run_id, store.run_dir, _run_time(store), cfg.policy or None, cfg.suite, cfg.protocol)
 
 

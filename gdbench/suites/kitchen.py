@@ -37,7 +37,6 @@ from gdbench.catalogue.kitchen import CABINET, CABINET_DOOR, HANDLE, KitchenStyl
 from gdbench.errors import choices_text, did_you_mean
 from gdbench.suites.reader import (
     SuiteContext,
-    SuiteHead,
     check_keys,
     get_field,
     kind_field,
@@ -137,7 +136,7 @@ def _number(ctx: Any, t: dict, key: str, where: str, task: str | None = None, de
     return float(get_field(ctx, t, key, (int, float), where, task, default))
 
 
-def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead) -> SuiteSpec:
+def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteSpec) -> SuiteSpec:
     """A kitchen suite (see the module docstring); every mistake names the file, task and field."""
     check_keys(ctx, data, {"suite", "kitchen", "fixtures", "scenes", "tasks"}, "", None)
     k = get_field(ctx, data, "kitchen", dict, "")
@@ -162,7 +161,7 @@ def parse_kitchen_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead
         raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
     seen: set[str] = set()
     tasks = [_task(ctx, t, i, seen, head, kinds, counter, scenes) for i, t in enumerate(raw_tasks)]
-    return head.suite(tasks)
+    return head.with_tasks(tasks)
 
 
 def _scene(ctx: SuiteContext, sc: Any, i: int, kinds: dict[str, str], counter: tuple[float, float, float]
@@ -203,7 +202,7 @@ def _scene(ctx: SuiteContext, sc: Any, i: int, kinds: dict[str, str], counter: t
     return sname, layout, style, poses
 
 
-def _task(ctx: SuiteContext, t: Any, i: int, seen: set[str], head: SuiteHead, kinds: dict[str, str],
+def _task(ctx: SuiteContext, t: Any, i: int, seen: set[str], head: SuiteSpec, kinds: dict[str, str],
           counter: tuple[float, float, float], scenes: list[tuple[str, int, KitchenStyle, dict[str, tuple[float, float, float]]]]) -> KitchenTask:
     """One ``[[tasks]]`` entry: the suite's task, with its concrete task in every scene."""
     name, version, max_steps, settle, trials, groups = (head.name, head.version, head.max_steps, head.settle_steps,

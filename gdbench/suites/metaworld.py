@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from gdbench.errors import choices_text, did_you_mean
-from gdbench.suites.reader import SuiteContext, SuiteHead, check_keys, get_field, task_head
+from gdbench.suites.reader import SuiteContext, check_keys, get_field, task_head
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
 
@@ -28,7 +28,7 @@ class MetaWorldTask(TaskSpec):
         return self.env
 
 
-def parse_metaworld_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead,
+def parse_metaworld_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteSpec,
                           env_names: Callable[[], list[str]]) -> SuiteSpec:
     """A Meta-World suite; ``env_names()`` lists the env names the installed package has."""
     check_keys(ctx, data, {"suite", "tasks"}, "", None)
@@ -51,4 +51,4 @@ def parse_metaworld_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHe
                                    trials=head.trials, group=group, env=env))
     if not tasks:
         raise ctx.err("a suite needs at least one [[tasks]] entry", None, "tasks")
-    return head.suite(tasks)
+    return head.with_tasks(tasks)

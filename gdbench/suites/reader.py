@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,32 +17,12 @@ from gdbench.catalogue import CATALOGUE, build_model
 from gdbench.errors import SuiteFileError, UnknownNameError, choices_text, did_you_mean
 from gdbench.paths import suites_dir
 from gdbench.suites.goals import Predicate, parse_predicate
-from gdbench.suites.spec import ObjectSpec, Placement, SuiteSpec, TaskSpec
+from gdbench.suites.spec import ObjectSpec, Placement, SuiteSpec
 
 NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 # RoboCasa's task names are CamelCase (PnPCounterToCab); gdbench's own are lower_snake_case
 CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
 HEAD_KEYS = {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups", "family"}
-
-
-@dataclass(frozen=True)
-class SuiteHead:
-    """The ``[suite]`` table every family shares, validated."""
-
-    name: str
-    version: str
-    description: str
-    path: Path
-    max_steps: int
-    settle_steps: int
-    trials: int
-    groups: tuple[str, ...]
-    family: str
-
-    def suite(self, tasks: list[TaskSpec] | tuple[TaskSpec, ...]) -> SuiteSpec:
-        """The suite of this head with its parsed ``tasks``."""
-        return SuiteSpec(self.name, self.version, self.description, self.path, self.max_steps, self.settle_steps,
-                         self.trials, tuple(tasks), self.groups, self.family)
 
 
 def available_suites(directory: Path | None = None) -> list[str]:
@@ -72,8 +51,9 @@ def read_suite_file(name_or_path: str | Path, directory: Path | None = None) -> 
     return data, path
 
 
-def parse_head(ctx: SuiteContext, data: dict[str, Any], families: tuple[str, ...]) -> SuiteHead:
-    """The validated ``[suite]`` table; ``families`` are the registered family names."""
+def parse_head(ctx: SuiteContext, data: dict[str, Any], families: tuple[str, ...]) -> SuiteSpec:
+    """The suite of the validated ``[suite]`` table, its tasks not read yet (its family's parser adds
+    them with :meth:`SuiteSpec.with_tasks`); ``families`` are the registered family names."""
     suite = get_field(ctx, data, "suite", dict, "")
     check_keys(ctx, suite, HEAD_KEYS, "suite.", None)
     name = get_field(ctx, suite, "name", str, "suite.")
@@ -96,7 +76,7 @@ def parse_head(ctx: SuiteContext, data: dict[str, Any], families: tuple[str, ...
     if family not in families:
         raise ctx.err(f"unknown family {family!r}{did_you_mean(family, families)}; valid: {', '.join(families)}",
                       None, "suite.family")
-    return SuiteHead(name, version, description, ctx.file, max_steps, settle, trials, tuple(groups), family)
+    return SuiteSpec(name, version, description, ctx.file, max_steps, settle, trials, (), tuple(groups), family)
 
 
 class SuiteContext:

@@ -11,7 +11,7 @@ imports a simulator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -153,6 +153,10 @@ class SuiteSpec:
     tasks: tuple[TaskSpec, ...]
     groups: tuple[str, ...] = ()  # report groups in table order (RoboCasa: Pick&Place, Doors/Drawers, Others)
     family: str = "libero"  # the family whose record reads, builds and freezes its tasks
+
+    def with_tasks(self, tasks: list[TaskSpec] | tuple[TaskSpec, ...]) -> SuiteSpec:
+        """This suite with its parsed ``tasks``."""
+        return replace(self, tasks=tuple(tasks))
 
     def task(self, name: str) -> TaskSpec:
         for t in self.tasks:

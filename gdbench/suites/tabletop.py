@@ -16,7 +16,6 @@ from typing import Any
 from gdbench.errors import choices_text, did_you_mean
 from gdbench.suites.reader import (
     SuiteContext,
-    SuiteHead,
     check_keys,
     fixtures_field,
     get_field,
@@ -27,7 +26,7 @@ from gdbench.suites.reader import (
 from gdbench.suites.spec import SuiteSpec, TabletopTask, TaskSpec
 
 
-def parse_tabletop_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHead) -> SuiteSpec:
+def parse_tabletop_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteSpec) -> SuiteSpec:
     """A table-top suite (see the module docstring); every mistake names the file, task and field."""
     name, version, max_steps, settle, trials, groups = (head.name, head.version, head.max_steps, head.settle_steps,
                                                         head.trials, list(head.groups))
@@ -83,5 +82,5 @@ def parse_tabletop_suite(ctx: SuiteContext, data: dict[str, Any], head: SuiteHea
         tasks.append(TabletopTask(suite=name, suite_version=version, index=i, name=tname, instruction=instruction,
                                   objects=(*task_fixtures.values(), *objects), goal=tuple(goal), max_steps=tmax,
                                   settle_steps=settle, trials=trials, group=group))
-    return head.suite(tasks)
+    return head.with_tasks(tasks)
 

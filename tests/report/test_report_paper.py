@@ -229,3 +229,15 @@ def test_report_all_writes_tables_and_plots(libero_runs: list[Path], tmp_path: P
     assert "GaussianDream (reported)" in p.stdout
     rows = [x for x in (out / "tables" / "tasks_libero_goal.md").read_text().splitlines() if x.startswith("|")]
     assert rows and not any("**" in x for x in rows)  # no "best" across the tasks of one policy
+
+
+def test_a_damaged_run_config_is_an_error_not_a_guess(tmp_path: Path) -> None:
+    import json
+
+    run = make_run(tmp_path, "r", "p", "libero_spatial", [ep("libero_spatial", "a", 0, True)],
+                   {"trials": 1, "tasks": ["a"]})
+    meta = json.loads((run / "run.json").read_text())
+    meta["config"]["protocol"] = {"tasks": ["a"]}  # its trials lost
+    (run / "run.json").write_text(json.dumps(meta))
+    with pytest.raises(ReportError, match=r"run\.json: not a gdbench run configuration \(KeyError: 'trials'"):
+        load_protocols([run])
