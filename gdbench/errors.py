@@ -114,6 +114,11 @@ class PlacementError(SimError, RuntimeError):
     """No collision-free placement of a scene's objects was found."""
 
 
+class BenchmarkWorkerError(SimError, RuntimeError):
+    """The official benchmark's interpreter failed: an error inside it (its type and message, with
+    its traceback's last lines) or the process itself died."""
+
+
 class PolicyError(GdbenchError, RuntimeError):
     """A policy returned something unusable (wrong shape, NaN, ...), or failed."""
 

@@ -59,6 +59,9 @@ class Family:
     scripted_demos: bool = False  # the scripted expert can record demonstrations on its scenes
     # a task's env for sampling frozen trials (no cameras); ``None``: ``env_class(task, cameras=())``
     sampling_env: Callable[[TaskSpec], Any] | None = None
+    # whether the frozen states are stored (``<suite>/<task>.npz``); False: an external benchmark ships
+    # them and the manifest keeps only their hashes, which its env checks when it restores a trial
+    stores_states: bool = True
 
     def build_env(self, task: TaskSpec, init_states: np.ndarray | None = None, **kwargs: Any) -> TaskEnv:
         """The env of ``task`` (built once per task; trials are restored, never rebuilt)."""

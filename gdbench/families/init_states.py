@@ -42,9 +42,13 @@ def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None
     d = states_dir(suite.name, root)
     d.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"suite": suite.name, "version": suite.version, "tasks": {}}
+    from gdbench.families.registry import get_family
+
+    stored = get_family(suite.family).stores_states
     for task in suite.tasks:
         states, seeds = generate_task_states(task)
-        np.savez_compressed(d / f"{task.name}.npz", states=states, seeds=seeds)
+        if stored:
+            np.savez_compressed(d / f"{task.name}.npz", states=states, seeds=seeds)
         manifest["tasks"][task.name] = {
             "trials": len(states),
             "state_size": int(states.shape[1]),
@@ -66,15 +70,25 @@ class Difference:
 
 def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> list[Difference]:
     """Regenerate every frozen state and compare with the committed files; [] when identical."""
+    from gdbench.errors import GdbenchError
+    from gdbench.families.registry import get_family
+
     diffs: list[Difference] = []
+    external = not get_family(suite.family).stores_states
     for task in suite.tasks:
         try:
             stored = load_task_states(task, root)
-        except InitStateError as e:
+            fresh, _ = generate_task_states(task)
+        except GdbenchError as e:
             diffs.append(Difference(task.name, None, str(e)))
             continue
-        fresh, _ = generate_task_states(task)
-        if fresh.shape != stored.shape:
+        if external:  # the benchmark ships the states; the manifest has their hashes
+            hashes = [state_hash(s) for s in fresh]
+            if len(hashes) != len(stored):
+                diffs.append(Difference(task.name, None, f"{len(stored)} hashes stored, {len(hashes)} states shipped"))
+            diffs.extend(Difference(task.name, i, f"state {h} shipped, {s} recorded")
+                         for i, (h, s) in enumerate(zip(hashes, stored)) if h != s)
+        elif fresh.shape != stored.shape:
             diffs.append(Difference(task.name, None, f"shape {stored.shape} stored, {fresh.shape} regenerated"))
         else:
             for i in range(len(fresh)):
@@ -87,7 +101,13 @@ def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=Non
 
 
 def load_task_states(task: TaskSpec, root: Path | None = None) -> np.ndarray:
-    """The frozen states of ``task`` (checked against the manifest's hashes)."""
+    """The frozen states of ``task`` (checked against the manifest's hashes); for a family whose
+    states an external benchmark ships (``Family.stores_states`` False), the manifest's hashes of
+    them (strings), which the task's env checks when it restores a trial."""
+    from gdbench.families.registry import get_family
+
+    if not get_family(task.family).stores_states:
+        return load_task_hashes(task, root)
     path = states_dir(task.suite, root) / f"{task.name}.npz"
     mpath = manifest_path(task.suite, root)
     hint = f"generate them with `gdbench plan --suite {task.suite} --write`"
@@ -106,3 +126,16 @@ def load_task_states(task: TaskSpec, root: Path | None = None) -> np.ndarray:
         if state_hash(s) != h:
             raise InitStateError(f"{path}: trial {i} does not match its hash in {mpath} (file corrupt?); {hint}")
     return states
+
+
+def load_task_hashes(task: TaskSpec, root: Path | None = None) -> np.ndarray:
+    """The manifest's hashes of ``task``'s init states (a family whose benchmark ships the states)."""
+    mpath = manifest_path(task.suite, root)
+    hint = f"write it with `gdbench plan --suite {task.suite} --write`"
+    try:
+        hashes = json.loads(mpath.read_text())["tasks"][task.name]["hashes"]
+    except (OSError, KeyError, ValueError) as e:
+        raise InitStateError(f"no init-state manifest for {task.suite}/{task.name} in {mpath} ({e}); {hint}") from None
+    if len(hashes) < task.trials:
+        raise InitStateError(f"{mpath}: {task.name} has {len(hashes)} init states, the suite asks for {task.trials}")
+    return np.array(hashes, dtype=str)

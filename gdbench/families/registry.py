@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from types import MappingProxyType
 
 from gdbench.errors import UnknownNameError
-from gdbench.families import kitchen, metaworld, tabletop
+from gdbench.families import kitchen, metaworld, official, tabletop
 from gdbench.families.base import Family
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
@@ -14,6 +14,7 @@ FAMILIES: Mapping[str, Family] = MappingProxyType({f.name: f for f in (
     tabletop.FAMILY,
     kitchen.FAMILY,
     metaworld.FAMILY,
+    official.FAMILY,
 )})
 
 

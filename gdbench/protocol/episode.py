@@ -139,7 +139,9 @@ def episode_steps(
     init_hash = ""
     record = _Guarded(recorder, f"{task.suite}/{task.name} trial {trial}")
     try:
-        progress.saw(env.restore_trial({"trial": trial})["subgoals"])  # no render: nothing reads this frame
+        if task.settle_steps == 0 and req.cameras:
+            env.will_observe(tuple(req.cameras))  # the first query reads the restored frame
+        progress.saw(env.restore_trial({"trial": trial})["subgoals"])  # else no render: nothing reads this frame
         init_hash = env.init_state_hash
         record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
@@ -204,8 +206,11 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
     chunk: list[np.ndarray] = []
     done = False
     where = "simulator"
+    cameras = tuple(req.cameras)
     try:
-        for _ in range(task.settle_steps):
+        for k in range(task.settle_steps):
+            if cameras and k == task.settle_steps - 1:
+                env.will_observe(cameras)  # the first query reads the frame after settling
             _, done, _, info = env.advance(env.noop_action)
         t = 0  # policy step counter (after settling)
         while not done:
@@ -222,6 +227,8 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
                 where = "simulator"
             action = chunk.pop(0)
             progress.executed.append(action)
+            if cameras and (not chunk or t + 1 in frames.needed):
+                env.will_observe(cameras)  # a query, or a frame of its history, reads the frame after this step
             _, term, trunc, info = env.advance(action)
             t += 1
             progress.saw(info["subgoals"])

@@ -27,6 +27,12 @@ class TaskEnv(Protocol):
         """Start from ``{"trial": i}`` (or ``{"state": s}``) without rendering; returns the ``info``."""
         ...
 
+    def will_observe(self, cameras: tuple[str, ...]) -> None:
+        """The frames of ``cameras`` after the next restore or step will be read. An env that renders
+        on :meth:`observe` ignores it; one whose frames are sampled inside the step (the official
+        LIBERO's) renders them during that step only."""
+        ...
+
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step and the goal check, no observation: (reward, terminated, truncated, info)."""
         ...

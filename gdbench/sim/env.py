@@ -217,6 +217,9 @@ class GdbenchEnv(gym.Env):
             scene.close()
 
     # ------------------------------------------------------------------ fast path
+    def will_observe(self, cameras: tuple[str, ...]) -> None:
+        """Nothing to prepare: :meth:`observe` renders the current state when asked."""
+
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step without building an observation: (reward, terminated, truncated, info)."""
         a = checked_action(action, self.action_dim, self.action_layout)

@@ -196,6 +196,9 @@ class MetaWorldTaskEnv(gym.Env):
             mw.close()
 
     # ------------------------------------------------------------------ fast path
+    def will_observe(self, cameras: tuple[str, ...]) -> None:
+        """Nothing to prepare: :meth:`observe` renders the current state when asked."""
+
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step: (reward, terminated on success, truncated at the budget, info)."""
         a = checked_action(action, ACTION_DIM, "dx dy dz, gripper")

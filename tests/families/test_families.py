@@ -3,6 +3,7 @@ builds its tasks' envs and trials, and one real episode per family runs through 
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 import numpy as np
@@ -18,14 +19,19 @@ from gdbench.seeding import trial_seed
 from gdbench.sim.contract import TaskEnv
 
 SUITE_FILES = sorted(suites_dir().glob("*.toml"))
-# one task per family, run for one episode by its own expert
+# one task per family, run for one episode by its own expert (the official LIBERO's by the random
+# policy until it has an expert: the episode must run to its budget and fail)
 ONE_PER_FAMILY = {"libero": ("libero_spatial", "on_stove", "scripted"),
                   "robocasa": ("robocasa_h50", "OpenSingleDoor", "scripted"),
-                  "metaworld": ("metaworld_mt10", "reach", "metaworld-expert")}
+                  "metaworld": ("metaworld_mt10", "reach", "metaworld-expert"),
+                  "official_libero": ("official_libero_object", "pick_up_the_milk_and_place_it_in_the_basket",
+                                      "random")}
 
 
 SHIPPED = {"libero_spatial": 10, "libero_object": 10, "libero_goal": 10, "libero_long": 10, "robocasa_h50": 24,
-           "metaworld_mt10": 10, "metaworld_mt50": 50}
+           "metaworld_mt10": 10, "metaworld_mt50": 50, "official_libero_90": 90,
+           **{f"official_libero_{b}{k}": 10 for b in ("spatial", "object", "goal", "10")
+              for k in ("", "_lan", "_object", "_swap", "_task")}}
 
 
 def test_the_shipped_suites_and_their_frozen_trials_exist() -> None:
@@ -36,6 +42,9 @@ def test_the_shipped_suites_and_their_frozen_trials_exist() -> None:
         assert len(suite.tasks) == n_tasks, name
         manifest = states_dir(name).parent / f"{name}.json"
         assert manifest.is_file(), manifest
+        if not family_of(suite).stores_states:  # the official benchmark ships its states; the manifest has their hashes
+            assert set(json.loads(manifest.read_text())["tasks"]) == set(suite.task_names), name
+            continue
         for t in suite.tasks:
             assert (states_dir(name) / f"{t.name}.npz").is_file(), (name, t.name)
 
@@ -54,7 +63,7 @@ def test_every_family_is_exercised_here() -> None:
 
 
 def test_unknown_family_names_the_choices() -> None:
-    with pytest.raises(UnknownNameError, match="unknown suite family .libero_pro.*libero, metaworld, robocasa"):
+    with pytest.raises(UnknownNameError, match="unknown suite family .libero_pro.*libero, metaworld, official_libero, robocasa"):
         get_family("libero_pro")
 
 
@@ -70,6 +79,7 @@ def test_robot_record_matches_the_env(family: str) -> None:
         assert env.action_space.shape == (record.robot.action_dim,)
         assert np.array_equal(env.noop_action, np.array(record.robot.noop_action))
         assert tuple(env.view_cameras) == record.robot.video_views
+        env.restore_trial({"trial": 0})
         obs = env.observe(cameras=())
         assert obs["state"].shape == (record.robot.state_dim,)
     finally:
@@ -91,7 +101,10 @@ def test_one_episode_per_family(family: str) -> None:
         env.close()
         policy.close()
     assert result.error is None, result.error
-    assert result.success and 0 < result.steps < task.max_steps + task.settle_steps
+    if card == "random":
+        assert not result.success and result.steps == task.max_steps + task.settle_steps
+    else:
+        assert result.success and 0 < result.steps < task.max_steps + task.settle_steps
     assert result.init_state_hash and result.final_state_hash
 
 
