@@ -24,7 +24,7 @@ from gdbench.errors import GdbenchError, SettingError, UnknownNameError
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.results import EpisodeResult
-from gdbench.protocol.store import RunStore, new_run_id
+from gdbench.protocol.store import RunStore, collect_versions, new_run_id
 
 DEFAULT_VIDEO_MAX = 5
 
@@ -183,7 +183,11 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
                                    {t.name: t.group for t in spec.tasks if t.group}),
             recording=recording)
-        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json())
+        versions: dict[str, Any] = dict(collect_versions())
+        if family.external_versions is not None:  # its envs run in another interpreter: record its packages
+            versions["benchmark"] = family.external_versions()
+        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json(),
+                                versions=versions)
     else:
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()

@@ -62,6 +62,9 @@ class Family:
     # whether the frozen states are stored (``<suite>/<task>.npz``); False: an external benchmark ships
     # them and the manifest keeps only their hashes, which its env checks when it restores a trial
     stores_states: bool = True
+    # the versions of the interpreter a family's envs run in, when it is not gdbench's own (recorded in
+    # run.json under versions.benchmark; asking also checks that the interpreter is there)
+    external_versions: Callable[[], dict[str, str]] | None = None
 
     def build_env(self, task: TaskSpec, init_states: np.ndarray | None = None, **kwargs: Any) -> TaskEnv:
         """The env of ``task`` (built once per task; trials are restored, never rebuilt)."""

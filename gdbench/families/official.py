@@ -65,6 +65,7 @@ FAMILY = Family(
     task_type=OfficialTask,
     sampling_env=_sampling_env,
     stores_states=False,
+    external_versions=off.benchmark_versions,
 )
 
 

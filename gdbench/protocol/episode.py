@@ -146,9 +146,10 @@ def episode_steps(
         record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
+    info = task_info(task, seed, trial)
     if error is None:
         try:
-            _, dt = yield ("reset", task_info(task, seed, trial))
+            _, dt = yield ("reset", info)
             progress.policy_time += dt
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
@@ -173,6 +174,7 @@ def episode_steps(
         policy_calls=progress.calls,
         final_state_hash=env.state_hash() if error is None else "",
         error=error,
+        instruction=info.instruction,
         actions=np.array(progress.executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
     )
     record("finish", env, result)

@@ -40,6 +40,7 @@ class EpisodeResult:
     policy_calls: int = 0
     final_state_hash: str = ""
     error: EpisodeError | None = None
+    instruction: str = ""  # the prompt the policy was given (LIBERO-PRO's _lan suites: the perturbed one)
     # the policy actions executed, in order (stored beside the record, never in the JSON line)
     actions: Any = field(default=None, compare=False, repr=False)
 

@@ -236,7 +236,7 @@ class RunStore:
         run_id: str,
         config: dict[str, Any],
         *,
-        versions: dict[str, str] | None = None,
+        versions: dict[str, Any] | None = None,
         git_rev: str | None | _Collect = _COLLECT,
         machine: dict[str, Any] | None = None,
     ) -> RunStore:
