@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import threading
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -135,7 +134,7 @@ class OfficialLiberoEnv(gym.Env):
     task's init states as the suite's manifest records them; each trial's state is checked
     against its hash when it is restored."""
 
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
     noop_action = np.array(NOOP)
     view_cameras = CAMERAS
 
