@@ -165,19 +165,33 @@ class OfficialLiberoEnv(gym.Env):
         self._trial = -1
         self._init_hash = ""
         self._read: tuple[str, ...] = ()
-        self._proc = LiberoProcess()
+        self._always_render = always_render
+        self._proc: LiberoProcess | None = None
+        self.num_trials = self._start_worker()
+
+    def _start_worker(self) -> int:
+        """Start the benchmark's interpreter and build the task's env in it; returns its number of init states."""
+        task = self.task
+        proc = self._proc = LiberoProcess()
         try:
-            opened = self._proc.call("open", suite=task.benchmark, index=task.index, image_size=self.image_size,
-                                     seed=task.env_seed, prompt_source=task.prompt_source, cameras=CAMERAS,
-                                     always_render=always_render)
+            opened = proc.call("open", suite=task.benchmark, index=task.index, image_size=self.image_size,
+                               seed=task.env_seed, prompt_source=task.prompt_source, cameras=CAMERAS,
+                               always_render=self._always_render)
+            if opened["prompt"] != task.instruction:
+                raise InitStateError(f"{task.suite}/{task.name}: the installed benchmark prompts "
+                                     f"{opened['prompt']!r}, the suite file {task.instruction!r}; regenerate the "
+                                     f"suite file")
         except BaseException:
-            self._proc.close()
+            proc.close()
+            self._proc = None
             raise
-        if opened["prompt"] != task.instruction:
-            self._proc.close()
-            raise InitStateError(f"{task.suite}/{task.name}: the installed benchmark prompts {opened['prompt']!r}, "
-                                 f"the suite file {task.instruction!r}; regenerate the suite file")
-        self.num_trials = int(opened["trials"])
+        return int(opened["trials"])
+
+    @property
+    def _worker(self) -> LiberoProcess:
+        if self._proc is None:
+            raise BenchmarkWorkerError(f"{self.task.suite}/{self.task.name}: the env is closed")
+        return self._proc
 
     # ------------------------------------------------------------------ the runner's contract
     def will_observe(self, cameras: tuple[str, ...]) -> None:
@@ -186,14 +200,18 @@ class OfficialLiberoEnv(gym.Env):
 
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         options = options or {}
-        if "trial" not in options:
+        if "state" in options:
             raise ValueError("an official LIBERO episode starts from one of the benchmark's init states: "
                              f"reset(options={{'trial': i}}) with 0 <= i < {self.num_trials}")
-        trial = int(options["trial"])
+        # without a trial: one of the benchmark's init states, drawn from the env's seeded generator
+        trial = int(options["trial"]) if "trial" in options else int(self.np_random.integers(self.num_trials))
         if not 0 <= trial < self.num_trials:
             raise ValueError(f"trial {trial} out of range: {self.task.suite}/{self.task.name} has "
                              f"{self.num_trials} init states")
-        out = self._proc.call("restore", trial=trial, read=self._read)
+        if self._proc is not None and self._proc.proc.poll() is not None:  # died in an earlier episode: a new one
+            self._proc.close()
+            self._start_worker()
+        out = self._worker.call("restore", trial=trial, read=self._read)
         self._read = ()
         init_hash = wire.state_digest(out["init_state"])
         if self.hashes is not None and init_hash != self.hashes[trial]:
@@ -208,7 +226,7 @@ class OfficialLiberoEnv(gym.Env):
         if a.shape != (ACTION_DIM,):
             raise ValueError(f"expected a {ACTION_DIM}-D action (dx dy dz, droll dpitch dyaw, gripper), got shape "
                              f"{np.shape(action)}")
-        out = self._proc.call("step", action=np.clip(a, -1.0, 1.0), read=self._read)
+        out = self._worker.call("step", action=np.clip(a, -1.0, 1.0), read=self._read)
         self._read = ()
         self._steps = int(out["steps"])
         success = bool(out["done"])
@@ -217,27 +235,27 @@ class OfficialLiberoEnv(gym.Env):
 
     def observe(self, cameras: tuple[str, ...] | None = None) -> dict[str, Any]:
         cams = self.cameras if cameras is None else tuple(cameras)
-        return self._proc.call("observe", cameras=cams, privileged=self.privileged)
+        return self._worker.call("observe", cameras=cams, privileged=self.privileged)
 
     def render_views(self, cameras: tuple[str, ...], image_size: int | None = None,
                      depth: bool = False) -> dict[str, np.ndarray]:
         if depth:
             raise ValueError("the official LIBERO envs give no depth images")
-        return self._proc.call("render_views", cameras=tuple(cameras), image_size=image_size)
+        return self._worker.call("render_views", cameras=tuple(cameras), image_size=image_size)
 
     def eef_position(self) -> np.ndarray:
-        return np.asarray(self._proc.call("eef_position"), dtype=np.float64)
+        return np.asarray(self._worker.call("eef_position"), dtype=np.float64)
 
     def sim_state(self) -> np.ndarray:
         """The simulator's flattened state (time, qpos, qvel), as the benchmark's init states store it."""
-        return np.asarray(self._proc.call("sim_state"), dtype=np.float64)
+        return np.asarray(self._worker.call("sim_state"), dtype=np.float64)
 
     def state_hash(self) -> str:
         return wire.state_digest(self.sim_state())
 
     def render_counts(self) -> dict[str, int]:
         """How many frames each camera rendered since the trial started (for benchmarks and tests)."""
-        return self._proc.call("render_counts")
+        return self._worker.call("render_counts")
 
     @property
     def steps(self) -> int:
