@@ -4,7 +4,7 @@ Every report (success tables, ablation grids, paired comparisons) is written by 
 A measured cell reads ``98.4 (500)``: the success rate in percent and the number of trials, with
 ``ci`` its 95% Wilson interval ``98.4 [97.1, 99.2] (500)``, and ``†`` when it has fewer trials
 than the protocol asks for. Reported and mean cells show the rate alone, a missing cell ``-``, a
-switch a check or a cross. The cells a layout marks best are bold in Markdown, LaTeX and HTML. In
+switch a check or a cross, a difference of rates its signed points (``+12.0``). The cells a layout marks best are bold in Markdown, LaTeX and HTML. In
 CSV a table with ``csv_stats`` keeps every number in its own column.
 """
 
@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from gdbench.errors import ReportError
-from gdbench.report.table import Cell, Table, pct
+from gdbench.report.table import Cell, Table, pct, points
 
 FORMATS = ("csv", "md", "tex", "html")
 
@@ -26,6 +26,8 @@ def cell_text(cell: Cell, ci: bool, dagger: str = "†", marks: tuple[str, str] 
     """A cell as plain text (not escaped for any format)."""
     if cell.text is not None:
         return cell.text
+    if cell.delta is not None:
+        return points(cell.delta)
     if cell.mark is not None:
         return marks[0] if cell.mark else marks[1]
     v = cell.value
@@ -57,20 +59,24 @@ def _stats_fields(cell: Cell) -> list[str]:
 
 def to_csv(table: Table) -> str:
     """One line per row. With ``csv_stats`` each value column becomes ``<col>_rate``, ``_successes``,
-    ``_trials``, ``_ci_low``, ``_ci_high``, ``_short`` after a ``kind`` (measured/reported) column."""
+    ``_trials``, ``_ci_low``, ``_ci_high``, ``_short`` after a ``kind`` (measured/reported) column; a
+    column named in ``csv_plain`` (text, rate differences) stays one column (differences in signed points, empty when absent)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     corner = table.corner.lower() or "row"
     if table.csv_stats:
+        plain = [c in table.csv_plain for c in table.columns]
         header = [corner, "kind"]
-        for c in table.columns:
-            header += [f"{c}_{x}" for x in ("rate", "successes", "trials", "ci_low", "ci_high", "short")]
+        for c, one in zip(table.columns, plain, strict=True):
+            header += [c] if one else [f"{c}_{x}" for x in ("rate", "successes", "trials", "ci_low", "ci_high",
+                                                              "short")]
         w.writerow(header)
         for row in table.rows:
             out = [row.label.removesuffix(" (reported)") if row.reported else row.label,
                    "reported" if row.reported else "measured"]
-            for cell in row.cells:
-                out += _stats_fields(cell)
+            for cell, one in zip(row.cells, plain, strict=True):
+                out += [points(cell.delta) if cell.delta is not None else (cell.text or "")] if one \
+                    else _stats_fields(cell)
             w.writerow(out)
     else:
         w.writerow([corner, *table.columns])
@@ -92,6 +98,7 @@ _MD_ALIGN = {"l": "---", "r": "---:", "c": ":---:"}
 
 def to_markdown(table: Table, ci: bool = False) -> str:
     """A GitHub-flavoured Markdown table under its bold title, notes as a list beneath."""
+    ci = ci or table.always_ci
     lines = [f"**{md_escape(table.title)}**", ""] if table.title else []
     if table.legend:
         lines += [", ".join(f"{k} = `{v}`" for k, v in table.legend), ""]
@@ -112,6 +119,7 @@ def to_markdown(table: Table, ci: bool = False) -> str:
 
 def to_text(table: Table, ci: bool = False) -> str:
     """Aligned columns for a terminal: title, legend, header, a rule, rows, then ``note:`` lines."""
+    ci = ci or table.always_ci
     header = [table.corner, *table.columns]
     rows = [[r.label, *(cell_text(c, ci) for c in r.cells)] for r in table.rows]
     widths = [max(len(x[i]) for x in [header, *rows]) for i in range(len(header))]
@@ -152,6 +160,7 @@ def _tex_cell(c: Cell, ci: bool) -> str:
 def to_latex(table: Table, ci: bool = False) -> str:
     """A ``table`` environment with a booktabs ``tabular`` (needs ``booktabs``, and ``amssymb`` for
     switch marks)."""
+    ci = ci or table.always_ci
     ncol = len(table.columns)
     lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{tex_escape(table.title)}}}",
              rf"\label{{tab:{tex_escape(table.name).replace(chr(92) + '_', '-')}}}",
@@ -186,6 +195,7 @@ def latex_document(fragments: list[str]) -> str:
 
 def to_html(table: Table, ci: bool = False) -> str:
     """A ``<table class="gdbench">`` with its caption, notes as a list beneath."""
+    ci = ci or table.always_ci
     e = html.escape
     out = [f"<table class=\"gdbench\">\n<caption>{e(table.title)}</caption>",
            "<thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in [table.corner, *table.columns]) + "</tr></thead>",

@@ -8,6 +8,7 @@ one :class:`Cell` per value column. A cell is one of
 - a derived mean of rates (``mean``), shown without interval or trials;
 - a published number (``reported``);
 - literal ``text`` (a count, a formatted difference, a label of a second label column);
+- a difference of two rates in percentage points (``delta``), written signed;
 - a switch ``mark`` (on/off: a check or a cross, written as each format writes it).
 
 Layouts decide the content (which cell is the best of its column or row, where a section starts);
@@ -26,6 +27,11 @@ def pct(x: float) -> str:
     return f"{100.0 * x:.1f}"
 
 
+def points(x: float) -> str:
+    """A difference of fractions in signed percentage points: ``0.12 -> "+12.0"``."""
+    return f"{100.0 * x:+.1f}"
+
+
 @dataclass(frozen=True)
 class Cell:
     """One table cell (see the module docstring for its kinds)."""
@@ -36,6 +42,7 @@ class Cell:
     expected: int | None = None  # trials the protocol asks for
     text: str | None = None  # a literal cell
     mark: bool | None = None  # a switch: on (check) or off (cross)
+    delta: float | None = None  # a difference of two rates (fraction), shown in signed points
     best: bool = False  # the best of its column (or row): bold where the format can
 
     @property
@@ -74,6 +81,8 @@ class Table:
     legend: list[tuple[str, str]] = field(default_factory=list)  # ("A", run id): what a name stands for
     notes_heading: str = ""  # a heading above the notes in Markdown ("" for none)
     csv_stats: bool = False  # CSV: every value column as rate/successes/trials/ci/short, with the row kind
+    csv_plain: tuple[str, ...] = ()  # with csv_stats: columns (text, differences) written as one CSV column
+    always_ci: bool = False  # measured cells show their Wilson interval whatever the caller asks
 
     @property
     def alignment(self) -> str:
