@@ -12,21 +12,11 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gdbench.protocol.results import EpisodeResult
+from gdbench.report.benchmarks import suite_order
 from gdbench.report.stats import wilson_interval
 
 if TYPE_CHECKING:
     from gdbench.report.load import RunEpisode
-
-# The paper's LIBERO suites in its column order, and their short titles. Tables order suites this
-# way; any other suite follows, alphabetically.
-LIBERO_SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
-LIBERO_TITLES = {"libero_spatial": "Spatial", "libero_object": "Object", "libero_goal": "Goal",
-                 "libero_long": "Long"}
-
-
-def suite_order(suite: str) -> tuple[int, str]:
-    """Sort key of a suite: the paper's LIBERO suites first, in its order, then the rest by name."""
-    return (LIBERO_SUITES.index(suite) if suite in LIBERO_SUITES else len(LIBERO_SUITES), suite)
 
 
 @dataclass(frozen=True)

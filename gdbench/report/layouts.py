@@ -4,10 +4,15 @@ The paper's tables (with published numbers from ``results/reference/*.csv`` as s
 labelled *reported*, which never enter a measured average):
 
 - :func:`libero_table`: one row per policy, columns Spatial / Object / Goal / Long / Average
-  (Average = mean of the four suite rates, the paper's Table 1).
+  (Average = mean of the four suite rates, the paper's Table 1), filled from one benchmark's suites
+  (:data:`gdbench.report.benchmarks.TABLE1S`): the official LIBERO suites beside the paper's rows
+  (``libero``), or gdbench's procedural LIBERO-style scenes alone (``libero_procedural``).
+- :func:`pro_table`: LIBERO-PRO robustness, per base suite and policy the clean rate, each
+  perturbation's rate (Wilson interval) and its drop in points (``libero_pro``).
 - :func:`group_table`: for a suite that declares report groups (RoboCasa-style: Pick&Place /
   Doors/Drawers / Others), one column per group pooling its tasks, and Average over all tasks
-  (the paper's Table 2 averages its 24 tasks).
+  (the paper's Table 2 averages its 24 tasks); for gdbench's procedural kitchens the paper's rows
+  are a table of their own (:func:`reported_group_table`), never beside the measured ones.
 - :func:`task_table`: one row per task of a suite, one column per policy.
 
 Every measured cell keeps its :class:`Stats` and the number of trials the protocol asks for, so
@@ -22,7 +27,21 @@ import dataclasses
 from pathlib import Path
 
 from gdbench.report.ablation import Grid
-from gdbench.report.aggregate import LIBERO_SUITES, LIBERO_TITLES, Aggregates, Stats, pooled
+from gdbench.report.aggregate import Aggregates, Stats, pooled
+from gdbench.report.benchmarks import (
+    LIBERO_PRO,
+    OFFICIAL_LIBERO,
+    PRO_KIND_NOTE,
+    PRO_KINDS,
+    TABLE1S,
+    SuiteInfo,
+    Table1,
+    pro_suite,
+    suite_info,
+    suite_notes,
+    suite_title,
+    table1_suites,
+)
 from gdbench.report.compare import Comparison
 from gdbench.report.load import Protocol, Reference, load_reference
 from gdbench.report.table import Cell, Row, Table, mark_best, pct
@@ -72,38 +91,49 @@ def _mean_cell(parts: list[Stats], expected: int | None) -> Cell:
 # ----------------------------------------------------------------------------- the paper's tables
 
 
-def libero_table(agg: Aggregates, protocols: dict[str, Protocol], refs: list[Reference]) -> Table | None:
-    """The paper's Table 1 layout, or None when no policy has results on a LIBERO suite."""
-    policies = [p for p in agg.policies if any((p, s) in agg.per_suite for s in LIBERO_SUITES)]
+def _suite_expected(protocols: dict[str, Protocol], suite: str) -> int | None:
+    """The trials a suite's protocol asks for in all (None when no run records its protocol)."""
+    proto = protocols.get(suite)
+    return proto.trials * len(proto.tasks) if proto else None
+
+
+def _first_trials(protocols: dict[str, Protocol], suites: list[str]) -> int | None:
+    """The trials per task of the first of ``suites`` whose protocol is known."""
+    return next((protocols[s].trials for s in suites if s in protocols), None)
+
+
+def libero_table(agg: Aggregates, protocols: dict[str, Protocol], refs: list[Reference],
+                 layout: Table1 = TABLE1S[0]) -> Table | None:
+    """The paper's Table 1 layout filled from the suites of ``layout``'s benchmark alone (the official
+    LIBERO suites by default), or None when no policy has results on one of them. ``refs`` are printed
+    beside only when the benchmark is comparable with them."""
+    infos = table1_suites(layout.benchmark)
+    suites = [i.name for i in infos]
+    policies = [p for p in agg.policies if any((p, s) in agg.per_suite for s in suites)]
     if not policies:
         return None
     rows = []
     for p in policies:
-        cells = []
-        for s in LIBERO_SUITES:
-            proto = protocols.get(s)
-            expected = proto.trials * len(proto.tasks) if proto else None
-            cells.append(Cell(stats=agg.per_suite.get((p, s)), expected=expected))
-        parts = [agg.per_suite.get((p, s)) for s in LIBERO_SUITES]
+        cells = [Cell(stats=agg.per_suite.get((p, s)), expected=_suite_expected(protocols, s)) for s in suites]
+        parts = [agg.per_suite.get((p, s)) for s in suites]
         if all(st is not None for st in parts):
             expected = sum(c.expected or 0 for c in cells) if all(c.expected for c in cells) else None
             cells.append(_mean_cell([st for st in parts if st is not None], expected))
         else:
             cells.append(Cell())
         rows.append(Row(p, cells))
-    keys = [*LIBERO_SUITES, "average"]
-    table = Table("libero", "LIBERO success rate (%)", "Method", [*LIBERO_TITLES.values(), "Average"],
-                  rows + _reported_rows(refs, keys), csv_stats=True)
+    if layout.benchmark.comparable:
+        rows += _reported_rows(refs, [*(i.reference_key for i in infos), "average"])
+    table = Table(layout.name, f"{layout.benchmark.title}: success rate (%)", "Method",
+                  [*(i.title for i in infos), "Average"], rows, csv_stats=True)
+    table.notes += suite_notes(suites)
     table.notes.append("Average: the mean of the four suite rates (only for a policy with results on all four)")
-    _notes(table, next((p.trials for p in protocols.values()), None))
+    _notes(table, _first_trials(protocols, suites))
     return _bold_best_per_column(table)
 
 
-def group_table(agg: Aggregates, suite: str, protocol: Protocol, refs: list[Reference]) -> Table | None:
-    """The RoboCasa Table 2 layout for a suite with report groups, or None without results."""
-    policies = [p for p in agg.policies if (p, suite) in agg.per_suite]
-    if not policies or not protocol.groups:
-        return None
+def _group_rows(agg: Aggregates, suite: str, protocol: Protocol, policies: list[str]) -> list[Row]:
+    """One row per policy: each group pooling its tasks, then the Average over all tasks."""
     by_task = {(r.policy, r.task): r.stats for r in agg.per_task if r.suite == suite}
     rows = []
     for p in policies:
@@ -120,11 +150,46 @@ def group_table(agg: Aggregates, suite: str, protocol: Protocol, refs: list[Refe
         complete = len(all_parts) == len(protocol.tasks)
         cells.append(_mean_cell(all_parts, protocol.trials * len(protocol.tasks)) if complete else Cell())
         rows.append(Row(p, cells))
-    table = Table(f"{suite}_groups", f"{suite} success rate (%) by task group", "Method",
-                  [*protocol.groups, "Average"], rows + _reported_rows(refs, [*protocol.groups, "average"]),
-                  csv_stats=True)
+    return rows
+
+
+def group_table(agg: Aggregates, suite: str, protocol: Protocol, refs: list[Reference]) -> Table | None:
+    """The RoboCasa Table 2 layout for a suite with report groups, or None without results. Published
+    rows stand beside only a suite comparable with them (see :func:`reported_group_table`)."""
+    policies = [p for p in agg.policies if (p, suite) in agg.per_suite]
+    if not policies or not protocol.groups:
+        return None
+    info = suite_info(suite)
+    rows = _group_rows(agg, suite, protocol, policies)
+    apart = info is not None and not info.benchmark.comparable
+    rows += [] if apart else _reported_rows(refs, [*protocol.groups, "average"])
+    what = suite if info is None else f"{info.benchmark.title} ({suite})"
+    table = Table(f"{suite}_groups", f"{what}: success rate (%) by task group", "Method",
+                  [*protocol.groups, "Average"], rows, csv_stats=True)
+    table.notes += suite_notes([suite])
+    if apart and refs:
+        table.notes.append(f"published {info.benchmark.original} results in this layout: {suite}_groups_reported "
+                           "(a table of their own, not comparable with these)")
     table.notes.append("each group pools its tasks; Average is the mean over all tasks of the suite "
                        "(shown once every task has results)")
+    _notes(table, protocol.trials)
+    return _bold_best_per_column(table)
+
+
+def reported_group_table(suite: str, protocol: Protocol, refs: list[Reference]) -> Table | None:
+    """The published rows of a suite's group layout in a table of their own, for a suite whose
+    measured numbers are not comparable with them (gdbench's procedural kitchens); None when the
+    suite is comparable (they stand in its group table) or there are none."""
+    info = suite_info(suite)
+    if info is None or info.benchmark.comparable or not refs or not protocol.groups:
+        return None
+    rows = _reported_rows(refs, [*protocol.groups, "average"])
+    rows[0].section = None
+    original = info.benchmark.original
+    table = Table(f"{suite}_groups_reported", f"Published {original} results on {original}'s own scenes (not "
+                  f"measured here): success rate (%) by task group", "Method", [*protocol.groups, "Average"], rows,
+                  csv_stats=True)
+    table.notes.append(f"not comparable with {suite}_groups, which is {info.benchmark.title}")
     _notes(table, protocol.trials)
     return _bold_best_per_column(table)
 
@@ -142,36 +207,80 @@ def task_table(agg: Aggregates, suite: str, protocol: Protocol | None) -> Table 
     tasks = [t for t in order if t in rows_by_task] + sorted(t for t in rows_by_task if t not in order)
     expected = protocol.trials if protocol else None
     rows = [Row(t, [Cell(stats=rows_by_task[t].get(p), expected=expected) for p in policies]) for t in tasks]
-    table = Table(f"tasks_{suite}", f"{suite}: success rate (%) per task", "Task", policies, rows, csv_stats=True)
+    info = suite_info(suite)
+    what = suite if info is None else f"{suite} ({info.benchmark.title})"
+    table = Table(f"tasks_{suite}", f"{what}: success rate (%) per task", "Task", policies, rows, csv_stats=True)
+    table.notes += suite_notes([suite])
     _notes(table, expected)
     return table
 
 
 def paper_tables(agg: Aggregates, protocols: dict[str, Protocol], reference_dir: Path | None) -> list[Table]:
-    """The LIBERO table, a group table per suite with report groups, and a per-task table per suite.
+    """The LIBERO table (official suites) and gdbench's procedural one, the LIBERO-PRO robustness
+    table, a group table per suite with report groups (with its published rows apart when they are
+    not comparable), and a per-task table per suite.
 
     ``reference_dir`` holds ``libero.csv`` and ``<suite>.csv`` of published numbers (None: none)."""
 
     def refs(name: str) -> list[Reference]:
-        if reference_dir is None or not (reference_dir / f"{name}.csv").is_file():
+        if not name or reference_dir is None or not (reference_dir / f"{name}.csv").is_file():
             return []
         return load_reference(reference_dir / f"{name}.csv")
 
-    tables: list[Table] = []
-    lib = libero_table(agg, protocols, refs("libero"))
-    if lib is not None:
-        tables.append(lib)
+    found = [libero_table(agg, protocols, refs(t.reference), t) for t in TABLE1S]
+    found.append(pro_table(agg, protocols))
     for suite in agg.suites:
         proto = protocols.get(suite)
         if proto is not None and proto.groups:
             g = group_table(agg, suite, proto, refs(suite))
-            if g is not None:
-                tables.append(g)
-    for suite in agg.suites:
-        t = task_table(agg, suite, protocols.get(suite))
-        if t is not None:
-            tables.append(t)
-    return tables
+            found += [g, reported_group_table(suite, proto, refs(suite)) if g is not None else None]
+    found += [task_table(agg, suite, protocols.get(suite)) for suite in agg.suites]
+    return [t for t in found if t is not None]
+
+
+# ----------------------------------------------------------------------------- LIBERO-PRO
+
+PRO_NOTE = ("Clean: the official LIBERO suite; each perturbation's rate with its 95% Wilson interval and its "
+            "drop (Clean minus perturbed, in percentage points; positive: worse under the perturbation); "
+            "- : no results")
+
+
+def _pro_row(agg: Aggregates, protocols: dict[str, Protocol], policy: str, base: SuiteInfo) -> Row | None:
+    """A policy's row for one base suite: Clean, then per perturbation its rate and drop; None when the
+    policy has no perturbed result on this base."""
+    clean = agg.per_suite.get((policy, base.name))
+    perturbed = [(pro_suite(base.base, k), agg.per_suite.get((policy, pro_suite(base.base, k)))) for k in PRO_KINDS]
+    if all(st is None for _, st in perturbed):
+        return None
+    cells = [Cell(text=policy), Cell(stats=clean, expected=_suite_expected(protocols, base.name))]
+    for suite, st in perturbed:
+        cells.append(Cell(stats=st, expected=_suite_expected(protocols, suite)))
+        cells.append(Cell(delta=clean.rate - st.rate) if clean is not None and clean.trials and st is not None
+                     and st.trials else Cell())
+    return Row(suite_title(base.name), cells)
+
+
+def pro_table(agg: Aggregates, protocols: dict[str, Protocol]) -> Table | None:
+    """LIBERO-PRO robustness: per base suite (Spatial, Object, Goal, Long) and policy, the clean rate and
+    each perturbation's rate with its drop; None unless some policy has a LIBERO-PRO result."""
+    rows: list[Row] = []
+    for base in table1_suites(OFFICIAL_LIBERO):
+        block = [r for p in agg.policies if (r := _pro_row(agg, protocols, p, base)) is not None]
+        if block and rows:
+            block[0].section = ""
+        rows += block
+    if not rows:
+        return None
+    drops = [f"{title} drop" for title in PRO_KINDS.values()]
+    columns = ["Method", "Clean"]
+    for title, drop in zip(PRO_KINDS.values(), drops, strict=True):
+        columns += [title, drop]
+    table = Table("libero_pro", f"{LIBERO_PRO.title}: success rate (%) and drop (points)", "Suite",
+                  columns, rows, [PRO_NOTE, PRO_KIND_NOTE], align="ll" + "r" * (len(columns) - 1),
+                  csv_stats=True, csv_plain=("Method", *drops), always_ci=True)
+    used = [s for s in agg.suites if (info := suite_info(s)) and info.benchmark is LIBERO_PRO]
+    _notes(table, _first_trials(protocols, used))
+    return table
 
 
 # ----------------------------------------------------------------------------- flat data tables
@@ -230,8 +339,7 @@ def grid_table(g: Grid) -> Table:
     spec, variants = g.spec, g.spec.variants
     rows = [Row(sw, [Cell(mark=sw in v.on) for v in variants]) for sw in spec.switches]
     for i, s in enumerate(spec.suites):
-        title = f"LIBERO-{LIBERO_TITLES[s]}" if s in LIBERO_TITLES else s
-        rows.append(Row(title, [Cell(stats=g.rates.get((v.name, s))) for v in variants],
+        rows.append(Row(suite_title(s), [Cell(stats=g.rates.get((v.name, s))) for v in variants],
                         section="" if i == 0 else None))
     if len(spec.suites) > 1:
         avgs = [g.average(v.name) for v in variants]
@@ -240,7 +348,7 @@ def grid_table(g: Grid) -> Table:
     if g.reported:
         rows.append(Row("Reported average", [Cell(reported=g.reported.get(v.name)) for v in variants]))
     return Table(f"ablation_{spec.name}", f"Ablation {spec.name}", "", [v.name for v in variants], rows,
-                 align="l" + "c" * len(variants))
+                 suite_notes(list(spec.suites)), align="l" + "c" * len(variants))
 
 
 # ----------------------------------------------------------------------------- paired comparison

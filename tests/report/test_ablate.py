@@ -35,11 +35,13 @@ def test_example_ablation_runs_resumes_and_prints_the_grid(tmp_path: Path) -> No
     rows = {r["row"]: r for r in csv.DictReader((out / "grid.csv").read_text().splitlines())}
     assert list(rows["Action noise"].values()) == ["Action noise", "0", "1", "1"]
     assert list(rows["Large noise"].values()) == ["Large noise", "0", "0", "1"]
-    clean = rows["LIBERO-Spatial"]["clean"]
+    assert "LIBERO-Spatial" not in rows  # gdbench's procedural scenes are not named as LIBERO's suite
+    clean = rows["libero_spatial (procedural)"]["clean"]
     assert clean == "100.0 (2)"  # the expert without noise solves the slice
-    assert rows["LIBERO-Spatial"]["very_noisy"] == "0.0 (2)"  # std 1.5 on every arm action: hopeless
+    assert rows["libero_spatial (procedural)"]["very_noisy"] == "0.0 (2)"  # std 1.5 on every arm action: hopeless
     md = (out / "grid.md").read_text()
     assert "| Action noise | ✗ | ✓ | ✓ |" in md
+    assert "not comparable with published LIBERO numbers" in md
     # a second call resumes: every episode is already there, the grid is the same
     before = (out / "grid.csv").read_text()
     q = gdbench("ablate", "--spec", "example_noise", *SLICE, "--out", str(tmp_path))

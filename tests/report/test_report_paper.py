@@ -24,7 +24,7 @@ from gdbench.report.load import load_episodes, load_protocols
 from gdbench.report.render import cell_text, table_files, to_csv, to_latex, to_markdown, write_files
 from gdbench.report.stats import Paired, mcnemar_exact, paired_difference, wilson_interval
 
-LIBERO = ("libero_spatial", "libero_object", "libero_goal", "libero_long")
+LIBERO = ("official_libero_spatial", "official_libero_object", "official_libero_goal", "official_libero_10")
 
 
 def ep(suite: str, task: str, trial: int, success: bool, init: str = "h") -> EpisodeResult:
@@ -72,15 +72,15 @@ def test_newcombe_paired_interval_matches_the_paper() -> None:
 
 @pytest.fixture()
 def libero_runs(tmp_path: Path) -> list[Path]:
-    """Policy P on all four suites (2 tasks x 4 trials; the protocol asks 4), Q on Spatial only."""
+    """Policy P on all four official LIBERO suites (2 tasks x 4 trials; the protocol asks 4), Q on Spatial only."""
     runs = []
-    k = {"libero_spatial": 8, "libero_object": 7, "libero_goal": 6, "libero_long": 4}
+    k = dict(zip(LIBERO, (8, 7, 6, 4), strict=True))
     for suite in LIBERO:
         eps = [ep(suite, t, i, (j * 4 + i) < k[suite]) for j, t in enumerate(("t0", "t1")) for i in range(4)]
         runs.append(make_run(tmp_path / "runs", f"P-{suite}", "P", suite, eps,
                              {"trials": 4, "tasks": ["t0", "t1"]}))
-    runs.append(make_run(tmp_path / "runs", "Q", "Q", "libero_spatial",
-                         [ep("libero_spatial", "t0", i, True) for i in range(2)], {"trials": 4, "tasks": ["t0", "t1"]}))
+    runs.append(make_run(tmp_path / "runs", "Q", "Q", LIBERO[0],
+                         [ep(LIBERO[0], "t0", i, True) for i in range(2)], {"trials": 4, "tasks": ["t0", "t1"]}))
     return runs
 
 
@@ -108,7 +108,9 @@ def test_libero_table_layout_average_and_reported_rows(libero_runs: list[Path]) 
     assert rows[0]["method"] == "P" and rows[0]["kind"] == "measured" and rows[0]["Spatial_trials"] == "8"
     assert rows[0]["Average_rate"] == "78.1" and rows[1]["Spatial_short"] == "1"
     assert rows[-1]["method"] == "GaussianDream" and rows[-1]["kind"] == "reported" and rows[-1]["Average_rate"] == "98.4"
-    tasks = next(t for t in tables if t.name == "tasks_libero_spatial")
+    assert lib.title == "Official LIBERO benchmark: success rate (%)"
+    assert not any(t.name == "libero_procedural" for t in tables)  # no procedural results: no procedural table
+    tasks = next(t for t in tables if t.name == "tasks_official_libero_spatial")
     assert [r.label for r in tasks.rows] == ["t0", "t1"] and tasks.columns == ["P", "Q"]
 
 
@@ -158,9 +160,9 @@ def test_report_tables_command(libero_runs: list[Path], tmp_path: Path) -> None:
                         "--out", str(out), "--ci"], capture_output=True, text=True, cwd=REPO_DIR, timeout=120,
                        check=False)
     assert p.returncode == 0, p.stderr
-    assert "LIBERO success rate" in p.stdout and "GaussianDream (reported)" in p.stdout
+    assert "Official LIBERO benchmark: success rate" in p.stdout and "GaussianDream (reported)" in p.stdout
     for name in ("libero.csv", "libero.md", "libero.tex", "libero.html", "tables.tex", "tables.html",
-                 "tasks_libero_long.md", "per_suite.csv"):
+                 "tasks_official_libero_10.md", "per_suite.csv"):
         assert (out / name).is_file(), name
     q = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "tables", "--runs", str(tmp_path / "runs"),
                         "--out", str(out), "--format", "csv,pdf", "--reference", "none"], capture_output=True,
@@ -205,19 +207,19 @@ def test_report_plots(libero_runs: list[Path], tmp_path: Path) -> None:
 
     out = tmp_path / "plots"
     p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "plots", "--runs", str(tmp_path / "runs"),
-                        "--out", str(out), "--suite", "libero_spatial", "--suite", "libero_long"],
+                        "--out", str(out), "--suite", LIBERO[0], "--suite", LIBERO[3]],
                        capture_output=True, text=True, cwd=REPO_DIR, timeout=120, check=False)
     assert p.returncode == 0, p.stderr
-    assert sorted(f.name for f in out.iterdir()) == ["libero_long.pdf", "libero_long.png", "libero_spatial.pdf",
-                                                     "libero_spatial.png"]
-    img = cv2.imread(str(out / "libero_spatial.png"))
+    assert sorted(f.name for f in out.iterdir()) == ["official_libero_10.pdf", "official_libero_10.png",
+                                                     "official_libero_spatial.pdf", "official_libero_spatial.png"]
+    img = cv2.imread(str(out / "official_libero_spatial.png"))
     assert img is not None and img.shape[1] > img.shape[0] > 300
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 10  # bars in colour, not a blank canvas
-    assert (out / "libero_long.pdf").read_bytes().startswith(b"%PDF")
+    assert (out / "official_libero_10.pdf").read_bytes().startswith(b"%PDF")
     q = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "plots", "--runs", str(tmp_path / "runs"),
                         "--out", str(out), "--suite", "libero_90"], capture_output=True, text=True, cwd=REPO_DIR,
                        timeout=120, check=False)
-    assert q.returncode == 2 and "suites there: libero_spatial" in q.stderr
+    assert q.returncode == 2 and "suites there: official_libero_spatial" in q.stderr
 
 
 def test_report_all_writes_tables_and_plots(libero_runs: list[Path], tmp_path: Path) -> None:
@@ -225,9 +227,10 @@ def test_report_all_writes_tables_and_plots(libero_runs: list[Path], tmp_path: P
     p = subprocess.run([sys.executable, "-m", "gdbench.cli", "report", "all", "--runs", str(tmp_path / "runs"),
                         "--out", str(out)], capture_output=True, text=True, cwd=REPO_DIR, timeout=180, check=False)
     assert p.returncode == 0, p.stderr
-    assert (out / "tables" / "libero.tex").is_file() and (out / "plots" / "libero_goal.png").is_file()
+    assert (out / "tables" / "libero.tex").is_file() and (out / "plots" / "official_libero_goal.png").is_file()
     assert "GaussianDream (reported)" in p.stdout
-    rows = [x for x in (out / "tables" / "tasks_libero_goal.md").read_text().splitlines() if x.startswith("|")]
+    rows = [x for x in (out / "tables" / "tasks_official_libero_goal.md").read_text().splitlines()
+            if x.startswith("|")]
     assert rows and not any("**" in x for x in rows)  # no "best" across the tasks of one policy
 
 

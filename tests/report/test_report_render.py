@@ -60,7 +60,7 @@ def test_tables_grid_and_comparison_share_the_markdown_renderer(tmp_path: Path,
     ablation_report(load_spec(spec_file), [v], tmp_path / "grid", None)
 
     assert escaped.count("a|b") >= 4  # per_task, per_suite, libero table, task table, comparison, grid
-    for path, row in [(tmp_path / "tables" / "libero.md", "| a\\|b | 100.0 (2) | - | - | - | - |"),
+    for path, row in [(tmp_path / "tables" / "libero_procedural.md", "| a\\|b | 100.0 (2) | - | - | - | - |"),
                       (tmp_path / "tables" / "per_suite.md", "| a\\|b | 100.0% (2/2) |"),
                       (tmp_path / "cmp" / "compare.md", "| s | a\\|b | 2 | 50.0 | 100.0 | +50.0 |"),
                       (tmp_path / "grid" / "grid.md", "| a\\|b | ✓ |")]:
