@@ -123,6 +123,7 @@ class Table1:
 # The official suites fill the paper's table, beside its reported rows; gdbench's procedural scenes
 # have a table of their own, never beside published numbers.
 TABLE1S = (Table1("libero", OFFICIAL_LIBERO, "libero"), Table1("libero_procedural", PROCEDURAL_LIBERO, ""))
+PRO_TABLE = "libero_pro"  # the file stem of the LIBERO-PRO robustness table
 
 
 def suite_title(suite: str) -> str:

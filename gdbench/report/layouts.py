@@ -33,6 +33,7 @@ from gdbench.report.benchmarks import (
     OFFICIAL_LIBERO,
     PRO_KIND_NOTE,
     PRO_KINDS,
+    PRO_TABLE,
     TABLE1S,
     SuiteInfo,
     Table1,
@@ -275,7 +276,7 @@ def pro_table(agg: Aggregates, protocols: dict[str, Protocol]) -> Table | None:
     columns = ["Method", "Clean"]
     for title, drop in zip(PRO_KINDS.values(), drops, strict=True):
         columns += [title, drop]
-    table = Table("libero_pro", f"{LIBERO_PRO.title}: success rate (%) and drop (points)", "Suite",
+    table = Table(PRO_TABLE, f"{LIBERO_PRO.title}: success rate (%) and drop (points)", "Suite",
                   columns, rows, [PRO_NOTE, PRO_KIND_NOTE], align="ll" + "r" * (len(columns) - 1),
                   csv_stats=True, csv_plain=("Method", *drops), always_ci=True)
     used = [s for s in agg.suites if (info := suite_info(s)) and info.benchmark is LIBERO_PRO]
