@@ -39,8 +39,9 @@ def _formats(ctx: click.Context, param: click.Parameter, value: str) -> tuple[st
                    "of reference CSVs.")
 def report_tables(runs: tuple[str, ...], out: str | None, formats: tuple[str, ...], ci: bool,
                   reference: str) -> None:
-    """Success tables: the LIBERO table (Spatial/Object/Goal/Long/Average) with the paper's reported
-    rows, group tables for suites with report groups, per-task tables, and flat CSV/Markdown data."""
+    """Success tables: the official LIBERO table (Spatial/Object/Goal/Long/Average) with the paper's
+    reported rows, gdbench's procedural LIBERO-style scenes in a table of their own, LIBERO-PRO drops,
+    group tables for suites with report groups, per-task tables, and flat CSV/Markdown data."""
     from gdbench.paths import reference_dir
     from gdbench.report.pipeline import tables_report
 

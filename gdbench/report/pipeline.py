@@ -12,6 +12,7 @@ from pathlib import Path
 from gdbench.errors import ReportError
 from gdbench.report.ablation import AblationSpec, grid
 from gdbench.report.aggregate import Aggregates, aggregate
+from gdbench.report.benchmarks import PRO_TABLE, TABLE1S
 from gdbench.report.compare import compare_runs
 from gdbench.report.layouts import (
     comparison_summary,
@@ -51,16 +52,27 @@ def data_files(agg: Aggregates) -> dict[str, str]:
             "per_suite.csv": to_csv(suite_data_table(agg)), "per_suite.md": to_markdown(suite_table(agg))}
 
 
+def stale_files(out_dir: Path, written: list[Path]) -> list[Path]:
+    """Benchmark tables (``libero``, ``libero_procedural``, ``libero_pro``) in ``out_dir`` that this report
+    did not write: left by an earlier one (perhaps one that put procedural numbers in ``libero.*``)."""
+    stems = {t.name for t in TABLE1S} | {PRO_TABLE}
+    done = {p.name for p in written}
+    return sorted(p for p in Path(out_dir).glob("*.*") if p.stem in stems and p.name not in done)
+
+
 def tables_report(paths: list[Path], out_dir: Path, formats: tuple[str, ...], ci: bool,
                   reference_dir: Path | None) -> Report:
     """``per_task`` and ``per_suite`` data (CSV, Markdown) and the paper's tables in ``formats``;
-    prints the paper's tables (else the per-suite table)."""
+    prints the paper's tables (else the per-suite table) and names benchmark tables in ``out_dir``
+    left by an earlier report."""
     runs = load_runs(find_runs(paths))
     agg = aggregate(episodes_of(runs))
     tables = paper_tables(agg, protocols_of(runs), reference_dir)
     written = write_files(out_dir, data_files(agg) | table_files(tables, formats, ci))
     shown = [t for t in tables if not t.name.startswith("tasks_")]
     text = "\n".join(to_text(t, ci) for t in shown) + "\n" if shown else suite_summary(agg) + "\n"
+    text += "".join(f"note: {p} is from an earlier report, not these runs (not rewritten; delete it)\n"
+                    for p in stale_files(out_dir, written))
     return Report(text, written)
 
 

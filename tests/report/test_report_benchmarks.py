@@ -230,3 +230,18 @@ def test_report_tables_writes_every_format_and_the_latex_compiles(mixed: Path, t
                        capture_output=True, text=True, timeout=120, check=False)
     assert q.returncode == 0, q.stdout[-2000:]
     assert (out / "tables.pdf").stat().st_size > 1000
+
+
+def test_an_earlier_libero_table_is_named_not_silently_kept(tmp_path: Path) -> None:
+    from gdbench.report.pipeline import tables_report
+
+    for suite, k in zip(PROCEDURAL, (3, 2, 1, 0), strict=True):
+        run(tmp_path / "results", "P", suite, k)
+    out = tmp_path / "tables"
+    out.mkdir()
+    (out / "libero.md").write_text("an old Table 1 with procedural numbers\n")
+    (out / "libero_procedural.md").write_text("old\n")
+    rep = tables_report([tmp_path / "results" / "runs"], out, ("md",), ci=False, reference_dir=reference_dir())
+    assert f"note: {out / 'libero.md'} is from an earlier report" in rep.text
+    assert "libero_procedural.md is from" not in rep.text  # rewritten now
+    assert (out / "libero_procedural.md").read_text() != "old\n"
