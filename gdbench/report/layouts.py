@@ -190,8 +190,9 @@ def reported_group_table(suite: str, protocol: Protocol, refs: list[Reference]) 
     table = Table(f"{suite}_groups_reported", f"Published {original} results on {original}'s own scenes (not "
                   f"measured here): success rate (%) by task group", "Method", [*protocol.groups, "Average"], rows,
                   csv_stats=True)
-    table.notes.append(f"not comparable with {suite}_groups, which is {info.benchmark.title}")
-    _notes(table, protocol.trials)
+    sources = ", ".join(sorted({r.source for r in refs if r.source})) or "see results/reference"
+    table.notes.append(f"published numbers ({sources}), not measured here: printed for reference, not comparable "
+                       f"with {suite}_groups, which is {info.benchmark.title}")
     return _bold_best_per_column(table)
 
 

@@ -201,7 +201,9 @@ def test_kitchen_table_says_procedural_and_keeps_the_papers_rows_apart(mixed: Pa
     assert measured(groups, "P") == [1.0, 0.5, 0.5, pytest.approx(4 / 6)]
     assert published.title.startswith("Published RoboCasa results") and all(r.reported for r in published.rows)
     assert published.rows[0].label == "pi0 (reported)" and published.rows[0].cells[0].value == pytest.approx(0.14)
-    assert any("not comparable with robocasa_h50_groups" in n for n in published.notes)
+    assert published.notes == [("published numbers (GaussianDream paper Table 2), not measured here: printed for "
+                               "reference, not comparable with robocasa_h50_groups, which is gdbench's procedural "
+                               "RoboCasa-style kitchens")]
     assert "robocasa_h50_groups_reported" not in tables_of(mixed, None)  # --reference none: no published table
 
 
