@@ -65,9 +65,11 @@ def list_() -> None:
 def list_suites() -> None:
     from gdbench.families import available_suites, load_suite
 
-    for name in available_suites():
+    names = available_suites()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
         s = load_suite(name)
-        click.echo(f"{name:18s} {len(s.tasks):3d} tasks  budget {s.max_steps:4d} steps  {s.description}")
+        click.echo(f"{name:{width}s} {len(s.tasks):3d} tasks  budget {s.max_steps:4d} steps  {s.description}")
 
 
 @list_.command("tasks")
@@ -76,8 +78,9 @@ def list_tasks(suite_name: str) -> None:
     from gdbench.families import load_suite
 
     s = load_suite(suite_name)
+    width = max(len(t.name) for t in s.tasks)
     for t in s.tasks:
-        click.echo(f"{t.name:24s} {t.instruction}")
+        click.echo(f"{t.name:{width}s} {t.instruction}")
 
 
 @list_.command("policies")

@@ -78,6 +78,9 @@ PRO_MEANING = {"lan": "the instruction paraphrased (LIBERO-PRO: language perturb
                "task": "a new task in the same scene, with its own instruction (LIBERO-PRO: task perturbation)"}
 
 
+PROTOCOL_NOTE = "; episodes as openpi's LIBERO client runs them"
+
+
 def official_suites() -> dict[str, tuple[str, str, int, str]]:
     """Every shipped official suite: gdbench name -> (benchmark suite, prompt source, step budget, what it is)."""
     out = {}
@@ -107,7 +110,7 @@ def suite_file_text(name: str, facts: dict[str, Any], version: str) -> str:
         f"name = {_toml_str(name)}",
         'family = "official_libero"',
         f"version = {_toml_str(version)}",
-        f"description = {_toml_str(what + ', run as openpi LIBERO client runs it')}",
+        f"description = {_toml_str(what + PROTOCOL_NOTE)}",
         f"max_steps = {budget}",
         "settle_steps = 10",
         "trials = 50",

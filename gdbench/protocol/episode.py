@@ -229,7 +229,7 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
                 where = "simulator"
             action = chunk.pop(0)
             progress.executed.append(action)
-            if cameras and (not chunk or t + 1 in frames.needed):
+            if cameras and (not chunk or t + 1 in frames.needed) and env.steps + 1 < env.max_episode_steps:
                 env.will_observe(cameras)  # a query, or a frame of its history, reads the frame after this step
             _, term, trunc, info = env.advance(action)
             t += 1

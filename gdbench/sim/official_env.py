@@ -106,7 +106,10 @@ class LiberoProcess:
                 self.proc.wait()
         for stream in (self.proc.stdin, self.proc.stdout):
             if stream is not None:
-                stream.close()
+                try:
+                    stream.close()
+                except OSError:  # a worker that died leaves unflushed bytes in its pipe
+                    pass
         self._drain.join(timeout=2)
 
 
