@@ -33,7 +33,7 @@ DRAWER = "open_the_middle_drawer_of_the_cabinet"
 
 
 def gdbench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "gdbench.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "gdbench.cli", *args], check=False, capture_output=True, text=True,
                           timeout=600, env={**os.environ, **(env or {})})
 
 
@@ -157,7 +157,7 @@ def test_gym_make_builds_an_official_env() -> None:
         assert obs["agentview_image"].shape == (256, 256, 3) and obs["state"].shape == (8,)
         assert obs["instruction"] == "open the middle drawer of the cabinet"
         assert 0 <= info["trial"] < 50 and info["subgoals"] == {"(open wooden_cabinet_1_middle_region)": False}
-        obs, reward, terminated, truncated, info = env.step(np.zeros(7))
+        obs, _, terminated, truncated, info = env.step(np.zeros(7))
         assert obs["agentview_image"].any() and not terminated and not truncated
     finally:
         env.close()

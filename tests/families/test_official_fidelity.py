@@ -57,7 +57,7 @@ def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same
     chunks[..., :6] *= 0.6
     np.save(tmp_path / "chunks.npy", chunks)
     ref_path = tmp_path / "openpi.npz"
-    done = subprocess.run([str(libero_python()), str(LOOP), task.benchmark, str(task.index), str(TRIAL),
+    done = subprocess.run(check=False, args=[str(libero_python()), str(LOOP), task.benchmark, str(task.index), str(TRIAL),
                            str(task.max_steps), str(tmp_path / "chunks.npy"), str(ref_path)],
                           capture_output=True, text=True, timeout=900,
                           env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "PATH": "/usr/bin:/bin"})
