@@ -347,10 +347,20 @@ def grid_table(g: Grid) -> Table:
         avgs = [g.average(v.name) for v in variants]
         best = mark_best(avgs, [True] * len(avgs))
         rows.append(Row("Average", [Cell(mean=a, best=b) for a, b in zip(avgs, best, strict=True)]))
-    if g.reported:
+    notes = suite_notes(list(spec.suites))
+    if g.reported and _comparable(spec.suites):
         rows.append(Row("Reported average", [Cell(reported=g.reported.get(v.name)) for v in variants]))
+    elif g.reported:  # published numbers of the official benchmark never sit beside gdbench's own scenes
+        notes.append("the spec's reported averages are not shown: they are published on the official benchmark, "
+                     "and this grid ran on suites not comparable with it")
     return Table(f"ablation_{spec.name}", f"Ablation {spec.name}", "", [v.name for v in variants], rows,
-                 suite_notes(list(spec.suites)), align="l" + "c" * len(variants))
+                 notes, align="l" + "c" * len(variants))
+
+
+def _comparable(suites: tuple[str, ...] | list[str]) -> bool:
+    """Whether every suite is one whose published numbers may be printed beside measured ones."""
+    infos = [suite_info(s) for s in suites]
+    return bool(infos) and all(i is not None and i.benchmark.comparable for i in infos)
 
 
 # ----------------------------------------------------------------------------- paired comparison

@@ -3,6 +3,8 @@ the paper's spec validated; mistakes in a spec reported with file and field."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import csv
 import re
 import shutil
@@ -70,6 +72,14 @@ def test_the_papers_spec_and_its_reported_averages() -> None:
     assert rows[1] == ["Future Prediction", "0", "0", "1", "1", "1"]
     assert rows[-1] == ["Reported average", "97.0", "97.3", "97.5", "97.2", "98.4"]
     assert rows[-2][0] == "Average" and set(rows[-2][1:]) == {"-"}  # nothing measured yet
+
+
+def test_reported_averages_never_sit_beside_procedural_suites() -> None:
+    spec = dataclasses.replace(load_spec(ablations_dir() / "gaussiandream_libero.toml"),
+                               suites=("libero_spatial", "libero_object"))
+    table = grid_table(grid(spec, aggregate([]), reference_dir()))
+    assert "Reported average" not in [r.label for r in table.rows]
+    assert any("reported averages are not shown" in n for n in table.notes)
 
 
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no LaTeX engine (make setup installs one)")
