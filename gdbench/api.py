@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gdbench.errors import GdbenchError, SettingError, UnknownNameError
+from gdbench.errors import GdbenchError, PolicySetupError, SettingError, UnknownNameError
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.results import EpisodeResult
@@ -218,6 +218,10 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
     probe = make_policy(card)
     try:
         req = probe.requirements
+        served = getattr(probe, "families", None)  # a policy that acts only in some families says which
+        if served is not None and family not in served:
+            raise PolicySetupError(f"policy {card.name!r} ({card.adapter}) acts in the {', '.join(served)} suite "
+                                   f"families, not in {family!r}")
         check_policy_fits(req, family)
         if batch > 1 and not supports_batching(probe):
             raise SettingError("batch", f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so "

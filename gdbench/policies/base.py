@@ -92,7 +92,10 @@ class TaskInfo:
 
 @runtime_checkable
 class Policy(Protocol):
-    """A policy: ``requirements``, ``reset(task)``, ``act(obs) -> actions[chunk, action_dim]``, ``close()``."""
+    """A policy: ``requirements``, ``reset(task)``, ``act(obs) -> actions[chunk, action_dim]``, ``close()``.
+
+    A policy that acts only in some suite families (a scripted expert's skills) may say which in a
+    ``families`` tuple; a run of another family is then refused before any episode starts."""
 
     requirements: Requirements
 

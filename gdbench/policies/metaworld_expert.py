@@ -20,6 +20,7 @@ class MetaWorldExpert:
     """The package's scripted policy for the task's Meta-World env."""
 
     requirements = Requirements(cameras=(), privileged=False, replan_every=1)
+    families = ("metaworld",)  # the suite families it can act in
 
     def __init__(self) -> None:
         try:

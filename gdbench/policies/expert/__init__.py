@@ -66,6 +66,7 @@ class ScriptedExpert:
     """Privileged scripted expert (see the package docstring)."""
 
     requirements = Requirements(cameras=(), privileged=True, replan_every=1)
+    families = tuple(ROBOTS)  # the suite families it can act in (a run of another is refused before it starts)
 
     def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0) -> None:
         self.carry_clearance = float(carry_clearance)
