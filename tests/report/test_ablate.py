@@ -3,9 +3,8 @@ the paper's spec validated; mistakes in a spec reported with file and field."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import csv
+import dataclasses
 import re
 import shutil
 import subprocess
