@@ -327,7 +327,21 @@ class Session:
             self.task = None
 
 
+def die_with_parent() -> None:
+    """Ask Linux to end this process when the gdbench process driving it dies (a killed run leaves no
+    simulator behind holding its memory); elsewhere the closed pipe ends it at the next request."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
 def main() -> int:
+    die_with_parent()
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # whatever the benchmark prints goes to stderr, never into the reply pipe
     sys.stdout = sys.stderr
