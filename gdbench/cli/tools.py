@@ -158,4 +158,21 @@ def doctor() -> None:
         sys.exit(1)
     red = float(np.mean(img[..., 0] > 128))
     click.echo(f"test render: ok, 64x64 in {1000 * (time.perf_counter() - t0):.0f} ms, red box covers {red:.0%}")
+    _official_benchmark()
     click.echo(json.dumps({"backend": choice.backend, "render_ok": True}))
+
+
+def _official_benchmark() -> None:
+    """Whether the official LIBERO benchmark's interpreter is there, and its versions."""
+    from gdbench.errors import GdbenchError
+    from gdbench.sim.official_env import benchmark_versions, libero_python
+
+    try:
+        python = libero_python()
+        versions = benchmark_versions()
+    except GdbenchError as e:
+        click.echo(f"official LIBERO benchmark: unavailable ({e})")
+        return
+    click.echo(f"official LIBERO benchmark: {python}")
+    for k, v in versions.items():
+        click.echo(f"  {k:20s} {v}")
