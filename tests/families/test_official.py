@@ -25,7 +25,7 @@ from gdbench.paths import suites_dir
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.protocol.episode import run_episode
 from gdbench.sim import libero_worker
-from gdbench.sim.official_env import describe_benchmark
+from gdbench.sim.official_env import LiberoProcess
 from gdbench.sim.scene import state_hash
 
 GOAL = "official_libero_goal"
@@ -64,8 +64,12 @@ def test_no_interpreter_is_a_usage_error_before_any_episode(tmp_path: Path) -> N
 
 def test_shipped_suite_files_are_what_the_installed_benchmark_defines() -> None:
     """Every official suite file, regenerated from the installed benchmark, is the committed one."""
-    for name, (benchmark, *_) in official_suites().items():
-        facts = describe_benchmark(benchmark)
+    proc = LiberoProcess()  # one interpreter for all 21 suites
+    try:
+        facts_of = {name: proc.call("describe", suite=benchmark) for name, (benchmark, *_) in official_suites().items()}
+    finally:
+        proc.close()
+    for name, facts in facts_of.items():
         version = load_suite(name).version
         assert (suites_dir() / f"{name}.toml").read_text() == suite_file_text(name, facts, version), name
         manifest = json.loads((suites_dir() / "init_states" / f"{name}.json").read_text())
