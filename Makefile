@@ -68,9 +68,10 @@ kitchen: setup
 	$(BIN)/gdbench run --suite robocasa_h50 --policy scripted
 	$(BIN)/gdbench report tables
 
-bench: venv
+bench: venv venv-libero
 	$(BIN)/python bench/bench_step.py
 	$(BIN)/python bench/bench_remote.py
+	GDBENCH_LIBERO_PYTHON=$(abspath $(LIBERO_VENV))/bin/python $(BIN)/python bench/bench_official.py
 
 clean:
 	rm -rf $(VENV) $(LIBERO_VENV) *.egg-info
