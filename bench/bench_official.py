@@ -102,6 +102,7 @@ class Measured:
 def run_gdbench(task: str, episodes: int) -> Measured:
     """The episodes through ``gdbench.evaluate`` (one worker: the policy in this process)."""
     import bench_official  # the module evaluate imports the policy from (this file may be __main__)
+
     from gdbench import evaluate
 
     bench_official.DIGESTS.clear()

@@ -175,7 +175,7 @@ def _episode(env: Any, init_state: np.ndarray, prompt: str, trial: int, max_step
             assert len(action_chunk) >= replan
             action_plan.extend(action_chunk[:replan])
         action = action_plan.popleft()
-        obs, reward, done, info = env.step(action.tolist())
+        obs, _reward, done, _info = env.step(action.tolist())
         steps += 1
         if done:
             break
