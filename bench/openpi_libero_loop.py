@@ -153,7 +153,7 @@ def _episode(env: Any, init_state: np.ndarray, prompt: str, trial: int, max_step
     steps = 0
     while t < max_steps + NUM_STEPS_WAIT:
         if t < NUM_STEPS_WAIT:
-            obs, reward, done, info = env.step(LIBERO_DUMMY_ACTION)
+            obs, _reward, done, _info = env.step(LIBERO_DUMMY_ACTION)
             t += 1
             steps += 1
             continue
