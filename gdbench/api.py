@@ -164,12 +164,13 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     if recording.record == "rerun":
         check_rerun()
     spec = load_suite(suite)
+    suites_root = _suites_root(suite, spec.name)
     task_specs = [spec.task(t) for t in dict.fromkeys(tasks)] if tasks else list(spec.tasks)
     n_trials = trials or spec.trials
     for t in task_specs:
         if n_trials > t.trials:
             raise SettingError("trials", f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
-        load_task_states(t)  # fail now, not in a worker
+        load_task_states(t, Path(suites_root) if suites_root else None)  # fail now, not in a worker
     family = family_of(spec)
     req, batch = _check_policy(card, family.name, batch or 1)
     n_workers = workers or os.cpu_count() or 1
@@ -193,13 +194,26 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     done = store.done_keys()
     retried = len(store.done_keys(include_errors=True)) - len(done)
     jobs = [
-        Job(spec.name, spec.version, os.environ.get("GDBENCH_SUITES_DIR"), t.name, i, card.name, card.adapter,
+        Job(spec.name, spec.version, suites_root, t.name, i, card.name, card.adapter,
             tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
             recording.video_max, recording.record)
         for t in task_specs for i in range(n_trials) if (spec.name, t.name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions, resume is not None, len(done), retried,
                        card.name, req.convention)
+
+
+def _suites_root(suite: str, name: str) -> str | None:
+    """The folder the run's workers read the suite and its init states from: a suite given as a
+    ``.toml`` path its own folder (never the same-named suite of the suites folder), else
+    ``$GDBENCH_SUITES_DIR`` (None: the default suites folder)."""
+    path = Path(suite)
+    if path.suffix != ".toml":
+        return os.environ.get("GDBENCH_SUITES_DIR")
+    if path.stem != name:
+        raise SettingError("suite", f"{path}: a suite file given by path must be named after its suite "
+                                    f"({name}.toml), so that the run's workers and its init states find it")
+    return str(path.resolve().parent)
 
 
 def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
