@@ -17,6 +17,12 @@ source: the same PIL calls in the same order.
 loops execute the same actions. Output: one JSON object on stdout (per-episode wall times, steps,
 success, the digest of every observation the policy was sent, the final simulator state's hash).
 
+With ``--chunks FILE.npy --save OUT.npz`` (one episode, trial ``--first-trial``) the policy's chunks
+are read from the file instead (query k gets chunk k), and the loop saves what openpi's client
+sends at each query before its resize (both frames rotated 180 degrees, the 8-D state), the
+steps, success and the final simulator state: the reference of gdbench's fidelity test
+(``tests/families/test_official_fidelity.py``), which resizes with openpi_client itself.
+
 Usage: python openpi_libero_loop.py --suite libero_spatial --task 0 --episodes 3 --max-steps 220
 """
 
@@ -115,8 +121,19 @@ def quat2axisangle(quat: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- the loop
+class _FileChunks:
+    """The policy replaced by a file of chunks: query k gets chunk k."""
+
+    def __init__(self, path: str) -> None:
+        self.chunks = list(np.load(path))
+
+    def __call__(self, rng: np.random.Generator, chunk: int) -> np.ndarray:
+        return self.chunks.pop(0)
+
+
 def run(suite_name: str, task_id: int, episodes: int, max_steps: int, replan: int, chunk: int,
-        policy_seed: int) -> dict[str, Any]:
+        policy_seed: int, first_trial: int = 0, chunks: str | None = None, save: str | None = None
+        ) -> dict[str, Any]:
     """openpi's ``eval_libero`` for one task and ``episodes`` episodes; timings and digests."""
     t0 = time.perf_counter()
     from libero.libero import benchmark, get_libero_path
@@ -132,15 +149,22 @@ def run(suite_name: str, task_id: int, episodes: int, max_steps: int, replan: in
     task_description = task.language
     setup_s = time.perf_counter() - t0
     out: list[dict[str, Any]] = []
-    for episode_idx in range(episodes):
-        out.append(_episode(env, initial_states[episode_idx], task_description, episode_idx, max_steps, replan,
-                            chunk, policy_seed))
+    policy = _FileChunks(chunks) if chunks else random_chunk
+    sent: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for trial in range(first_trial, first_trial + episodes):
+        out.append(_episode(env, initial_states[trial], task_description, trial, max_steps, replan, chunk,
+                            policy_seed, policy, sent))
+    if save:
+        np.savez(save, images=np.stack([x[0] for x in sent]), wrists=np.stack([x[1] for x in sent]),
+                 states=np.stack([x[2] for x in sent]), success=out[-1]["success"], steps=out[-1]["steps"],
+                 final_state=np.asarray(env.get_sim_state(), dtype=np.float64))
     env.close()
     return {"setup_s": setup_s, "prompt": task_description, "episodes": out}
 
 
 def _episode(env: Any, init_state: np.ndarray, prompt: str, trial: int, max_steps: int, replan: int,
-             chunk: int, policy_seed: int) -> dict[str, Any]:
+             chunk: int, policy_seed: int, policy: Any = random_chunk,
+             sent: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None) -> dict[str, Any]:
     """One episode of openpi's loop (its body, with the policy server replaced by :func:`random_chunk`)."""
     t0 = time.perf_counter()
     rng = episode_rng(policy_seed, trial)
@@ -159,6 +183,7 @@ def _episode(env: Any, init_state: np.ndarray, prompt: str, trial: int, max_step
             continue
         img = np.ascontiguousarray(obs["agentview_image"][::-1, ::-1])
         wrist_img = np.ascontiguousarray(obs["robot0_eye_in_hand_image"][::-1, ::-1])
+        rotated = (img, wrist_img)
         img = convert_to_uint8(resize_with_pad(img, RESIZE_SIZE, RESIZE_SIZE))
         wrist_img = convert_to_uint8(resize_with_pad(wrist_img, RESIZE_SIZE, RESIZE_SIZE))
         if not action_plan:
@@ -171,7 +196,9 @@ def _episode(env: Any, init_state: np.ndarray, prompt: str, trial: int, max_step
             }
             digests.append(observation_digest(element["observation/image"], element["observation/wrist_image"],
                                               element["observation/state"], element["prompt"]))
-            action_chunk = random_chunk(rng, chunk)
+            if sent is not None:
+                sent.append((*rotated, element["observation/state"]))
+            action_chunk = policy(rng, chunk)
             assert len(action_chunk) >= replan
             action_plan.extend(action_chunk[:replan])
         action = action_plan.popleft()
@@ -193,11 +220,15 @@ def main() -> int:
     ap.add_argument("--replan", type=int, default=5)
     ap.add_argument("--chunk", type=int, default=10)
     ap.add_argument("--policy-seed", type=int, default=0)
+    ap.add_argument("--first-trial", type=int, default=0)
+    ap.add_argument("--chunks", help="a .npy of chunks (query k gets chunk k) instead of the random policy")
+    ap.add_argument("--save", help="an .npz of what the client sends at each query (before its resize)")
     a = ap.parse_args()
     report = os.fdopen(os.dup(1), "w")
     os.dup2(2, 1)  # whatever the benchmark prints goes to stderr, never into the JSON on stdout
     sys.stdout = sys.stderr
-    result = run(a.suite, a.task, a.episodes, a.max_steps, a.replan, a.chunk, a.policy_seed)
+    result = run(a.suite, a.task, a.episodes, a.max_steps, a.replan, a.chunk, a.policy_seed, a.first_trial,
+                 a.chunks, a.save)
     report.write(json.dumps(result) + "\n")
     report.close()
     return 0

@@ -1,7 +1,7 @@
 """Fidelity: gdbench's official LIBERO family against openpi's own LIBERO client loop.
 
 The same episode is run twice from the same init state with the same policy chunks: by openpi's
-loop driving the official env directly in the benchmark's interpreter (``openpi_loop.py``: both
+loop driving the official env directly in the benchmark's interpreter (``bench/openpi_libero_loop.py``: both
 cameras rendered on every step, as openpi does), and by gdbench's runner through the official
 family (cameras rendered only on the steps a policy reads). The policy must receive the same
 inputs at every query, byte for byte (images after openpi_client's own resize, the 8-D state,
@@ -27,7 +27,7 @@ from gdbench.sim.official_env import libero_python
 SUITE = "official_libero_spatial"
 TASK = "pick_up_the_black_bowl_next_to_the_ramekin_and_place_it_on_the_plate"
 TRIAL = 7
-LOOP = Path(__file__).with_name("openpi_loop.py")
+LOOP = Path(__file__).resolve().parents[2] / "bench" / "openpi_libero_loop.py"  # openpi's loop, for its interpreter
 
 
 class ChunkPolicy:
@@ -57,8 +57,10 @@ def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same
     chunks[..., :6] *= 0.6
     np.save(tmp_path / "chunks.npy", chunks)
     ref_path = tmp_path / "openpi.npz"
-    done = subprocess.run(check=False, args=[str(libero_python()), str(LOOP), task.benchmark, str(task.index), str(TRIAL),
-                           str(task.max_steps), str(tmp_path / "chunks.npy"), str(ref_path)],
+    done = subprocess.run(check=False, args=[
+        str(libero_python()), str(LOOP), "--suite", task.benchmark, "--task", str(task.index), "--episodes", "1",
+        "--first-trial", str(TRIAL), "--max-steps", str(task.max_steps), "--chunks", str(tmp_path / "chunks.npy"),
+        "--save", str(ref_path)],
                           capture_output=True, text=True, timeout=900,
                           env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "PATH": "/usr/bin:/bin"})
     assert done.returncode == 0, done.stderr[-3000:]
