@@ -19,13 +19,34 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_to_axis_angle(q: np.ndarray) -> np.ndarray:
-    """Axis-angle vector (axis * angle, angle in [0, pi]) of a (w, x, y, z) quaternion."""
-    q = -q if q[0] < 0 else q
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-12:
+def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
+    """A (w, x, y, z) quaternion (MuJoCo's order) as (x, y, z, w) (robosuite's and RoboCasa's)."""
+    return np.array([q[1], q[2], q[3], q[0]], dtype=np.float64)
+
+
+def positive_w(q_xyzw: np.ndarray) -> np.ndarray:
+    """The (x, y, z, w) quaternion with w >= 0, the sign robosuite's ``mat2quat`` returns."""
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    return -q if q[3] < 0 else q.copy()
+
+
+def quat_xyzw_to_axis_angle(q_xyzw: np.ndarray) -> np.ndarray:
+    """Axis-angle vector of an (x, y, z, w) quaternion by robosuite's ``quat2axisangle`` formula.
+
+    ``w`` clipped to [-1, 1]; ``den = sqrt(1 - w^2)``; zero when ``den`` is (robosuite's
+    ``math.isclose(den, 0.0)``, i.e. exactly) zero; else ``xyz * 2 acos(w) / den``. The sign of the
+    quaternion is kept as given (no ``w >= 0``), so the angle is in [0, 2 pi] and a half turn
+    (``w`` near 0) stays continuous as ``w`` changes sign: this is what openpi's LIBERO client
+    computes from ``robot0_eef_quat``. The input is not modified (robosuite's clips it in place).
+    """
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    if q.shape != (4,):
+        raise ValueError(f"an (x, y, z, w) quaternion has shape (4,), got {q.shape}")
+    w = min(1.0, max(-1.0, float(q[3])))
+    den = math.sqrt(1.0 - w * w)
+    if math.isclose(den, 0.0):
         return np.zeros(3)
-    return q[1:] / s * (2.0 * math.atan2(s, q[0]))
+    return q[:3] * 2.0 * math.acos(w) / den
 
 
 def rot_z(a: float) -> np.ndarray:

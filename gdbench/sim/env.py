@@ -2,8 +2,11 @@
 
 Observation (``spaces.Dict``):
 
-* ``state`` (8,) float64: end-effector position (3, world frame), end-effector orientation as an
-  axis-angle vector (3), gripper finger joint positions (2) — the LIBERO 8-D state;
+* ``state`` (8,) float64, the LIBERO 8-D state exactly as openpi's LIBERO client sends it: the grip
+  site's world position (3, robosuite's ``robot0_eef_pos``), the axis-angle of the hand body's
+  world quaternion (3, ``quat2axisangle(robot0_eef_quat)``: robosuite reads ``eef_quat`` from the
+  hand body, not the grip site, and the formula keeps the quaternion's sign, so a half turn with
+  the hand pointing down does not flip), gripper finger joint positions (2);
 * ``instruction``: the task's language instruction (``spaces.Text``);
 * ``privileged`` (when enabled): ``{name: (7,) pos + wxyz quat}`` for every object and fixture,
   ``{"fixture.part": (8,) pos + quat + joint position}`` for every moving part, plus ``eef``
@@ -30,7 +33,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from gdbench.geometry import quat_to_axis_angle
+from gdbench.geometry import quat_xyzw_to_axis_angle, wxyz_to_xyzw
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.placement import sample_poses
 from gdbench.sim.predicates import BoundAway, BoundJointState, BoundRelation, Snapshot
@@ -290,9 +293,14 @@ class GdbenchEnv(gym.Env):
         self.scene.control_step(action)
 
     def _robot_state(self) -> np.ndarray:
-        """The ``state`` vector: eef position, eef axis-angle, gripper finger positions (LIBERO's 8-D)."""
-        pos, rot = self.scene.eef_pose()
-        return np.concatenate([pos, quat_to_axis_angle(mat_to_quat(rot)), self.scene.gripper_qpos()])
+        """The ``state`` vector as openpi's LIBERO client builds it (LIBERO's 8-D):
+        ``concat(robot0_eef_pos, quat2axisangle(robot0_eef_quat), robot0_gripper_qpos)``, i.e. the
+        grip site's position, the axis-angle of the hand *body's* quaternion (robosuite's formula,
+        no sign canonicalisation) and the two finger joint positions."""
+        scene = self.scene
+        pos = scene.eef_pose()[0]
+        rot = quat_xyzw_to_axis_angle(wxyz_to_xyzw(scene.hand_quat()))
+        return np.concatenate([pos, rot, scene.gripper_qpos()])
 
     def _renderer(self, hw: tuple[int, int] | None = None) -> CameraRenderer:
         hw = hw or self.image_hw

@@ -11,9 +11,12 @@ privileged poses, the instruction) whenever a state is restored.
 
 Observation (``spaces.Dict``):
 
-* ``state`` (16,) float64, RoboCasa's layout: the end effector's position (3) and quaternion (4,
-  x y z w as robosuite and RoboCasa datasets store them) in the mobile base's frame, the two
-  gripper finger positions (2), the base's world position (3) and quaternion (4, x y z w);
+* ``state`` (16,) float64, RoboCasa's layout, equal to robosuite 1.5's own observables of the
+  PandaOmron: ``robot0_base_to_eef_pos`` (3: the grip site's position) and
+  ``robot0_base_to_eef_quat`` (4: the hand body's orientation, x y z w) in the frame of the base's
+  centre site ``mobilebase0_center``, ``robot0_gripper_qpos`` (2), ``robot0_base_pos`` (3) and
+  ``robot0_base_quat`` (4) of that centre site in the world; quaternions with w >= 0 as
+  robosuite's ``mat2quat`` returns them;
 * ``instruction`` (naming the trial's object), ``privileged`` (as :class:`GdbenchEnv`, poses in
   the world frame) and ``<camera>_image`` for ``robot0_agentview_left``, ``robot0_agentview_right``
   (fixed to the base) and ``robot0_eye_in_hand``, in robosuite's raw orientation.
@@ -34,6 +37,7 @@ import mujoco
 import numpy as np
 
 from gdbench.catalogue import Geom, ObjectModel, Part, build_model
+from gdbench.geometry import positive_w, wxyz_to_xyzw
 from gdbench.sim.cameras import CameraRenderer
 from gdbench.sim.env import GdbenchEnv, mat_to_quat, reset_options
 from gdbench.sim.placement import DROP, footprint
@@ -50,8 +54,9 @@ NOOP = np.array([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
 MAX_ATTEMPTS = 200
 
 
-def _xyzw(wxyz: np.ndarray) -> np.ndarray:
-    return np.array([wxyz[1], wxyz[2], wxyz[3], wxyz[0]])
+def _quat_xyzw(rot: np.ndarray) -> np.ndarray:
+    """The (x, y, z, w) quaternion of a rotation matrix, w >= 0 (robosuite's ``mat2quat`` sign)."""
+    return positive_w(wxyz_to_xyzw(mat_to_quat(rot)))
 
 
 def restyle(model: ObjectModel, palette: dict) -> ObjectModel:
@@ -303,15 +308,16 @@ class KitchenEnv(GdbenchEnv):
             mujoco.mj_kinematics(scene.mj_model, d)
 
     def _robot_state(self) -> np.ndarray:
+        """The 16-D state as robosuite 1.5's PandaOmron observables compute it: ``base_to_eef_pos``
+        (grip site in the base centre site's frame), ``base_to_eef_quat`` (hand body in that frame),
+        ``gripper_qpos``, ``base_pos`` and ``base_quat`` (the centre site in the world); quaternions
+        x y z w with w >= 0 as robosuite's ``mat2quat`` returns them (gdbench in float64, robosuite
+        in float32)."""
         scene = self.scene
-        d = scene.mj_data
-        pos, rot = scene.eef_pose()
-        bpos = d.xpos[scene.base_body_id].copy()
-        brot = d.xmat[scene.base_body_id].reshape(3, 3)
-        rel_pos = brot.T @ (pos - bpos)
-        rel_quat = mat_to_quat(brot.T @ rot)
-        return np.concatenate([rel_pos, _xyzw(rel_quat), scene.gripper_qpos(), bpos,
-                               _xyzw(d.xquat[scene.base_body_id])])
+        bpos, brot = scene.base_pose()
+        rel_pos = brot.T @ (scene.eef_pose()[0] - bpos)
+        rel_quat = _quat_xyzw(brot.T @ scene.hand_rotation())
+        return np.concatenate([rel_pos, rel_quat, scene.gripper_qpos(), bpos, _quat_xyzw(brot)])
 
     # ------------------------------------------------------------------ rendering
     def _renderer(self, hw: tuple[int, int] | None = None) -> CameraRenderer:

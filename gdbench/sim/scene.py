@@ -200,15 +200,17 @@ class TableScene(ManipulationEnv):
         self.geom_owner = owner
         robot = self.robots[0]
         self.eef_site_id = int(robot.eef_site_id["right"])
+        self.hand_body_id = _named_id(m, mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.eef_name["right"], "hand body")
         self.gripper_qpos_adr = np.array(robot._ref_gripper_joint_pos_indexes["right"])
         self.base_qpos_adr = np.array([], dtype=np.int64)
-        self.base_body_id = -1
+        self.base_site_id = -1
         if self.arena.robot == "PandaOmron":
             jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in BASE_JOINTS]
             if min(jids) < 0:
                 raise RuntimeError(f"PandaOmron's base joints {BASE_JOINTS} are missing from the compiled model")
             self.base_qpos_adr = m.jnt_qposadr[jids].astype(np.int64)
-            self.base_body_id = int(m.jnt_bodyid[jids[0]])
+            center = robot.robot_model.base.correct_naming("center")
+            self.base_site_id = _named_id(m, mujoco.mjtObj.mjOBJ_SITE, center, "mobile base's centre site")
 
     def _setup_observables(self) -> OrderedDict:
         return OrderedDict()  # gdbench builds observations itself (see gdbench.sim.env)
@@ -324,12 +326,37 @@ class TableScene(ManipulationEnv):
         return d.xpos[self.frame_ids].copy(), d.xquat[self.frame_ids].copy()
 
     def eef_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Grip-site position and rotation matrix."""
+        """Grip-site position and rotation matrix (the position is robosuite's ``robot0_eef_pos``)."""
         d = self.mj_data
         return d.site_xpos[self.eef_site_id].copy(), d.site_xmat[self.eef_site_id].reshape(3, 3).copy()
 
+    def hand_quat(self) -> np.ndarray:
+        """The hand body's (w, x, y, z) world quaternion as MuJoCo gives it (sign not canonicalised):
+        what robosuite's ``robot0_eef_quat`` reads (``get_body_xquat(eef_name)``), not the grip site's."""
+        return self.mj_data.xquat[self.hand_body_id].copy()
+
+    def hand_rotation(self) -> np.ndarray:
+        """The hand body's world rotation matrix (the orientation of robosuite's ``base_to_eef_quat``)."""
+        return self.mj_data.xmat[self.hand_body_id].reshape(3, 3).copy()
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation matrix of the mobile base's centre site (``mobilebase0_center``),
+        the frame of robosuite's ``robot0_base_pos/quat`` and ``robot0_base_to_eef_*`` observables."""
+        if self.base_site_id < 0:
+            raise ValueError(f"the {self.arena.robot} has no mobile base")
+        d = self.mj_data
+        return d.site_xpos[self.base_site_id].copy(), d.site_xmat[self.base_site_id].reshape(3, 3).copy()
+
     def gripper_qpos(self) -> np.ndarray:
         return self.mj_data.qpos[self.gripper_qpos_adr].copy()
+
+
+def _named_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str, what: str) -> int:
+    """The id of the model element ``name`` of type ``kind``; a RuntimeError naming it if it is absent."""
+    i = int(mujoco.mj_name2id(m, kind, name))
+    if i < 0:
+        raise RuntimeError(f"the compiled model has no {what} named {name!r}")
+    return i
 
 
 def _rgba(rgb: RGB) -> str:

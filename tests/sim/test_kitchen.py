@@ -82,8 +82,7 @@ def test_spaces_and_the_16d_state(sink_env) -> None:
     obs, info = env.reset(options={"trial": 12})
     assert env.scene_index == 1 and info["scene"] == "layout2_style2"
     s = obs["state"]
-    d = env.scene.mj_data
-    base = d.xpos[env.scene.base_body_id]
+    base = env.scene.base_pose()[0]  # the base's centre site, as robosuite's base observables
     eef = obs["privileged"]["eef"][:3]
     np.testing.assert_allclose(s[0:3], eef - base, atol=1e-9)  # the base is not turned: base frame = world axes
     np.testing.assert_allclose(s[7:9], env.scene.gripper_qpos())
