@@ -9,8 +9,14 @@ import numpy as np
 import pytest
 from robosuite.utils.transform_utils import quat2axisangle
 
-from gdbench.geometry import (mat_to_axis_angle, positive_w, quat_to_mat, quat_xyzw_to_axis_angle, rot_z,
-                              wxyz_to_xyzw)
+from gdbench.geometry import (
+    mat_to_axis_angle,
+    positive_w,
+    quat_to_mat,
+    quat_xyzw_to_axis_angle,
+    rot_z,
+    wxyz_to_xyzw,
+)
 
 
 def _mj_mat(q: np.ndarray) -> np.ndarray:

@@ -12,11 +12,15 @@ encodes every observation with it, and ``run.json`` records it.
 - ``libero``: what openpi's LIBERO client sends (and the GaussianDream LIBERO client):
   ``observation/image`` (agent view), ``observation/wrist_image`` (wrist view), both rotated
   180 degrees (``img[::-1, ::-1]``) and resized with padding to 224 x 224 uint8;
-  ``observation/state`` (8: eef position 3, eef axis-angle 3, gripper qpos 2); ``prompt``.
+  ``observation/state`` (8: ``concat(robot0_eef_pos, quat2axisangle(robot0_eef_quat),
+  robot0_gripper_qpos)``, openpi's formula on robosuite's observables, built by the environment:
+  grip-site position, hand-body axis-angle with the quaternion's sign kept, finger positions);
+  ``prompt``.
   With frame history (GaussianDream: offsets 10, 5, 0) ``observation/image`` is the
   ``T x H x W x 3`` stack, oldest first; the wrist image is always the current frame.
 - ``robocasa``: the RoboCasa-style kitchens' convention (``robocasa_h50``: PandaOmron, 16-D
-  state, cameras ``robot0_agentview_left`` as ``observation/image`` (the history stack when
+  state equal to robosuite 1.5's ``base_to_eef_pos/quat``, ``gripper_qpos``, ``base_pos/quat``
+  observables), cameras ``robot0_agentview_left`` as ``observation/image`` (the history stack when
   asked), ``robot0_agentview_right`` as ``observation/image_right``, ``robot0_eye_in_hand`` as
   ``observation/wrist_image``, flipped vertically as RoboCasa datasets store them, at the render
   size (128 x 128 in the public client)); only a suite whose robot has those cameras and state

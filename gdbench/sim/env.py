@@ -10,7 +10,8 @@ Observation (``spaces.Dict``):
 * ``instruction``: the task's language instruction (``spaces.Text``);
 * ``privileged`` (when enabled): ``{name: (7,) pos + wxyz quat}`` for every object and fixture,
   ``{"fixture.part": (8,) pos + quat + joint position}`` for every moving part, plus ``eef``
-  (pos + wxyz quat) — what scripted experts read; learned policies should not;
+  (the grip site's pos + wxyz quat; ``state`` reads the hand body's orientation) — what scripted
+  experts read; learned policies should not;
 * ``<camera>_image`` (H, W, 3) uint8 and optionally ``<camera>_depth`` (H, W, 1) float32 metres,
   for each configured camera, in robosuite's raw orientation (see :mod:`gdbench.sim.cameras`).
 
@@ -48,6 +49,7 @@ INSTRUCTION_CHARSET = string.ascii_letters + string.digits + " ,.;:'-_()&/"
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    """The (w, x, y, z) quaternion of a rotation matrix by MuJoCo's ``mju_mat2Quat``."""
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
     return q

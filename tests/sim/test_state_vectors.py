@@ -91,7 +91,7 @@ def test_libero_state_is_openpis(libero_env) -> None:
 
 
 def test_libero_state_is_not_the_grip_sites_orientation(libero_env) -> None:
-    """The check above can tell hand body from grip site: their orientations differ (45 degrees)."""
+    """The check above can tell hand body from grip site: their orientations differ (a quarter turn about the hand axis)."""
     env = libero_env
     env.reset(options={"trial": 0})
     state = env.observe(cameras=())["state"]
