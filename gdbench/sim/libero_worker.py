@@ -178,6 +178,7 @@ class OfficialTask:
         self.env = OffScreenRenderEnv(bddl_file_name=self.bddl, camera_names=list(self.cameras),
                                       camera_heights=self.image_size, camera_widths=self.image_size)
         self.env.seed(seed)
+        self._gate_new_sensors()
         self.prompt = self.task.language if prompt_source == "registry" else self.env.language_instruction
         self.clock = [0]  # steps since the trial started (shared with the gates)
         self.gates: dict[str, GatedCamera] = {}
@@ -185,22 +186,35 @@ class OfficialTask:
         self.trial = -1
 
     # -- episode
-    def _gate_cameras(self) -> None:
-        """Wrap each camera observable's (fresh, after a hard reset) sensor in a gate."""
-        observables = self.env.env._observables
-        self.gates = {}
-        for cam in self.cameras:
-            obs = observables[f"{cam}_image"]
-            gate = GatedCamera(obs._sensor, (self.image_size, self.image_size, 3), self.clock)
-            gate.armed = self.always_render
-            obs._sensor = gate  # set_sensor would call the sensor to check it (a render)
-            self.gates[cam] = gate
+    def _gate_new_sensors(self) -> None:
+        """Gate the camera sensors robosuite makes at each hard reset, before it first calls them.
+
+        ``reset()`` builds fresh sensors (``_setup_observables``), installs them (``set_sensor``
+        calls each once to learn its shape) and forces an observation: six renders per episode
+        that nothing reads. The gates, disarmed, answer those with placeholders of the same shape.
+        """
+        inner = self.env.env
+        setup = inner._setup_observables
+
+        def gated_setup() -> Any:
+            observables = setup()
+            self.gates = {}
+            for cam in self.cameras:
+                obs = observables[f"{cam}_image"]
+                gate = GatedCamera(obs._sensor, (self.image_size, self.image_size, 3), self.clock)
+                gate.armed = self.always_render
+                obs._sensor = gate
+                self.gates[cam] = gate
+            return observables
+
+        inner._setup_observables = gated_setup
 
     def restore(self, trial: int, read: tuple[str, ...] = ()) -> dict[str, Any]:
         if not 0 <= trial < len(self.init_states):
             raise IndexError(f"task {self.task.name} has {len(self.init_states)} init states; no trial {trial}")
-        self.env.reset()  # a hard reset rebuilds the model and the observables' sensors, as openpi's loop does
-        self._gate_cameras()
+        self.env.reset()  # a hard reset rebuilds the model and the (gated) sensors, as openpi's loop does
+        if not self.gates:
+            raise RuntimeError("robosuite's reset made no camera sensors to gate (was hard_reset turned off?)")
         self.clock[0] = 0
         self.trial = trial
         self.arm(tuple(read))  # a frame read right after restoring (a suite without settle steps)
