@@ -33,6 +33,7 @@ class Robot:
     noop_action: tuple[float, ...]  # the settle action
     cameras: tuple[str, ...]  # what a policy may ask to have rendered
     video_views: tuple[str, ...]  # what videos and recordings show
+    image_size: int | None = None  # the one render size its suites' protocol fixes (None: whatever a policy asks)
 
     def __post_init__(self) -> None:
         if len(self.noop_action) != self.action_dim:

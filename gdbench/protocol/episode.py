@@ -302,6 +302,11 @@ def check_policy_fits(req: Requirements, family: str = "libero") -> None:
     (the family's record says which robot and which conventions; see :mod:`gdbench.families`)."""
     record = get_family(family)
     get_convention(req.convention).check(req, record.robot.cameras, record.robot.state_dim)
+    size = record.robot.image_size
+    if size is not None and req.cameras and req.image_size != size:
+        raise ConventionError(f"the {record.name} suites render at {size} x {size}, as their protocol fixes; this "
+                              f"policy asks for {req.image_size} (ask for image_size {size}: the libero convention "
+                              f"then resizes with padding to 224, as openpi's client does)")
     if req.convention not in record.conventions:
         raise ConventionError(f"observation convention {req.convention!r} cannot be served by the {record.name} "
                               f"suites ({record.robot.name}); they serve: {', '.join(record.conventions)}")

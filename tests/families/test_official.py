@@ -211,3 +211,15 @@ def test_a_policy_for_other_families_is_refused_before_any_episode(tmp_path: Pat
     assert r.returncode == 2, r.stderr
     assert "acts in the libero, robocasa suite families, not in 'official_libero'" in r.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def test_renders_are_openpis_size_or_the_policy_is_refused() -> None:
+    from gdbench.policies.conventions import ConventionError
+    from gdbench.protocol.episode import check_policy_fits
+
+    cams = ("agentview", "robot0_eye_in_hand")
+    check_policy_fits(Requirements(cameras=cams, convention="libero", image_size=256), "official_libero")
+    check_policy_fits(Requirements(cameras=(), image_size=128), "official_libero")  # renders nothing
+    with pytest.raises(ConventionError, match="render at 256 x 256.*asks for 128"):
+        check_policy_fits(Requirements(cameras=cams, convention="libero", image_size=128), "official_libero")
+    check_policy_fits(Requirements(cameras=cams, convention="libero", image_size=128), "libero")  # gdbench's own
