@@ -107,10 +107,9 @@ def test_wrong_policy_or_suite_is_a_clear_error(tmp_path: Path) -> None:
     assert p.returncode == 2 and "Traceback" not in p.stderr
     q = gdbench("run", "--suite", "libero_spatial", "--task", "on_stove", "--trials", "1",
                 "--policy", "metaworld-expert", "--out", str(tmp_path))
-    assert q.returncode == 0  # the expert refuses at reset: recorded as an error on the episode
-    (run_dir,) = [d for d in (tmp_path / "runs").iterdir() if d.is_dir()]
-    (ep,) = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines()]
-    assert ep["error"]["where"] == "policy" and "only drives Meta-World suites" in ep["error"]["message"]
+    # the expert says which families it acts in: refused before any episode, not one error per episode
+    assert q.returncode == 2 and "Traceback" not in q.stderr
+    assert "acts in the metaworld suite families, not in 'libero'" in q.stderr
 
 
 def test_suite_file_mistakes(tmp_path: Path) -> None:
