@@ -177,7 +177,8 @@ class OfficialTask:
         self.always_render = bool(always_render)
         self.env = OffScreenRenderEnv(bddl_file_name=self.bddl, camera_names=list(self.cameras),
                                       camera_heights=self.image_size, camera_widths=self.image_size)
-        self.env.seed(seed)
+        self.env.seed(seed)  # numpy's global generator, which each reset draws the fixtures' placement from
+        self.rng_before: dict[int, Any] = {0: np.random.get_state()}  # the generator before trial i's reset
         self._gate_new_sensors()
         self.prompt = self.task.language if prompt_source == "registry" else self.env.language_instruction
         self.clock = [0]  # steps since the trial started (shared with the gates)
@@ -212,7 +213,9 @@ class OfficialTask:
     def restore(self, trial: int, read: tuple[str, ...] = ()) -> dict[str, Any]:
         if not 0 <= trial < len(self.init_states):
             raise IndexError(f"task {self.task.name} has {len(self.init_states)} init states; no trial {trial}")
+        np.random.set_state(self._generator_before(trial))
         self.env.reset()  # a hard reset rebuilds the model and the (gated) sensors, as openpi's loop does
+        self._record_generator(trial + 1, np.random.get_state())
         if not self.gates:
             raise RuntimeError("robosuite's reset made no camera sensors to gate (was hard_reset turned off?)")
         self.clock[0] = 0
@@ -221,6 +224,37 @@ class OfficialTask:
         self.last_obs = self.env.set_init_state(self.init_states[trial])
         self.arm(())
         return {"init_state": self.init_states[trial].copy(), **self._status(done=bool(self.env.check_success()))}
+
+    def _generator_before(self, trial: int) -> Any:
+        """numpy's global generator as openpi's loop has it before trial ``trial``'s reset.
+
+        openpi runs a task's trials 0, 1, ... in one env seeded once, and each reset draws the
+        fixtures' placement (which the init state does not hold: they sit in the model) and the
+        robot's start from that generator; steps draw nothing. So trial i's scene is the one after
+        i resets. A reset's draws are its ``_reset_internal``'s (no model is built there), so
+        resets not run here are replayed cheaply: trial i gets its scene in any process, in any
+        order, whatever else the worker ran before.
+        """
+        from robosuite.utils.errors import RandomizationError
+
+        k = max(j for j in self.rng_before if j <= trial)
+        while k < trial:
+            np.random.set_state(self.rng_before[k])
+            while True:  # ControlEnv.reset retries a placement that failed, drawing again
+                try:
+                    self.env.env._reset_internal()
+                    break
+                except RandomizationError:
+                    continue
+            k += 1
+            self._record_generator(k, np.random.get_state())
+        return self.rng_before[trial]
+
+    def _record_generator(self, trial: int, state: Any) -> None:
+        known = self.rng_before.get(trial)
+        if known is not None and not (np.array_equal(known[1], state[1]) and known[2:] == state[2:]):
+            raise RuntimeError(f"the generator before trial {trial} differs between a reset and its replay")
+        self.rng_before[trial] = state
 
     def arm(self, cameras: tuple[str, ...]) -> None:
         """The frames of ``cameras`` after the next step will be read: render them during it."""

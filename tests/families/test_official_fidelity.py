@@ -12,6 +12,7 @@ always-rendering env.
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 from pathlib import Path
 
@@ -31,22 +32,43 @@ LOOP = Path(__file__).resolve().parents[2] / "bench" / "openpi_libero_loop.py"  
 
 
 class ChunkPolicy:
-    """Answers query k with chunk k of a fixed array and keeps every observation it was sent."""
+    """Answers trial i's query k with ``chunks[i][k]`` and keeps every observation it was sent."""
 
     requirements = Requirements(cameras=("agentview", "robot0_eye_in_hand"), convention="libero", replan_every=5)
 
-    def __init__(self, chunks: np.ndarray) -> None:
-        self.chunks, self.seen, self.prompt = chunks, [], ""
+    def __init__(self, chunks: dict[int, np.ndarray]) -> None:
+        self.chunks, self.seen, self.prompt, self.trial, self.k = chunks, [], "", -1, 0
 
     def reset(self, task: TaskInfo) -> None:
-        self.prompt = task.instruction
+        self.prompt, self.trial, self.k = task.instruction, task.trial, 0
 
     def act(self, obs: dict) -> np.ndarray:
         self.seen.append(obs)
-        return self.chunks[len(self.seen) - 1]
+        self.k += 1
+        return self.chunks[self.trial][self.k - 1]
 
     def close(self) -> None:
         pass
+
+
+def openpi_loop(tmp: Path, benchmark: str, index: int, first_trial: int, episodes: int, max_steps: int,
+                chunks: np.ndarray) -> dict[str, np.ndarray]:
+    """openpi's loop over ``episodes`` trials from ``first_trial``, in order, in one env (its
+    interpreter); query k of the run gets ``chunks[k]``. Returns what it saved."""
+    np.save(tmp / "chunks.npy", chunks)
+    done = subprocess.run(check=False, args=[
+        str(libero_python()), str(LOOP), "--suite", benchmark, "--task", str(index), "--episodes", str(episodes),
+        "--first-trial", str(first_trial), "--max-steps", str(max_steps), "--chunks", str(tmp / "chunks.npy"),
+        "--save", str(tmp / "openpi.npz")],
+        capture_output=True, text=True, timeout=900,
+        env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    return dict(np.load(tmp / "openpi.npz"))
+
+
+def openpi_frame(frame: np.ndarray) -> np.ndarray:
+    """What openpi's client sends of a rotated frame: openpi_client's own resize with padding."""
+    return image_tools.convert_to_uint8(image_tools.resize_with_pad(frame, 224, 224))
 
 
 def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same(tmp_path: Path) -> None:
@@ -55,18 +77,9 @@ def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same
     rng = np.random.default_rng(11)
     chunks = rng.uniform(-1.0, 1.0, (n_queries, 8, 7))
     chunks[..., :6] *= 0.6
-    np.save(tmp_path / "chunks.npy", chunks)
-    ref_path = tmp_path / "openpi.npz"
-    done = subprocess.run(check=False, args=[
-        str(libero_python()), str(LOOP), "--suite", task.benchmark, "--task", str(task.index), "--episodes", "1",
-        "--first-trial", str(TRIAL), "--max-steps", str(task.max_steps), "--chunks", str(tmp_path / "chunks.npy"),
-        "--save", str(ref_path)],
-                          capture_output=True, text=True, timeout=900,
-                          env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "PATH": "/usr/bin:/bin"})
-    assert done.returncode == 0, done.stderr[-3000:]
-    ref = np.load(ref_path)
+    ref = openpi_loop(tmp_path, task.benchmark, task.index, TRIAL, 1, task.max_steps, chunks)
 
-    policy = ChunkPolicy(chunks)
+    policy = ChunkPolicy({TRIAL: chunks})
     env = family_of(task).build_env(task, init_states=hashes, cameras=policy.requirements.cameras,
                                     image_size=256)
     try:
@@ -81,7 +94,7 @@ def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same
     assert len(policy.seen) == len(ref["images"]) == n_queries
     for k, obs in enumerate(policy.seen):
         for key, frames in (("observation/image", ref["images"]), ("observation/wrist_image", ref["wrists"])):
-            expected = image_tools.convert_to_uint8(image_tools.resize_with_pad(frames[k], 224, 224))
+            expected = openpi_frame(frames[k])
             got = obs[key]
             assert got.dtype == expected.dtype and got.shape == expected.shape == (224, 224, 3), key
             assert np.array_equal(got, expected), f"query {k}: {key} differs from openpi's client"
@@ -94,3 +107,29 @@ def test_the_policy_sees_what_openpis_client_sends_and_the_episode_ends_the_same
     assert result.final_state_hash == state_digest(ref["final_state"])
     # rendered only for the queries: once per query and camera (openpi's loop renders every step)
     assert renders == {"agentview": n_queries, "robot0_eye_in_hand": n_queries}
+
+
+def test_trial_i_is_openpis_trial_i_in_any_order(tmp_path: Path) -> None:
+    """openpi runs a task's trials in order in one env, and each reset draws the fixtures' placement
+    (which the init states do not hold) from numpy's generator: trial i's scene is the one after i
+    resets. gdbench gives trial i that scene whatever it ran before (here trials 2, 0, 1 against
+    openpi's 0, 1, 2): the same first frames and state, the same end."""
+    task, hashes = open_task(SUITE, TASK)
+    short = dataclasses.replace(task, max_steps=5)  # one query per episode
+    chunks = np.random.default_rng(5).uniform(-0.5, 0.5, (3, 5, 7))
+    ref = openpi_loop(tmp_path, task.benchmark, task.index, 0, 3, short.max_steps, chunks)
+    policy = ChunkPolicy({i: chunks[i][None] for i in range(3)})
+    env = family_of(short).build_env(short, init_states=hashes, cameras=policy.requirements.cameras)
+    finals = {}
+    try:
+        for trial in (2, 0, 1):
+            result = run_episode(env, policy, short, trial, "chunks")
+            assert result.error is None, result.error
+            finals[trial] = env.sim_state()
+            obs = policy.seen[-1]
+            assert np.array_equal(obs["observation/image"], openpi_frame(ref["images"][trial])), trial
+            assert np.array_equal(obs["observation/wrist_image"], openpi_frame(ref["wrists"][trial])), trial
+            assert np.array_equal(obs["observation/state"], ref["states"][trial]), trial
+    finally:
+        env.close()
+    assert np.array_equal(finals[2], ref["final_state"])  # openpi's last episode is trial 2

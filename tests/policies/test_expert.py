@@ -35,8 +35,9 @@ def test_expert_solves_task_and_random_does_not(suite: str, task: str) -> None:
             assert res.success, (suite, task, trial, res.steps, res.subgoals)
             assert res.steps < env.max_episode_steps
             assert all(res.subgoals.values())
-        res = run_episode(env, RandomPolicy(), spec, 0, "random")
-        assert res.error is None and not res.success
-        assert res.steps == env.max_episode_steps
+        if spec.index == 0:  # the random policy on one task per suite (its rates: tests/policies/test_baselines.py)
+            res = run_episode(env, RandomPolicy(), spec, 0, "random")
+            assert res.error is None and not res.success
+            assert res.steps == env.max_episode_steps
     finally:
         env.close()

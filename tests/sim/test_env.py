@@ -23,10 +23,15 @@ BOTH = ("agentview", "robot0_eye_in_hand")
 
 
 def _has_states(suite: str) -> bool:
-    return manifest_path(suite).is_file() and states_dir(suite).is_dir()
+    external = not family_of(load_suite(suite)).stores_states  # the benchmark ships them; the manifest has hashes
+    return manifest_path(suite).is_file() and (external or states_dir(suite).is_dir())
 
 
-ENV_IDS = register_envs()
+ALL_IDS = register_envs()
+# every env of gdbench's own suites; of the official benchmark's 300, one (each of its resets is a hard reset of
+# the benchmark's model, seconds each; the official family has its own tests in tests/families/test_official*.py)
+OFFICIAL = "gdbench/official_libero_goal-open_the_middle_drawer_of_the_cabinet-v0"
+ENV_IDS = [e for e in ALL_IDS if not e.startswith("gdbench/official_") or e == OFFICIAL]
 
 
 def _suite_of(env_id: str) -> str:
@@ -35,9 +40,10 @@ def _suite_of(env_id: str) -> str:
 
 def test_every_task_is_registered() -> None:
     expected = {t.env_id for s in available_suites() for t in load_suite(s).tasks}
-    assert set(ENV_IDS) == expected
-    assert len(ENV_IDS) == len(expected)  # no duplicates
-    for env_id in ENV_IDS:
+    assert set(ALL_IDS) == expected
+    assert len(ALL_IDS) == len(expected)  # no duplicates
+    assert OFFICIAL in ALL_IDS
+    for env_id in ALL_IDS:
         assert env_id in gym.registry
 
 
