@@ -112,6 +112,8 @@ class LiberoProcess:
                 except OSError:  # a worker that died leaves unflushed bytes in its pipe
                     pass
         self._drain.join(timeout=2)
+        if self.proc.stderr is not None:
+            self.proc.stderr.close()
 
 
 def describe_benchmark(benchmark: str) -> dict[str, Any]:
@@ -138,7 +140,7 @@ class OfficialLiberoEnv(gym.Env):
     task's init states as the suite's manifest records them; each trial's state is checked
     against its hash when it is restored."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
     noop_action = np.array(NOOP)
     view_cameras = CAMERAS
 
