@@ -220,6 +220,7 @@ def main() -> int:
     ap.add_argument("--replan", type=int, default=5)
     ap.add_argument("--chunk", type=int, default=10)
     ap.add_argument("--policy-seed", type=int, default=0)
+    # openpi itself always starts at trial 0: a later first trial sees the scene of trial 0's reset count
     ap.add_argument("--first-trial", type=int, default=0)
     ap.add_argument("--chunks", help="a .npy of chunks (query k gets chunk k) instead of the random policy")
     ap.add_argument("--save", help="an .npz of what the client sends at each query (before its resize)")

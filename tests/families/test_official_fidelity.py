@@ -27,7 +27,7 @@ from gdbench.sim.official_env import libero_python
 
 SUITE = "official_libero_spatial"
 TASK = "pick_up_the_black_bowl_next_to_the_ramekin_and_place_it_on_the_plate"
-TRIAL = 7
+TRIAL = 0  # openpi's loop runs a task's trials in order; its trial 0 is the first reset (the others: below)
 LOOP = Path(__file__).resolve().parents[2] / "bench" / "openpi_libero_loop.py"  # openpi's loop, for its interpreter
 
 
