@@ -180,6 +180,7 @@ class OfficialTask:
         self.env.seed(seed)  # numpy's global generator, which each reset draws the fixtures' placement from
         self.rng_before: dict[int, Any] = {0: np.random.get_state()}  # the generator before trial i's reset
         self._gate_new_sensors()
+        self._keep_render_context()
         self.prompt = self.task.language if prompt_source == "registry" else self.env.language_instruction
         self.clock = [0]  # steps since the trial started (shared with the gates)
         self.gates: dict[str, GatedCamera] = {}
@@ -224,6 +225,40 @@ class OfficialTask:
         self.last_obs = self.env.set_init_state(self.init_states[trial])
         self.arm(())
         return {"init_state": self.init_states[trial].copy(), **self._status(done=bool(self.env.check_success()))}
+
+    def _keep_render_context(self) -> None:
+        """Keep the offscreen render context across hard resets instead of building it again.
+
+        A hard reset frees the simulation with its render context and builds both again from the
+        same XML: the same model, so the context's uploaded textures and meshes stay valid. Building
+        it (an OSMesa context, every texture uploaded) is about half of a reset. The kept context is
+        bound to the new simulation as a new one would be (its constructor's ``forward`` included).
+        """
+        import mujoco
+
+        inner = self.env.env
+        destroy, initialize = inner._destroy_sim, inner._initialize_sim
+        kept: dict[str, Any] = {}
+
+        def destroy_keeping_context() -> None:
+            sim = inner.sim
+            if sim is not None and sim._render_context_offscreen is not None:
+                kept["context"] = sim._render_context_offscreen
+                sim._render_context_offscreen = None  # free() would delete it
+            destroy()
+
+        def initialize_with_context(*args: Any, **kwargs: Any) -> None:
+            initialize(*args, **kwargs)
+            context = kept.pop("context", None)
+            if context is not None:
+                sim = inner.sim
+                context.sim, context.model, context.data = sim, sim.model, sim.data
+                context.scn = mujoco.MjvScene(sim.model._model, maxgeom=1000)
+                context.gl_ctx.make_current()
+                sim.forward()
+                sim._render_context_offscreen = context
+
+        inner._destroy_sim, inner._initialize_sim = destroy_keeping_context, initialize_with_context
 
     def _generator_before(self, trial: int) -> Any:
         """numpy's global generator as openpi's loop has it before trial ``trial``'s reset.
