@@ -179,13 +179,13 @@ class OfficialTask:
                                       camera_heights=self.image_size, camera_widths=self.image_size)
         self.env.seed(seed)  # numpy's global generator, which each reset draws the fixtures' placement from
         self.rng_before: dict[int, Any] = {0: np.random.get_state()}  # the generator before trial i's reset
-        self._gate_new_sensors()
-        self._keep_render_context()
         self.prompt = self.task.language if prompt_source == "registry" else self.env.language_instruction
         self.clock = [0]  # steps since the trial started (shared with the gates)
-        self.gates: dict[str, GatedCamera] = {}
+        self.gates: dict[str, GatedCamera] = {}  # made by each hard reset (see _gate_new_sensors)
         self.last_obs: dict[str, Any] = {}
         self.trial = -1
+        self._gate_new_sensors()
+        self._keep_render_context()
 
     # -- episode
     def _gate_new_sensors(self) -> None:
@@ -231,8 +231,9 @@ class OfficialTask:
 
         A hard reset frees the simulation with its render context and builds both again from the
         same XML: the same model, so the context's uploaded textures and meshes stay valid. Building
-        it (an OSMesa context, every texture uploaded) is about half of a reset. The kept context is
-        bound to the new simulation as a new one would be (its constructor's ``forward`` included).
+        it (an OSMesa context, every texture uploaded) cost about a quarter of a reset here (3.4 s
+        with it, 2.5 s without). The kept context is bound to the new simulation as a new one would
+        be (its constructor's ``forward`` included).
         """
         import mujoco
 
