@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -21,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from servers import start_server
 
 from gdbench.families import load_suite
 from gdbench.paths import REPO_DIR
@@ -98,17 +98,6 @@ def outcomes(out: Path) -> dict[tuple[str, int], tuple]:
                                       e["error"] and e["error"]["message"]) for e in episodes(out)}
 
 
-def start_server(*args: str, env: dict[str, str]) -> tuple[subprocess.Popen[str], int]:
-    """`gdbench serve ARGS --port 0`; returns it and the port it printed."""
-    proc = subprocess.Popen([*CLI, "serve", *args, "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, cwd=REPO_DIR)
-    assert proc.stdout is not None
-    ready, _, _ = select.select([proc.stdout], [], [], 120)
-    line = proc.stdout.readline() if ready else ""
-    if "ws://127.0.0.1:" not in line:
-        proc.kill()
-        raise AssertionError(f"server did not start: {line!r} {proc.stderr.read() if proc.stderr else ''}")
-    return proc, int(line.split("ws://127.0.0.1:")[1].split()[0])
 
 
 class RecordingServer:
@@ -142,7 +131,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, dict
 def test_served_libero_policy_gives_the_in_process_outcomes(setup: tuple[Path, dict[str, str]]) -> None:
     tmp, env = setup
     args = ["--suite", "official_libero_object", "--task", TASK, "--trials", "1", "--workers", "1"]
-    proc, port = start_server("--policy", "officialpolicies:make", env=env)
+    proc, port = start_server("--policy", "officialpolicies:make", "--port", "0", env=env)
     try:
         p_remote = gdbench("run", *args, "--policy", "remote", "--policy-arg", "convention='libero'",
                            "--policy-arg", f"port={port}", "--out", str(tmp / "remote"), env=env)

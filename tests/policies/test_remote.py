@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import signal
 import socket
 import subprocess
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import servers
 import websockets
 from openpi_client.websocket_client_policy import WebsocketClientPolicy
 from policy_module import SOURCE
@@ -50,16 +50,7 @@ def gdbench(*args: str, env: dict[str, str] | None = None, timeout: float = 600)
 
 
 def start_server(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.Popen[str], int]:
-    """`gdbench serve ARGS --port 0` as a subprocess; returns it and the port it printed."""
-    proc = subprocess.Popen([*CLI, "serve", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env or _env(), cwd=REPO_DIR)
-    assert proc.stdout is not None
-    ready, _, _ = select.select([proc.stdout], [], [], 120)
-    line = proc.stdout.readline() if ready else ""
-    if "ws://127.0.0.1:" not in line:
-        proc.kill()
-        raise AssertionError(f"server did not start: {line!r} {proc.stderr.read() if proc.stderr else ''}")
-    return proc, int(line.split("ws://127.0.0.1:")[1].split()[0])
+    return servers.start_server(*args, env=env or _env())
 
 
 def stop(proc: subprocess.Popen[str]) -> str:
