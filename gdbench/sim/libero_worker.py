@@ -184,6 +184,9 @@ class OfficialTask:
         self.gates: dict[str, GatedCamera] = {}  # made by each hard reset (see _gate_new_sensors)
         self.last_obs: dict[str, Any] = {}
         self.trial = -1
+        self.scene: Any = None  # the scene's facts, measured once (libero_scene.SceneFacts)
+        self.built: tuple[np.ndarray, np.ndarray] | None = None  # the model's fixture placement as built
+        self.samplers_per_build: list[Any] | None = None  # LIBERO's joint-state samplers of one model build
         self._gate_new_sensors()
         self._keep_render_context()
 
@@ -215,6 +218,7 @@ class OfficialTask:
         if not 0 <= trial < len(self.init_states):
             raise IndexError(f"task {self.task.name} has {len(self.init_states)} init states; no trial {trial}")
         np.random.set_state(self._generator_before(trial))
+        self._property_samplers_as_openpi(trial + 1)  # the reset adds its own: as at openpi's trial i
         self.env.reset()  # a hard reset rebuilds the model and the (gated) sensors, as openpi's loop does
         self._record_generator(trial + 1, np.random.get_state())
         if not self.gates:
@@ -270,6 +274,11 @@ class OfficialTask:
         i resets. A reset's draws are its ``_reset_internal``'s (no model is built there), so
         resets not run here are replayed cheaply: trial i gets its scene in any process, in any
         order, whatever else the worker ran before.
+
+        A replay runs on the simulation as a hard reset leaves it (the model's fixture placement as
+        the XML has it, the data reset), not as the last episode left it: the placement samplers
+        read the simulation (an object placed in a drawer reads the drawer's site), so how often
+        they reject a draw, and so what the generator holds after, depends on it.
         """
         from robosuite.utils.errors import RandomizationError
 
@@ -277,6 +286,8 @@ class OfficialTask:
         while k < trial:
             np.random.set_state(self.rng_before[k])
             while True:  # ControlEnv.reset retries a placement that failed, drawing again
+                self._as_built()
+                self._property_samplers_as_openpi(k + 2)
                 try:
                     self.env.env._reset_internal()
                     break
@@ -285,6 +296,37 @@ class OfficialTask:
             k += 1
             self._record_generator(k, np.random.get_state())
         return self.rng_before[trial]
+
+    def _property_samplers_as_openpi(self, loads: int) -> None:
+        """LIBERO's joint-state samplers as ``loads`` model builds leave them.
+
+        Each model build (every hard reset) *appends* the task's joint-state samplers (drawers set
+        open or closed, knobs turned) to one list, and each reset runs every sampler in it, each
+        drawing from the generator: in openpi's loop the reset of trial i runs them i + 2 times over
+        (the env's constructor built the model once, trials 0 .. i each once more). The list is set
+        to that before a reset, whatever this worker ran before, so trial i draws what openpi's
+        trial i drew (and the placement after them is openpi's).
+        """
+        inner = self.env.env
+        if self.samplers_per_build is None:
+            self.samplers_per_build = list(inner.object_property_initializers)  # after the constructor's build
+        inner.object_property_initializers = self.samplers_per_build * loads
+
+    def _as_built(self) -> None:
+        """The simulation as a hard reset builds it, before its ``_reset_internal``: the placement
+        the model's XML gives the fixtures (a reset moves them in the model) and fresh data."""
+        import mujoco
+
+        sim = self.env.env.sim
+        model, data = sim.model._model, sim.data._data
+        if self.built is None:
+            xml = self.env.env.model.get_xml()
+            processor = getattr(self.env.env, "_xml_processor", None)
+            fresh = mujoco.MjModel.from_xml_string(processor(xml) if processor is not None else xml)
+            self.built = (fresh.body_pos.copy(), fresh.body_quat.copy())
+        model.body_pos[:], model.body_quat[:] = self.built
+        mujoco.mj_resetData(model, data)
+        mujoco.mj_forward(model, data)
 
     def _record_generator(self, trial: int, state: Any) -> None:
         known = self.rng_before.get(trial)
@@ -345,14 +387,29 @@ class OfficialTask:
             out["privileged"] = self.privileged()
         return out
 
+    def facts(self) -> dict[str, Any]:
+        """The task's goal and its scene's geometry, as a privileged policy reads them (see libero_scene)."""
+        scene = self._scene()
+        return {"goal": scene.goal, "objects": scene.objects}
+
+    def _scene(self) -> Any:
+        if self.scene is None:
+            from libero_scene import SceneFacts  # beside this file (run by path: its folder is on sys.path)
+
+            self.scene = SceneFacts(self.env.env)
+        return self.scene
+
     def privileged(self) -> dict[str, np.ndarray]:
-        """Object poses (position + quaternion x y z w, as the benchmark's observation gives them) and the eef."""
-        obs = self.last_obs
-        out = {}
-        for key in obs:
-            if key.endswith("_pos") and not key.startswith("robot0_") and f"{key[:-4]}_quat" in obs:
-                out[key[:-4]] = np.concatenate([obs[key], obs[f"{key[:-4]}_quat"]]).astype(np.float64)
-        out["eef"] = np.concatenate([obs["robot0_eef_pos"], obs["robot0_eef_quat"]]).astype(np.float64)
+        """Each object's and fixture's pose (position + w x y z quaternion of its upright frame) and the
+        grip site's (``eef``), as gdbench's own envs give them to scripted experts."""
+        import mujoco
+
+        sim = self.env.env.sim
+        out = self._scene().poses(sim)
+        site = sim.model.site_name2id("gripper0_grip_site")
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.asarray(sim.data.site_xmat[site], dtype=np.float64))
+        out["eef"] = np.concatenate([sim.data.site_xpos[site], quat]).astype(np.float64)
         return out
 
     def render_views(self, cameras: tuple[str, ...], image_size: int | None = None) -> dict[str, np.ndarray]:
@@ -401,7 +458,8 @@ class Session:
                     "state_size": int(self.task.init_states.shape[1])}
         if self.task is None:
             raise RuntimeError(f"{method} before open")
-        if method in ("restore", "step", "observe", "render_views", "sim_state", "eef_position", "render_counts"):
+        if method in ("restore", "step", "observe", "render_views", "sim_state", "eef_position", "render_counts",
+                      "facts"):
             return getattr(self.task, method)(**kwargs)
         raise KeyError(f"unknown method {method!r}")
 

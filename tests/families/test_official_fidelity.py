@@ -27,6 +27,10 @@ from gdbench.sim.official_env import libero_python
 
 SUITE = "official_libero_spatial"
 TASK = "pick_up_the_black_bowl_next_to_the_ramekin_and_place_it_on_the_plate"
+# a task whose BDDL sets a joint state (the drawer the bowl stands in): LIBERO adds that sampler to a
+# list at every model build, so each reset draws more than the one before it (see the worker's
+# _property_samplers_as_openpi)
+DRAWER_TASK = "pick_up_the_black_bowl_in_the_top_drawer_of_the_wooden_cabinet_and_place_it_on_the_plate"
 TRIAL = 0  # openpi's loop runs a task's trials in order; its trial 0 is the first reset (the others: below)
 LOOP = Path(__file__).resolve().parents[2] / "bench" / "openpi_libero_loop.py"  # openpi's loop, for its interpreter
 
@@ -114,7 +118,7 @@ def test_trial_i_is_openpis_trial_i_in_any_order(tmp_path: Path) -> None:
     (which the init states do not hold) from numpy's generator: trial i's scene is the one after i
     resets. gdbench gives trial i that scene whatever it ran before (here trials 2, 0, 1 against
     openpi's 0, 1, 2): the same first frames and state, the same end."""
-    task, hashes = open_task(SUITE, TASK)
+    task, hashes = open_task(SUITE, DRAWER_TASK)
     short = dataclasses.replace(task, max_steps=5)  # one query per episode
     chunks = np.random.default_rng(5).uniform(-0.5, 0.5, (3, 5, 7))
     ref = openpi_loop(tmp_path, task.benchmark, task.index, 0, 3, short.max_steps, chunks)
