@@ -234,8 +234,9 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
         req = probe.requirements
         served = getattr(probe, "families", None)  # a policy that acts only in some families says which
         if served is not None and family not in served:
+            noun = "family" if len(served) == 1 else "families"
             raise PolicySetupError(f"policy {card.name!r} ({card.adapter}) acts in the {', '.join(served)} suite "
-                                   f"families, not in {family!r}")
+                                   f"{noun}, not in {family!r}")
         check_policy_fits(req, family)
         if batch > 1 and not supports_batching(probe):
             raise SettingError("batch", f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so "

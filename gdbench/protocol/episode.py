@@ -28,16 +28,18 @@ from gdbench.policies.base import Policy, PolicyError, Requirements, TaskInfo, c
 from gdbench.policies.conventions import ConventionError, get_convention
 from gdbench.protocol.results import EpisodeError, EpisodeResult
 from gdbench.seeding import policy_episode_seed
-from gdbench.sim.contract import TaskEnv
+from gdbench.sim.contract import Facts, TaskEnv
 from gdbench.suites.spec import TaskSpec
 
 
-def task_info(task: TaskSpec, seed: int = 0, trial: int = -1) -> TaskInfo:
+def task_info(task: TaskSpec, seed: int = 0, trial: int = -1, facts: Facts | None = None) -> TaskInfo:
     """The :class:`TaskInfo` of a task (goal and object geometry, for policies), for the concrete
-    task the trial resolves to (a kitchen trial: its scene, object and instruction)."""
+    task the trial resolves to (a kitchen trial: its scene, object and instruction); ``facts``: the
+    goal and geometry the env measured in its own scene (``TaskEnv.task_facts``), else the spec's."""
     family = family_of(task)
     task = family.resolve(task, trial)
-    return TaskInfo(task.suite, task.name, task.instruction, task.goal_terms(), task.object_facts(), seed, trial,
+    goal, objects = facts if facts is not None else (task.goal_terms(), task.object_facts())
+    return TaskInfo(task.suite, task.name, task.instruction, goal, objects, seed, trial,
                     task.external_env, family.robot.action_dim, family.name)
 
 
@@ -143,10 +145,12 @@ def episode_steps(
             env.will_observe(tuple(req.cameras))  # the first query reads the restored frame
         progress.saw(env.restore_trial({"trial": trial})["subgoals"])  # else no render: nothing reads this frame
         init_hash = env.init_state_hash
+        facts = env.task_facts()
         record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
-    info = task_info(task, seed, trial)
+        facts = None
+    info = task_info(task, seed, trial, facts)
     if error is None:
         try:
             _, dt = yield ("reset", info)

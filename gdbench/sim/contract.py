@@ -14,6 +14,10 @@ import numpy as np
 from gymnasium import spaces
 
 
+# (goal terms (predicate, subject, target, region), object facts): what TaskInfo.goal / .objects hold
+Facts = tuple[tuple[tuple[str, str, str, str], ...], dict[str, dict[str, Any]]]
+
+
 @runtime_checkable
 class TaskEnv(Protocol):
     """What :mod:`gdbench.protocol.episode` and the recorders call on a task's env."""
@@ -31,6 +35,13 @@ class TaskEnv(Protocol):
         """The frames of ``cameras`` after the next restore or step will be read. An env that renders
         on :meth:`observe` ignores it; one whose frames are sampled inside the step (the official
         LIBERO's) renders them during that step only."""
+        ...
+
+    def task_facts(self) -> Facts | None:
+        """The task's goal terms and object geometry as the env measured them in its own scene (the
+        official LIBERO's, from the benchmark's BDDL and meshes), for privileged policies; ``None``
+        when the task spec describes them (gdbench's own scenes: ``TaskSpec.goal_terms`` and
+        ``object_facts``)."""
         ...
 
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:

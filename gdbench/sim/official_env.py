@@ -173,6 +173,7 @@ class OfficialLiberoEnv(gym.Env):
         self._read: tuple[str, ...] = ()
         self._always_render = always_render
         self._proc: LiberoProcess | None = None
+        self._facts: tuple[tuple[tuple[str, str, str, str], ...], dict[str, dict[str, Any]]] | None = None
         self.num_trials = self._start_worker()
 
     def _start_worker(self) -> int:
@@ -203,6 +204,14 @@ class OfficialLiberoEnv(gym.Env):
     def will_observe(self, cameras: tuple[str, ...]) -> None:
         """The frames of ``cameras`` after the next restore or step will be read: render them then."""
         self._read = tuple(cameras)
+
+    def task_facts(self) -> tuple[tuple[tuple[str, str, str, str], ...], dict[str, dict[str, Any]]]:
+        """The BDDL goal and the scene's geometry, measured by the worker from the official model
+        (:mod:`gdbench.sim.libero_scene`) once per env."""
+        if self._facts is None:
+            out = self._worker.call("facts")
+            self._facts = (tuple(tuple(g) for g in out["goal"]), out["objects"])
+        return self._facts
 
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         options = options or {}

@@ -109,7 +109,7 @@ def test_wrong_policy_or_suite_is_a_clear_error(tmp_path: Path) -> None:
                 "--policy", "metaworld-expert", "--out", str(tmp_path))
     # the expert says which families it acts in: refused before any episode, not one error per episode
     assert q.returncode == 2 and "Traceback" not in q.stderr
-    assert "acts in the metaworld suite families, not in 'libero'" in q.stderr
+    assert "acts in the metaworld suite family, not in 'libero'" in q.stderr
 
 
 def test_suite_file_mistakes(tmp_path: Path) -> None:

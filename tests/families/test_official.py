@@ -207,9 +207,9 @@ def test_a_clean_and_a_pro_run_replay_and_the_robustness_table(tmp_path: Path) -
 
 
 def test_a_policy_for_other_families_is_refused_before_any_episode(tmp_path: Path) -> None:
-    r = gdbench("run", "--suite", GOAL, "--policy", "scripted", "--trials", "1", "--out", str(tmp_path))
+    r = gdbench("run", "--suite", GOAL, "--policy", "metaworld-expert", "--trials", "1", "--out", str(tmp_path))
     assert r.returncode == 2, r.stderr
-    assert "acts in the libero, robocasa suite families, not in 'official_libero'" in r.stderr
+    assert "acts in the metaworld suite family, not in 'official_libero'" in r.stderr
     assert not (tmp_path / "runs").exists()
 
 

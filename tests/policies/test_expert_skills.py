@@ -95,7 +95,7 @@ def test_door_leaf_turns_about_its_hinge() -> None:
 
 
 def test_family_picks_the_robot_and_unknown_families_are_refused() -> None:
-    assert set(ROBOTS) == {"libero", "robocasa"}
+    assert set(ROBOTS) == {"libero", "robocasa", "official_libero"}
     expert = ScriptedExpert()
     with pytest.raises(ExpertTaskError, match="metaworld"):
         expert.reset(TaskInfo("mt10", "reach", "reach", (), action_dim=4, family="metaworld"))

@@ -47,6 +47,7 @@ class RobotSkills:
     home_at_start: bool  # home is where the hand starts (a mobile robot's stand), not HOME
     kitchen_fixtures: bool  # RoboCasa-style fixtures: cavities entered (and emptied) from the front
     joint_skills: tuple[Callable[[], JointSkills], ...]  # tried in order for a joint goal
+    rim_facing_robot: bool = True  # rims pinched facing the robot, or where the wrist needs no turn
 
 
 ROBOTS: dict[str, RobotSkills] = {
@@ -54,6 +55,10 @@ ROBOTS: dict[str, RobotSkills] = {
     # PandaOmron: base still (arm mode), torso held
     "robocasa": RobotSkills(12, (0.0, 0.0, 0.0, 0.0, -1.0), home_at_start=True, kitchen_fixtures=True,
                       joint_skills=(KitchenJoints, TableJoints)),
+    # the official LIBERO's Panda (robosuite 1.4, the same OSC_POSE scales and grip-site frame); its
+    # robot stands where each scene puts it (tables of several heights, the floor): home is the start
+    "official_libero": RobotSkills(7, (), home_at_start=True, kitchen_fixtures=False, joint_skills=(TableJoints,),
+                                   rim_facing_robot=False),
 }
 RELATION_GOALS = ("On", "In")
 
@@ -93,7 +98,7 @@ class ScriptedExpert:
         self.goal_index = 0
         self.phase = Phase()
         self.hand: Hand | None = None
-        self.pick = PickPlace(self.carry_clearance, robot.kitchen_fixtures)
+        self.pick = PickPlace(self.carry_clearance, robot.kitchen_fixtures, robot.rim_facing_robot)
         self.push = Push()
         self.joints = tuple(make() for make in robot.joint_skills)
 

@@ -14,16 +14,28 @@ from gdbench.policies.expert.motion import Goal, Hand, Scene
 from gdbench.policies.expert.regions import part_below_another
 
 
-def plan_grasp(scene: Scene, hand: Hand, goal: Goal) -> tuple[dict[str, Any], float]:
+NEAR_HOME = 0.25  # metres (horizontal) from the hand's home within which a rim's side is the wrist's choice
+
+
+def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = True) -> tuple[dict[str, Any], float]:
     """The grasp of the goal's subject (a fresh memo for the pick-and-place skill: grasp point, hand
-    yaw, the point's offset from the object's centre, the grasp kind) and the object's bottom height."""
+    yaw, the point's offset from the object's centre, the grasp kind) and the object's bottom height.
+    A rim is pinched on the side facing the robot, or (``rim_facing_robot`` off) on either side across
+    the line the hand closes along at its start, which needs no turn of the wrist, unless the object
+    stands far from the hand's home (then on the side facing home, where the arm reaches down)."""
     subject = goal.subject
     info = scene.objects[subject]
     c, r = scene.pose(subject)
     g = info["grasp"]
     bottom = c[2] + info["bottom"]
     if g["kind"] == "rim":
-        u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], rim_preference(scene, goal))
+        if rim_facing_robot:
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], rim_preference(scene, goal))
+        elif np.linalg.norm(hand.home[:2] - c[:2]) < NEAR_HOME:
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], hand.axis0, period=math.pi)
+        else:  # far out, where the arm barely reaches down: the side facing the hand's home
+            to_home = hand.home[:2] - c[:2]
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.atan2(to_home[1], to_home[0]))
         u = np.array([math.cos(u_angle), math.sin(u_angle)])
         point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
         closing = u_angle
@@ -38,8 +50,10 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal) -> tuple[dict[str, Any], fl
     return {"point": point, "yaw": yaw, "offset": point - c, "kind": g["kind"]}, bottom
 
 
-def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi) -> float:
-    """Side of the rim to pinch: facing the robot unless a neighbour sits there."""
+def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi,
+                       period: float = 2 * math.pi) -> float:
+    """Side of the rim to pinch: ``prefer`` (facing the robot; with ``period`` pi, either end of that
+    line) unless a neighbour sits there."""
     best, best_score = math.pi, -1e9
     for k in range(16):
         a = prefer + 2 * math.pi * k / 16
@@ -50,7 +64,7 @@ def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float,
                 continue
             p = np.asarray(scene.priv[name][:2])
             clearance = min(clearance, float(np.linalg.norm(finger - p)) - info["radius"])
-        score = min(clearance, 0.04) - 0.01 * abs(math.remainder(a - prefer, 2 * math.pi))
+        score = min(clearance, 0.04) - 0.01 * abs(math.remainder(a - prefer, period))
         if score > best_score:
             best, best_score = a, score
     return best

@@ -28,9 +28,10 @@ from gdbench.policies.expert.regions import (
 class PickPlace:
     """The pick-and-place skill; its memo (grasp, chosen spot, carry height) lasts one grasp."""
 
-    def __init__(self, carry_clearance: float, kitchen_fixtures: bool) -> None:
+    def __init__(self, carry_clearance: float, kitchen_fixtures: bool, rim_facing_robot: bool = True) -> None:
         self.carry_clearance = carry_clearance
         self.kitchen_fixtures = kitchen_fixtures
+        self.rim_facing_robot = rim_facing_robot
         self.memo: dict[str, Any] = {}
         self.carry_z = 0.0
         self.start_bottom = 0.0
@@ -45,7 +46,7 @@ class PickPlace:
         bottom = c[2] + info["bottom"]
         ph.steps += 1
         if ph.name == "approach" and ph.steps == 1:
-            self.memo, self.start_bottom = plan_grasp(scene, hand, goal)
+            self.memo, self.start_bottom = plan_grasp(scene, hand, goal, self.rim_facing_robot)
             hand.speed = 1.0
             if self.kitchen_fixtures:
                 self.memo["inside"] = enclosing(scene, subject, self.kitchen_fixtures)
