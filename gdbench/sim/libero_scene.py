@@ -175,8 +175,9 @@ def _owner(inner: Any, site_name: str) -> tuple[str, str]:
 
 
 def _body_of(inner: Any, name: str) -> int:
-    if name == TABLE:
-        return int(inner.sim.model.body_name2id(TABLE))
+    if name == TABLE:  # the body the table's region sites hang from
+        model = inner.sim.model._model
+        return next(int(model.site_bodyid[s]) for s in range(model.nsite) if model.site(s).name.startswith(TABLE + "_"))
     return int(inner.obj_body_id[name])
 
 
@@ -205,6 +206,55 @@ def goal_terms(inner: Any) -> list[tuple[str, str, str, str]]:
     return out
 
 
+JOINT_SLIDE, JOINT_HINGE = 2, 3
+
+
+def _ranges(fixture: Any, kind: str, limits: tuple[float, float]) -> tuple[float, float]:
+    """The closed and the open joint position of a fixture's part: the ends of the joint's travel on
+    the side of the benchmark's closed (off) and of its open (on) ranges, so that gdbench's openness
+    thresholds fall inside the benchmark's ranges."""
+    art = fixture.object_properties["articulation"]
+    if kind == "hinge_on":
+        off, on = art["default_turnoff_ranges"], art["default_turnon_ranges"]
+    else:
+        off, on = art["default_close_ranges"], art["default_open_ranges"]
+    lo, hi = limits
+    return (hi, lo) if min(on) < min(off) else (lo, hi)
+
+
+def _part(sim: Any, fixture: Any, root: int, q: np.ndarray, joint: int) -> dict[str, Any]:
+    """One moving part (a drawer on its slide, a knob on its hinge) in the fixture's upright frame:
+    the joint, the direction it opens, its handle (in the part's frame), its closed and open joint
+    positions. A drawer's handle is the middle of its front, where it stands out furthest along the
+    opening direction; a knob's is the top of its bar."""
+    model, _ = _raw(sim)
+    body = int(model.jnt_bodyid[joint])
+    kind = int(model.jnt_type[joint])
+    bpos, brot = _in_root(model, body, root)
+    frame = brot @ q  # the part's frame in the fixture's body frame (the fixture's upright one, moved)
+    pts = body_points(sim, body) @ q  # the part's points in its own (upright-turned) frame
+    axis_part = q.T @ np.asarray(model.jnt_axis[joint], dtype=np.float64)  # the joint axis, part frame
+    turning = hasattr(fixture, "turn_on")
+    lo_q, hi_q = (float(v) for v in model.jnt_range[joint])
+    closed, opened = _ranges(fixture, "hinge_on" if turning else "slide", (lo_q, hi_q))
+    sign = 1.0 if opened > closed else -1.0
+    if kind == JOINT_SLIDE:
+        u = sign * axis_part  # the way it opens, in the part frame
+        proj = pts @ u
+        front = pts[proj >= proj.max() - 0.01]
+        handle = front.mean(axis=0)
+        handle_axis = next(a for a in range(3) if a != int(np.argmax(np.abs(u))) and a != 2)
+    else:
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        handle = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] - 0.006])
+        handle_axis = 0 if hi[0] - lo[0] >= hi[1] - lo[1] else 1
+    axis = sign * (q.T @ brot @ np.asarray(model.jnt_axis[joint], dtype=np.float64))  # fixture frame
+    return {"joint": "slide" if kind == JOINT_SLIDE else "hinge", "axis": [float(v) for v in axis],
+            "handle": [float(v) for v in handle], "handle_axis": int(handle_axis), "closed": closed, "opened": opened,
+            "pos": [float(v) for v in q.T @ bpos], "limits": [lo_q, hi_q], "on_range": None, "sets": None,
+            "regions": {}, "body": body, "frame": frame}
+
+
 class SceneFacts:
     """The facts of one task's scene: measured once (the geometry does not change between trials),
     and the poses of each step in the same upright frames."""
@@ -218,13 +268,47 @@ class SceneFacts:
         self.bodies = {n: _body_of(inner, n) for n in names}
         self.frames = {n: upright(_body_frame(sim, b)[1]) for n, b in self.bodies.items()}
         self.objects = {n: geometry(sim, b, n not in inner.objects_dict, self.frames[n]) for n, b in self.bodies.items()}
+        model, _ = _raw(sim)
+        self.parts: dict[str, tuple[int, np.ndarray, int]] = {}  # "fixture.part" -> (body, frame turn, qpos adr)
+        for name in inner.fixtures_dict:
+            root, q = self.bodies[name], self.frames[name]
+            bodies = set(_subtree(model, root))
+            for j in range(model.njnt):
+                if int(model.jnt_bodyid[j]) not in bodies or int(model.jnt_type[j]) not in (JOINT_SLIDE, JOINT_HINGE):
+                    continue
+                jname = model.joint(j).name
+                part = next((site[len(name) + 1:] for site, obj in inner.object_sites_dict.items()
+                             if getattr(obj, "parent_name", None) == name and jname in (obj.joints or [])),
+                            jname[len(name) + 1:])
+                spec = _part(sim, inner.fixtures_dict[name], root, q, j)
+                self.parts[f"{name}.{part}"] = (spec.pop("body"), q, int(model.jnt_qposadr[j]))
+                spec.pop("frame")
+                self.objects[name]["parts"][part] = spec
+        self.goal = [self._resolve_part(g) for g in self.goal]
         for pred, _, target, region in self.goal:
-            if pred in ("On", "In") and region != "top":
-                site = int(sim.model.site_name2id(f"{target}_{region}"))
+            if pred not in ("On", "In") or region == "top":
+                continue
+            site = int(sim.model.site_name2id(f"{target}_{region}"))
+            if region in self.objects[target]["parts"]:  # a region of a moving part (a drawer's inside)
+                body, q, _ = self.parts[f"{target}.{region}"]
+                reg = _site_region(sim, site, body, q, pred == "On")
+                self.objects[target]["parts"][region]["regions"]["inside" if pred == "In" else "top"] = reg
+            else:
                 self.objects[target]["regions"][region] = _site_region(sim, site, self.bodies[target],
                                                                        self.frames[target], pred == "On")
         if TABLE in self.objects:
             self.objects[TABLE]["regions"] = {k: {**v, "table": True} for k, v in self.objects[TABLE]["regions"].items()}
+
+    def _resolve_part(self, goal: tuple[str, str, str, str]) -> tuple[str, str, str, str]:
+        """A joint goal on a whole fixture (``(turnon flat_stove_1)``) names its one moving part."""
+        pred, subject, target, region = goal
+        if pred in ("On", "In") or region:
+            return goal
+        parts = list(self.objects[subject]["parts"]) if subject in self.objects else []
+        if len(parts) != 1:
+            raise KeyError(f"goal {goal}: {subject} has {len(parts)} moving parts ({', '.join(parts)}); "
+                           "which one the goal means is not known")
+        return (pred, subject, target, parts[0])
 
     def poses(self, sim: Any) -> dict[str, np.ndarray]:
         """Position and w x y z quaternion of each object's and fixture's upright frame."""
@@ -236,4 +320,7 @@ class SceneFacts:
         for name, b in self.bodies.items():
             mujoco.mju_mat2Quat(quat, (np.asarray(data.xmat[b]).reshape(3, 3) @ self.frames[name]).reshape(-1))
             out[name] = np.concatenate([data.xpos[b], quat]).astype(np.float64)
+        for key, (b, q, adr) in self.parts.items():
+            mujoco.mju_mat2Quat(quat, (np.asarray(data.xmat[b]).reshape(3, 3) @ q).reshape(-1))
+            out[key] = np.concatenate([data.xpos[b], quat, [data.qpos[adr]]]).astype(np.float64)
         return out

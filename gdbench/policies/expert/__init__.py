@@ -24,7 +24,7 @@ import numpy as np
 from gdbench.errors import PolicySetupError, did_you_mean
 from gdbench.geometry import quat_to_mat, rot_z
 from gdbench.policies.base import Requirements, TaskInfo
-from gdbench.policies.expert.articulated import TableJoints
+from gdbench.policies.expert.articulated import TableJoints, openness
 from gdbench.policies.expert.kitchen import KitchenJoints
 from gdbench.policies.expert.motion import HOME, JOINT_SKILLS, OPEN, Goal, Hand, Phase, Scene, Step
 from gdbench.policies.expert.place import PickPlace
@@ -61,6 +61,23 @@ ROBOTS: dict[str, RobotSkills] = {
                                    rim_facing_robot=False),
 }
 RELATION_GOALS = ("On", "In")
+
+
+def with_drawers_opened(goals: tuple[tuple[str, str, str, str], ...], objects: dict[str, dict[str, Any]],
+                        priv: dict[str, Any]) -> tuple[tuple[str, str, str, str], ...]:
+    """The goals, with a closed drawer opened before something is put in it when the task does not
+    say so (the official LIBERO's "open the top drawer and put the bowl inside" has only the ``In``
+    goal); ``priv``: the first observation's privileged state (a drawer already open stays so)."""
+    out: list[tuple[str, str, str, str]] = []
+    for g in goals:
+        pred, _, target, region = g
+        part = objects.get(target, {}).get("parts", {}).get(region) if pred == "In" else None
+        opening = ("Open", target, "", region)
+        if (part is not None and part["joint"] == "slide" and opening not in goals and opening not in out
+                and openness(part, float(priv[f"{target}.{region}"][7])) < 0.5):
+            out.append(opening)
+        out.append(g)
+    return tuple(out)
 
 
 class ExpertTaskError(PolicySetupError, ValueError):
@@ -113,6 +130,8 @@ class ScriptedExpert:
         if self.hand is None:
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.hand = Hand(pos.copy() if self.robot.home_at_start else np.asarray(HOME, dtype=np.float64))
+            self.goals = with_drawers_opened(self.goals, self.task.objects, priv)
+            self.task = dataclasses.replace(self.task, goal=self.goals)
         hand = self.hand
         hand.rot = rot
         if self.goal_index >= len(self.goals):
@@ -147,4 +166,4 @@ class ScriptedExpert:
         return target, yaw if isinstance(yaw, np.ndarray) else rot_z(yaw) @ hand.r0, grip
 
 
-__all__ = ["ROBOTS", "ExpertTaskError", "RobotSkills", "ScriptedExpert"]
+__all__ = ["ROBOTS", "ExpertTaskError", "RobotSkills", "ScriptedExpert", "with_drawers_opened"]

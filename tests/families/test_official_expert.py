@@ -1,0 +1,68 @@
+"""The scripted expert on the official LIBERO: the scene facts the benchmark's worker measures, and
+whole episodes through ``gdbench run`` (real benchmark subprocesses, real files)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gdbench.families import open_task
+from gdbench.policies.expert import with_drawers_opened
+from gdbench.sim.official_env import OfficialLiberoEnv
+
+SPATIAL = "official_libero_spatial"
+BOWL_TASK = "pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate"
+GOAL = "official_libero_goal"
+DRAWER_TASK = "open_the_top_drawer_and_put_the_bowl_inside"
+
+
+def facts_after(suite: str, task_name: str, trial: int) -> tuple:
+    task, hashes = open_task(suite, task_name)
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        env.restore_trial({"trial": trial})
+        goal, objects = env.task_facts()
+        return goal, objects, env.observe(())["privileged"]
+    finally:
+        env.close()
+
+
+def test_the_goal_and_the_geometry_come_from_the_benchmarks_bddl_and_meshes() -> None:
+    goal, objects, priv = facts_after(SPATIAL, BOWL_TASK, 3)
+    assert goal == (("On", "akita_black_bowl_1", "plate_1", "top"),)
+    bowl, plate = objects["akita_black_bowl_1"], objects["plate_1"]
+    assert bowl["grasp"]["kind"] == "rim" and 0.03 < bowl["grasp"]["radius"] < bowl["radius"] < 0.07
+    assert plate["grasp"] is None  # wider than the hand and not hollow: pushed, never grasped
+    assert objects["wooden_cabinet_1"]["fixture"] and set(objects["wooden_cabinet_1"]["parts"]) == {
+        "top_region", "middle_region", "bottom_region"}
+    # poses of upright frames (w x y z), and the drawers' joint positions
+    assert priv["akita_black_bowl_1"].shape == (7,) and priv["wooden_cabinet_1.top_region"].shape == (8,)
+    # the same facts whichever trial the worker restored first (the geometry is the model's, not a state's)
+    assert json.dumps(facts_after(SPATIAL, BOWL_TASK, 0)[:2], sort_keys=True) == json.dumps((goal, objects),
+                                                                                             sort_keys=True)
+
+
+def test_a_drawer_is_opened_before_something_is_put_in_it() -> None:
+    goal, objects, priv = facts_after(GOAL, DRAWER_TASK, 0)
+    assert goal == (("In", "akita_black_bowl_1", "wooden_cabinet_1", "top_region"),)  # the BDDL says only that
+    drawer = objects["wooden_cabinet_1"]["parts"]["top_region"]
+    assert drawer["joint"] == "slide" and drawer["regions"]["inside"]["half"][2] > 0
+    assert with_drawers_opened(goal, objects, priv) == (("Open", "wooden_cabinet_1", "", "top_region"), *goal)
+    opened = {**priv, "wooden_cabinet_1.top_region": np.r_[priv["wooden_cabinet_1.top_region"][:7], drawer["opened"]]}
+    assert with_drawers_opened(goal, objects, opened) == goal  # an open drawer is not opened again
+
+
+def test_the_expert_solves_official_trials_through_gdbench_run(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "gdbench.cli", "run", "--suite", SPATIAL, "--task", BOWL_TASK,
+                        "--policy", "scripted", "--trials", "2", "--workers", "1", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=900, env=dict(os.environ))
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = next((tmp_path / "runs").iterdir())
+    records = [json.loads(line) for line in (run_dir / "episodes.jsonl").read_text().splitlines()]
+    assert [(e["trial"], e["error"], e["success"]) for e in records] == [(0, None, True), (1, None, True)]
+    assert all(e["steps"] < 10 + 220 for e in records)  # within openpi's budget for the Spatial suite
