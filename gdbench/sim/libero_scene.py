@@ -3,12 +3,12 @@
 Part of the benchmark-side program (:mod:`gdbench.sim.libero_worker` imports it by path in the
 benchmark's interpreter): it imports only the standard library, numpy and MuJoCo, never gdbench.
 
-* :func:`object_facts`: each object's and fixture's geometry in the form gdbench's scripted expert
+* :class:`SceneFacts`: each object's and fixture's geometry in the form gdbench's scripted expert
   reads (``TaskInfo.objects``: half sizes, bottom and top, reach, how to grasp it, its regions),
   measured from the official meshes (the vertices of its collision geoms, in its body frame), not
   from gdbench's catalogue;
 * :func:`goal_terms`: the BDDL goal as ``(predicate, subject, target, region)`` tuples;
-* :func:`poses`: the poses the expert servoes on (objects, fixtures, the table), position and a
+* :meth:`SceneFacts.poses`: the poses the expert servoes on (objects, fixtures, the table), position and a
   w x y z quaternion, as gdbench's own envs give them.
 """
 
@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 GRIPPER_SPAN = 0.075  # metres between the Panda's open fingertips, less a margin
-TABLE = "main_table"  # the arena's table, whose regions (sites) BDDL names main_table_<region>
 GEOM_BOX, GEOM_CYLINDER, GEOM_MESH = 6, 5, 7
 PREDICATES = {"on": "On", "in": "In", "open": "Open", "close": "Close", "turnon": "TurnOn", "turnoff": "TurnOff"}
 
@@ -168,16 +167,22 @@ def _site_region(sim: Any, site: int, owner: int, q: np.ndarray, on: bool) -> di
 
 def _owner(inner: Any, site_name: str) -> tuple[str, str]:
     """The object or fixture a BDDL region belongs to, and the region's name on it."""
-    for name in sorted({*inner.objects_dict, *inner.fixtures_dict, TABLE}, key=len, reverse=True):
+    for name in sorted({*inner.objects_dict, *inner.fixtures_dict, *workspaces(inner)}, key=len, reverse=True):
         if site_name.startswith(name + "_"):
             return name, site_name[len(name) + 1:]
     raise KeyError(f"region {site_name!r} belongs to no object, fixture or the table")
 
 
+def workspaces(inner: Any) -> set[str]:
+    """The arena's surfaces the BDDL's regions are on (``main_table``, ``living_room_table``, ``floor``)."""
+    return {str(r["target"]) for r in inner.parsed_problem["regions"].values()
+            if r.get("target") and r["target"] not in inner.objects_dict and r["target"] not in inner.fixtures_dict}
+
+
 def _body_of(inner: Any, name: str) -> int:
-    if name == TABLE:  # the body the table's region sites hang from
+    if name in workspaces(inner):  # the body the workspace's region sites hang from
         model = inner.sim.model._model
-        return next(int(model.site_bodyid[s]) for s in range(model.nsite) if model.site(s).name.startswith(TABLE + "_"))
+        return next(int(model.site_bodyid[s]) for s in range(model.nsite) if model.site(s).name.startswith(name + "_"))
     return int(inner.obj_body_id[name])
 
 
@@ -262,8 +267,8 @@ class SceneFacts:
     def __init__(self, inner: Any) -> None:
         self.goal = goal_terms(inner)
         names = [*inner.objects_dict, *inner.fixtures_dict]
-        if any(t == TABLE for _, _, t, _ in self.goal):
-            names.append(TABLE)
+        tables = workspaces(inner)
+        names += sorted({t for _, _, t, _ in self.goal if t in tables})
         sim = inner.sim
         self.bodies = {n: _body_of(inner, n) for n in names}
         self.frames = {n: upright(_body_frame(sim, b)[1]) for n, b in self.bodies.items()}
@@ -296,8 +301,8 @@ class SceneFacts:
             else:
                 self.objects[target]["regions"][region] = _site_region(sim, site, self.bodies[target],
                                                                        self.frames[target], pred == "On")
-        if TABLE in self.objects:
-            self.objects[TABLE]["regions"] = {k: {**v, "table": True} for k, v in self.objects[TABLE]["regions"].items()}
+        for table in tables & set(self.objects):
+            self.objects[table]["regions"] = {k: {**v, "table": True} for k, v in self.objects[table]["regions"].items()}
 
     def _resolve_part(self, goal: tuple[str, str, str, str]) -> tuple[str, str, str, str]:
         """A joint goal on a whole fixture (``(turnon flat_stove_1)``) names its one moving part."""
