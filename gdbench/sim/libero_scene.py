@@ -236,7 +236,6 @@ def _part(sim: Any, fixture: Any, root: int, q: np.ndarray, joint: int) -> dict[
     body = int(model.jnt_bodyid[joint])
     kind = int(model.jnt_type[joint])
     bpos, brot = _in_root(model, body, root)
-    frame = brot @ q  # the part's frame in the fixture's body frame (the fixture's upright one, moved)
     pts = body_points(sim, body) @ q  # the part's points in its own (upright-turned) frame
     axis_part = q.T @ np.asarray(model.jnt_axis[joint], dtype=np.float64)  # the joint axis, part frame
     turning = hasattr(fixture, "turn_on")
@@ -257,7 +256,7 @@ def _part(sim: Any, fixture: Any, root: int, q: np.ndarray, joint: int) -> dict[
     return {"joint": "slide" if kind == JOINT_SLIDE else "hinge", "axis": [float(v) for v in axis],
             "handle": [float(v) for v in handle], "handle_axis": int(handle_axis), "closed": closed, "opened": opened,
             "pos": [float(v) for v in q.T @ bpos], "limits": [lo_q, hi_q], "on_range": None, "sets": None,
-            "regions": {}, "body": body, "frame": frame}
+            "regions": {}, "body": body}
 
 
 class SceneFacts:
@@ -287,7 +286,6 @@ class SceneFacts:
                             jname[len(name) + 1:])
                 spec = _part(sim, inner.fixtures_dict[name], root, q, j)
                 self.parts[f"{name}.{part}"] = (spec.pop("body"), q, int(model.jnt_qposadr[j]))
-                spec.pop("frame")
                 self.objects[name]["parts"][part] = spec
         self.goal = [self._resolve_part(g) for g in self.goal]
         for pred, _, target, region in self.goal:
