@@ -33,7 +33,7 @@ def _subtree(model: Any, root: int) -> list[int]:
     out = [root]
     for b in range(root + 1, model.nbody):
         p = int(model.body_parentid[b])
-        while p not in (0, root) and p != b:
+        while p not in (0, root):
             p = int(model.body_parentid[p])
         if p == root:
             out.append(b)
@@ -269,6 +269,7 @@ class SceneFacts:
         tables = workspaces(inner)
         names += sorted({t for _, _, t, _ in self.goal if t in tables})
         sim = inner.sim
+        self.grip_site = int(sim.model.site_name2id("gripper0_grip_site"))  # the eef the OSC controller turns
         self.bodies = {n: _body_of(inner, n) for n in names}
         self.frames = {n: upright(_body_frame(sim, b)[1]) for n, b in self.bodies.items()}
         self.objects = {n: geometry(sim, b, n not in inner.objects_dict, self.frames[n]) for n, b in self.bodies.items()}

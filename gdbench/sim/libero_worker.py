@@ -405,8 +405,9 @@ class OfficialTask:
         import mujoco
 
         sim = self.env.env.sim
-        out = self._scene().poses(sim)
-        site = sim.model.site_name2id("gripper0_grip_site")
+        scene = self._scene()
+        out = scene.poses(sim)
+        site = scene.grip_site
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.asarray(sim.data.site_xmat[site], dtype=np.float64))
         out["eef"] = np.concatenate([sim.data.site_xpos[site], quat]).astype(np.float64)
