@@ -95,6 +95,31 @@ def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
     return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
+DEMO_ORIENTATIONS = ("raw", "rot180")  # how demo files may store images (their image_orientation)
+
+
+def raw_view(images: np.ndarray, orientation: str) -> np.ndarray:
+    """``(T, H, W, ...)`` demo images or maps of ``orientation`` (a file's ``image_orientation``) in
+    robosuite's raw orientation (bottom row first), the one the native model and the sidecars work in."""
+    if orientation == "raw":
+        return images
+    if orientation == "rot180":
+        return np.ascontiguousarray(images[:, ::-1, ::-1])
+    raise ValueError(f"unknown demo image orientation {orientation!r}; valid: {', '.join(DEMO_ORIENTATIONS)}")
+
+
+MUJOCO_TO_OPENCV = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look down -z with y up
+
+
+def camera_to_world(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    """A MuJoCo camera's pose (``cam_xpos``, ``cam_xmat``) as a 4 x 4 camera-to-world matrix with
+    OpenCV axes (x right, y down, z ahead: the upright image's)."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.asarray(xmat, dtype=np.float64).reshape(3, 3) @ MUJOCO_TO_OPENCV
+    pose[:3, 3] = xpos
+    return pose
+
+
 def backproject(depth: np.ndarray, K: np.ndarray, u: np.ndarray | None = None,
                 v: np.ndarray | None = None) -> np.ndarray:
     """Camera-frame points (x right, y down, z forward) of depths at pixels ``(u, v)``

@@ -18,22 +18,26 @@ from gdbench.cli.base import cli, positive
 @click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
 @click.option("--episodes", type=int, default=50, show_default=True, callback=positive,
               help="Successful demos per task.")
-@click.option("--image-size", type=int, default=96, show_default=True, callback=positive,
-              help="Render size (the small native model's input size, 96; it must match the model's).")
+@click.option("--image-size", type=int, callback=positive,
+              help="Render size (default: the suite's protocol size where it fixes one, 256 on the official "
+                   "LIBERO suites; else 96, the small native model's input size; it must match the model's).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for <suite>/<task>.hdf5.")
-def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int, out: str) -> None:
+def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int | None, out: str) -> None:
     """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
-    the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file."""
+    the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file. On the
+    official LIBERO suites the scenes are new init states drawn by the benchmark's own placement and the
+    images are stored as openpi's client sees them (rotated 180 degrees)."""
     from tqdm import tqdm
 
     from gdbench.demos.record import record_task_demos
-    from gdbench.families import load_suite
+    from gdbench.families import family_of, load_suite
 
     suite = load_suite(suite_name)
     specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
+    size = image_size or family_of(suite).robot.image_size or 96
     bar = tqdm(total=episodes * len(specs), unit="demo", dynamic_ncols=True, file=sys.stderr)
     for t in specs:
-        path = record_task_demos(t, episodes, Path(out), size=image_size, progress=bar.update)
+        path = record_task_demos(t, episodes, Path(out), size=size, progress=bar.update)
         bar.write(f"{t.name}: {path}")
     bar.close()
 

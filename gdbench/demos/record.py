@@ -3,23 +3,30 @@
 Demo ``k`` of a task is drawn from the seed of ``(suite, "demo:<task>", attempt)``, a namespace
 apart from the frozen evaluation trials (and a demo whose scene hashes like a frozen trial's is
 skipped), run by the scripted expert through the ordinary episode runner, and kept only if it
-succeeds. One file per task, ``<out>/<suite>/<task>.hdf5``::
+succeeds. On gdbench's own suites the scene is the env's procedural placement; on the official
+LIBERO suites it is a new init state drawn by the benchmark's own placement (its BDDL regions and
+samplers), restored as the benchmark restores the init states it ships. One file per task,
+``<out>/<suite>/<task>.hdf5``::
 
-    data/                     attrs: suite, suite_version, task, instruction, total (steps), env_args
+    data/                     attrs: suite, suite_version, task, instruction, family, image_size,
+                                     image_orientation, total (steps), env_args
       demo_0/                 attrs: num_samples, seed, attempt, init_state_hash, instruction, task
-        actions               (T, 7) float64   the expert's executed actions
-        states                (T, S) float64   MuJoCo's full integration state before each action
+        init_state            (S0,) float64    the scene the episode started from (before the settle steps)
+        actions               (T, 7) float64   the expert's executed actions (after the settle steps)
+        states                (T, S) float64   the simulator state before each action (gdbench's
+                                               suites: MuJoCo's full integration state; official:
+                                               the flattened state its init states are stored in)
         rewards, dones        (T,)             1 at the last (successful) step
-        obs/agentview_rgb     (T, H, W, 3) uint8    robosuite's raw orientation (bottom row first,
-        obs/eye_in_hand_rgb   (T, H, W, 3) uint8    as LIBERO's datasets store them)
-        obs/agentview_depth   (T, H, W, 1) float32  simulator depth in metres
-        obs/eye_in_hand_depth (T, H, W, 1) float32
-        obs/ee_pos (T, 3), obs/ee_ori (T, 3, axis-angle), obs/gripper_states (T, 2)
+        obs/agentview_rgb     (T, H, W, 3) uint8    in the file's image_orientation: "raw" on gdbench's
+        obs/eye_in_hand_rgb   (T, H, W, 3) uint8    suites (robosuite's bottom row first, as LIBERO's
+        obs/agentview_depth   (T, H, W, 1) float32  datasets store them), "rot180" on the official ones
+        obs/eye_in_hand_depth (T, H, W, 1) float32  (as openpi's LIBERO client sends them); depth in metres
+        obs/ee_pos (T, 3), obs/ee_ori (T, 3, axis-angle), obs/gripper_states (T, 2)  the policy's state
         cameras/<camera>/intrinsics  (3, 3)      pinhole matrix of the upright image
         cameras/<camera>/extrinsics  (T, 4, 4)   camera-to-world, OpenCV axes (x right, y down, z ahead)
 
-The file is written demo by demo and flushed, so an interrupted run resumes where it stopped
-(``attrs["next_attempt"]``).
+:func:`gdbench.geometry.raw_view` turns either orientation into the raw one. The file is written demo by demo and
+flushed, so an interrupted run resumes where it stopped (``attrs["next_attempt"]``).
 """
 
 from __future__ import annotations
@@ -34,7 +41,11 @@ import numpy as np
 from gdbench.seeding import trial_seed
 
 CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "eye_in_hand"}  # gdbench camera -> LIBERO key
-MUJOCO_TO_OPENCV = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look down -z with y up
+ORIENTATION_NOTE = {
+    "raw": "raw: bottom row first, as LIBERO's datasets store them (flip rows for the upright image the intrinsics use)",
+    "rot180": "rot180: rotated 180 degrees, as openpi's LIBERO client sends them (flip columns for the upright "
+              "image the intrinsics use)",
+}
 
 
 def demo_seed(suite: str, task: str, attempt: int) -> int:
@@ -42,44 +53,29 @@ def demo_seed(suite: str, task: str, attempt: int) -> int:
     return trial_seed(suite, f"demo:{task}", attempt)
 
 
-def camera_intrinsics(env: Any, camera: str, size: int) -> np.ndarray:
-    from gdbench.geometry import intrinsics
-
-    m = env.scene.mj_model
-    return intrinsics(float(m.cam_fovy[m.camera(camera).id]), size, size)
-
-
-def camera_extrinsics(env: Any, camera: str) -> np.ndarray:
-    """Camera-to-world pose with OpenCV axes."""
-    d, m = env.scene.mj_data, env.scene.mj_model
-    i = m.camera(camera).id
-    pose = np.eye(4)
-    pose[:3, :3] = d.cam_xmat[i].reshape(3, 3) @ MUJOCO_TO_OPENCV
-    pose[:3, 3] = d.cam_xpos[i]
-    return pose
-
-
 class DemoRecorder:
-    """An episode recorder keeping every step's views, depth, state and camera poses."""
+    """An episode recorder keeping every step's views, depth, state and camera poses (the env's
+    ``demo_frame``: one call per step)."""
 
     def __init__(self, size: int = 128) -> None:
         self.size = int(size)
         self.frames: dict[str, list[np.ndarray]] = {}
         self.actions: list[np.ndarray] = []
+        self.fovy: dict[str, float] = {}
         self.result: Any = None
 
     def start(self, env: Any, task: Any, trial: int) -> None:
         self.frames, self.actions, self.result = {}, [], None
 
     def _frame(self, env: Any) -> None:
-        views = env.render_views(tuple(CAMERAS), self.size, depth=True)
-        obs = env.observe(cameras=())
-        out = {"states": env.scene.get_state(), "ee_pos": obs["state"][:3], "ee_ori": obs["state"][3:6],
-               "gripper_states": obs["state"][6:8]}
+        f = env.demo_frame(tuple(CAMERAS), self.size)
+        state = np.asarray(f["state"], dtype=np.float64)
+        out = {"states": f["states"], "ee_pos": state[:3], "ee_ori": state[3:6], "gripper_states": state[6:8]}
         for cam, key in CAMERAS.items():
-            out[f"{key}_rgb"] = views[f"{cam}_image"]
-            out[f"{key}_depth"] = views[f"{cam}_depth"].astype(np.float32)
-            out[f"{key}_extrinsics"] = camera_extrinsics(env, cam)
+            out[f"{key}_rgb"] = f[f"{cam}_image"]
+            out[f"{key}_depth"] = np.asarray(f[f"{cam}_depth"], dtype=np.float32)
+            out[f"{key}_extrinsics"] = f[f"{cam}_pose"]
+            self.fovy[cam] = float(f[f"{cam}_fovy"])
         for k, v in out.items():
             self.frames.setdefault(k, []).append(np.asarray(v))
 
@@ -95,8 +91,11 @@ class DemoRecorder:
         self.result = result
 
 
-def _write_demo(group: Any, rec: DemoRecorder, intr: dict[str, np.ndarray], attrs: dict[str, Any]) -> int:
+def _write_demo(group: Any, rec: DemoRecorder, orientation: str, init_state: np.ndarray, attrs: dict[str, Any]) -> int:
+    from gdbench.geometry import intrinsics
+
     t = len(rec.actions)
+    group.create_dataset("init_state", data=np.asarray(init_state, dtype=np.float64))
     group.create_dataset("actions", data=np.stack(rec.actions))
     group.create_dataset("states", data=np.stack(rec.frames["states"][:t]))
     rewards = np.zeros(t)
@@ -112,9 +111,9 @@ def _write_demo(group: Any, rec: DemoRecorder, intr: dict[str, np.ndarray], attr
         obs.create_dataset(f"{key}_depth", data=np.stack(rec.frames[f"{key}_depth"][:t]), compression="gzip",
                            compression_opts=4, chunks=(1, rec.size, rec.size, 1))
         c = group.create_group(f"cameras/{cam}")
-        c.create_dataset("intrinsics", data=intr[cam])
+        c.create_dataset("intrinsics", data=intrinsics(rec.fovy[cam], rec.size, rec.size))
         c.create_dataset("extrinsics", data=np.stack(rec.frames[f"{key}_extrinsics"][:t]))
-        c.attrs["image_orientation"] = "raw: bottom row first (flip rows for the upright image the intrinsics use)"
+        c.attrs["image_orientation"] = ORIENTATION_NOTE[orientation]
     group.attrs.update({"num_samples": t, **attrs})
     return t
 
@@ -125,7 +124,8 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     import h5py
 
     from gdbench.errors import GdbenchError
-    from gdbench.families import FAMILIES, family_of, load_task_states
+    from gdbench.families import FAMILIES, family_of
+    from gdbench.families.init_states import load_task_hashes
     from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.scene import state_hash
@@ -137,20 +137,25 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                            f"{served} suites; {task.suite} is a {family.name} suite")
     path = Path(out_dir) / task.suite / f"{task.name}.hdf5"
     path.parent.mkdir(parents=True, exist_ok=True)
-    frozen = {state_hash(s) for s in load_task_states(task)}
+    frozen = {str(h) for h in load_task_hashes(task)}
     env = family.build_env(task, cameras=(), image_size=size, privileged=True)
     policy = ScriptedExpert()
     rec = DemoRecorder(size)
-    intr = {cam: camera_intrinsics(env, cam, size) for cam in CAMERAS}
+    orientation = env.demo_orientation
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     try:
         with h5py.File(path, "a") as f:
             data = f.require_group("data")
+            if data.attrs.get("image_size", size) != size:
+                raise GdbenchError(f"{path} holds demos at {data.attrs['image_size']} px; record more at that "
+                                   f"size (--image-size {data.attrs['image_size']}) or into another folder")
             data.attrs.update({"suite": task.suite, "suite_version": task.suite_version, "task": task.name,
-                               "instruction": task.instruction,
-                               "env_args": json.dumps({"env_name": task.env_id, "type": "gdbench", "env_kwargs": {
+                               "instruction": task.instruction, "family": family.name, "image_size": size,
+                               "image_orientation": orientation,
+                               "env_args": json.dumps({"env_name": task.env_id, "type": family.name, "env_kwargs": {
                                    "cameras": list(CAMERAS), "image_size": size, "control_freq": 20,
-                                   "controller": "OSC_POSE"}})})
+                                   "controller": "OSC_POSE", "settle_steps": task.settle_steps,
+                                   **demo_env_kwargs(task)}})})
             done = len([k for k in data if k.startswith("demo_")])
             attempt = int(data.attrs.get("next_attempt", 0))
             while done < episodes:
@@ -165,7 +170,7 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                 env.init_states = state[None]
                 result = run_episode(env, policy, task, 0, "scripted", scene_seed=seed, recorder=rec)
                 if result.success and result.error is None:
-                    steps = _write_demo(data.create_group(f"demo_{done}"), rec, intr, {
+                    steps = _write_demo(data.create_group(f"demo_{done}"), rec, orientation, state, {
                         "seed": seed, "attempt": attempt - 1, "init_state_hash": result.init_state_hash,
                         "instruction": task.instruction, "task": task.name, "episode": done})
                     data.attrs["total"] = int(data.attrs.get("total", 0)) + steps
@@ -177,3 +182,12 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     finally:
         env.close()
     return path
+
+
+def demo_env_kwargs(task: Any) -> dict[str, Any]:
+    """What rebuilds a task's env beside its name: the official benchmark's suite, task index, BDDL file
+    and env seed for an official task; nothing more for gdbench's own."""
+    if getattr(task, "benchmark", None) is None:
+        return {}
+    return {"benchmark": task.benchmark, "task_index": task.index, "bddl_file": task.bddl, "env_seed": task.env_seed,
+            "prompt_source": task.prompt_source}

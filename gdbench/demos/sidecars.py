@@ -116,12 +116,15 @@ def write_sidecars(demo_file: Path, out: Path | None = None, progress: Callable[
     import h5py
 
     out = out or demo_file.with_suffix(".sidecars.hdf5")
+    from gdbench.geometry import raw_view
+
     with h5py.File(demo_file, "r") as src, h5py.File(out, "a") as dst:
         data = src["data"]
+        orientation = str(data.attrs.get("image_orientation", "raw"))
         dst.attrs.update({"task": data.attrs.get("task", ""), "suite": data.attrs.get("suite", ""),
                           "flow": "OpenCV Farneback (t -> t+1)", "depth": "simulator depth (metres)",
                           "scene_flow": "world frame, metres", "depth_range": list(depth_range),
-                          "orientation": "raw: bottom row first, as the demo images"})
+                          "orientation": "raw: bottom row first (the demo images' orientation: " + orientation + ")"})
         for name in sorted(k for k in data if k.startswith("demo_")):
             if name in dst:
                 continue
@@ -129,7 +132,8 @@ def write_sidecars(demo_file: Path, out: Path | None = None, progress: Callable[
             g = dst.create_group(f"{name}.partial")
             for cam in demo["cameras"]:
                 key = "eye_in_hand" if cam == "robot0_eye_in_hand" else cam
-                rgb, depth = demo[f"obs/{key}_rgb"][()], demo[f"obs/{key}_depth"][()]
+                rgb = raw_view(demo[f"obs/{key}_rgb"][()], orientation)
+                depth = raw_view(demo[f"obs/{key}_depth"][()], orientation)
                 K, ext = demo[f"cameras/{cam}/intrinsics"][()], demo[f"cameras/{cam}/extrinsics"][()]
                 sc = episode_sidecars(rgb, depth, K, ext, depth_range=depth_range, raw_rows=True)
                 c = g.create_group(cam)

@@ -64,6 +64,7 @@ FAMILY = Family(
     sample_state=_sample,
     task_type=OfficialTask,
     sampling_env=_sampling_env,
+    scripted_demos=True,  # on new init states drawn by the benchmark's own placement (OfficialLiberoEnv.sample_state)
     stores_states=False,
     external_versions=off.benchmark_versions,
 )

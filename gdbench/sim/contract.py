@@ -13,7 +13,6 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from gymnasium import spaces
 
-
 # (goal terms (predicate, subject, target, region), object facts): what TaskInfo.goal / .objects hold
 Facts = tuple[tuple[tuple[str, str, str, str], ...], dict[str, dict[str, Any]]]
 

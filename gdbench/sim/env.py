@@ -224,7 +224,6 @@ class GdbenchEnv(gym.Env):
     # ------------------------------------------------------------------ fast path
     def task_facts(self) -> None:
         """None: the task spec describes the goal and the objects (the runner's contract)."""
-        return None
 
     def will_observe(self, cameras: tuple[str, ...]) -> None:
         """Nothing to prepare: :meth:`observe` renders the current state when asked."""
@@ -278,6 +277,24 @@ class GdbenchEnv(gym.Env):
             out[f"{cam}_image"] = r.rgb(self.scene.mj_data, cam)
             if depth:
                 out[f"{cam}_depth"] = r.depth(self.scene.mj_data, cam)
+        return out
+
+    demo_orientation = "raw"  # demo_frame's images: robosuite's raw orientation, as LIBERO's datasets store them
+
+    def demo_frame(self, cameras: tuple[str, ...], image_size: int) -> dict[str, Any]:
+        """What a demonstration stores per step: ``states`` (the full integration state), ``state``
+        (the policy's state vector), and per camera ``_image`` and ``_depth`` (metres, raw
+        orientation), ``_pose`` (camera to world, OpenCV axes, of the upright image) and ``_fovy``."""
+        from gdbench.geometry import camera_to_world
+
+        out: dict[str, Any] = {"states": self.scene.get_state(), "state": self.observe(cameras=())["state"]}
+        out.update(self.render_views(tuple(cameras), image_size, depth=True))
+        m, d = self.scene.mj_model, self.scene.mj_data
+        for cam in cameras:
+            i = m.camera(cam).id
+            out[f"{cam}_depth"] = out[f"{cam}_depth"].astype(np.float32)
+            out[f"{cam}_pose"] = camera_to_world(d.cam_xpos[i], d.cam_xmat[i])
+            out[f"{cam}_fovy"] = float(m.cam_fovy[i])
         return out
 
     def eef_position(self) -> np.ndarray:

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 HEADER = struct.Struct(">I")
+MUJOCO_TO_OPENCV = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look down -z with y up
 PROMPT_SOURCES = ("registry", "bddl")
 
 
@@ -214,9 +215,18 @@ class OfficialTask:
 
         inner._setup_observables = gated_setup
 
-    def restore(self, trial: int, read: tuple[str, ...] = ()) -> dict[str, Any]:
-        if not 0 <= trial < len(self.init_states):
+    def restore(self, trial: int, read: tuple[str, ...] = (), state: np.ndarray | None = None) -> dict[str, Any]:
+        """Trial ``trial`` as openpi's loop starts it; with ``state``, that init state instead of the
+        benchmark's (a demonstration scene from :meth:`sample_init_state`), restored as trial 0 is."""
+        if state is not None:
+            state = np.asarray(state, dtype=np.float64)
+            if state.shape != self.init_states.shape[1:]:
+                raise ValueError(f"an init state of task {self.task.name} has {self.init_states.shape[1]} values, "
+                                 f"not {state.shape}")
+            trial = 0
+        elif not 0 <= trial < len(self.init_states):
             raise IndexError(f"task {self.task.name} has {len(self.init_states)} init states; no trial {trial}")
+        start = self.init_states[trial] if state is None else state
         np.random.set_state(self._generator_before(trial))
         self._property_samplers_as_openpi(trial + 1)  # the reset adds its own: as at openpi's trial i
         self.env.reset()  # a hard reset rebuilds the model and the (gated) sensors, as openpi's loop does
@@ -226,9 +236,19 @@ class OfficialTask:
         self.clock[0] = 0
         self.trial = trial
         self.arm(tuple(read))  # a frame read right after restoring (a suite without settle steps)
-        self.last_obs = self.env.set_init_state(self.init_states[trial])
+        self.last_obs = self.env.set_init_state(start)
         self.arm(())
-        return {"init_state": self.init_states[trial].copy(), **self._status(done=bool(self.env.check_success()))}
+        return {"init_state": start.copy(), **self._status(done=bool(self.env.check_success()))}
+
+    def sample_init_state(self, seed: int) -> np.ndarray:
+        """A new init state drawn by the benchmark's own placement (its BDDL regions and samplers,
+        as LIBERO drew the init states it ships) from numpy's generator seeded with ``seed``: a
+        fresh model build's reset, flattened as the shipped init states are."""
+        np.random.seed(int(seed) % 2**32)
+        self._property_samplers_as_openpi(2)  # a fresh env's first reset: the constructor's build and its own
+        self.env.reset()
+        self.trial = -1  # the episode state is gone: restore before stepping
+        return self.sim_state()
 
     def _keep_render_context(self) -> None:
         """Keep the offscreen render context across hard resets instead of building it again.
@@ -420,6 +440,29 @@ class OfficialTask:
         return {f"{cam}_image": np.ascontiguousarray(sim.render(camera_name=cam, height=size, width=size))
                 for cam in cameras}
 
+    def demo_frame(self, cameras: tuple[str, ...], image_size: int) -> dict[str, Any]:
+        """What a demonstration stores per step: the flattened simulator state, the 8-D state, and per
+        camera its frame and depth (metres) as openpi's client sees them (rotated 180 degrees), its
+        pose (camera to world, OpenCV axes: x right, y down, z ahead, of the upright image) and its
+        vertical field of view. Renders the current state; physics untouched."""
+        sim = self.env.env.sim
+        model = sim.model._model
+        extent = float(model.stat.extent)
+        near, far = float(model.vis.map.znear) * extent, float(model.vis.map.zfar) * extent
+        out: dict[str, Any] = {"states": self.sim_state(), "state": self.observe()["state"]}
+        for cam in cameras:
+            rgb, depth = sim.render(camera_name=cam, height=int(image_size), width=int(image_size), depth=True)
+            metres = near / (1.0 - np.asarray(depth, dtype=np.float64) * (1.0 - near / far))
+            out[f"{cam}_image"] = np.ascontiguousarray(np.asarray(rgb)[::-1, ::-1])
+            out[f"{cam}_depth"] = np.ascontiguousarray(metres[::-1, ::-1, None].astype(np.float32))
+            i = sim.model.camera_name2id(cam)
+            pose = np.eye(4)
+            pose[:3, :3] = np.asarray(sim.data.cam_xmat[i]).reshape(3, 3) @ MUJOCO_TO_OPENCV
+            pose[:3, 3] = sim.data.cam_xpos[i]
+            out[f"{cam}_pose"] = pose
+            out[f"{cam}_fovy"] = float(sim.model.cam_fovy[i])
+        return out
+
     def sim_state(self) -> np.ndarray:
         """The flattened simulator state (time, qpos, qvel), the form of the benchmark's init states."""
         return np.asarray(self.env.get_sim_state(), dtype=np.float64)
@@ -460,7 +503,7 @@ class Session:
         if self.task is None:
             raise RuntimeError(f"{method} before open")
         if method in ("restore", "step", "observe", "render_views", "sim_state", "eef_position", "render_counts",
-                      "facts"):
+                      "facts", "sample_init_state", "demo_frame"):
             return getattr(self.task, method)(**kwargs)
         raise KeyError(f"unknown method {method!r}")
 

@@ -198,7 +198,6 @@ class MetaWorldTaskEnv(gym.Env):
     # ------------------------------------------------------------------ fast path
     def task_facts(self) -> None:
         """None: the task spec describes the goal and the objects (the runner's contract)."""
-        return None
 
     def will_observe(self, cameras: tuple[str, ...]) -> None:
         """Nothing to prepare: :meth:`observe` renders the current state when asked."""

@@ -154,6 +154,9 @@ class OfficialLiberoEnv(gym.Env):
             raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
         self.task = task
         self.hashes = None if init_states is None else [str(h) for h in init_states]
+        # states trials restore instead of the benchmark's (demonstration scenes drawn by sample_state);
+        # None: the benchmark's init states, each checked against its hash
+        self.init_states: np.ndarray | None = None
         self.cameras = tuple(cameras)
         self.privileged = privileged
         self.render_mode = render_mode
@@ -218,18 +221,20 @@ class OfficialLiberoEnv(gym.Env):
         if "state" in options:
             raise ValueError("an official LIBERO episode starts from one of the benchmark's init states: "
                              f"reset(options={{'trial': i}}) with 0 <= i < {self.num_trials}")
-        # without a trial: one of the benchmark's init states, drawn from the env's seeded generator
-        trial = int(options["trial"]) if "trial" in options else int(self.np_random.integers(self.num_trials))
-        if not 0 <= trial < self.num_trials:
+        count = self.num_trials if self.init_states is None else len(self.init_states)
+        # without a trial: one of the init states, drawn from the env's seeded generator
+        trial = int(options["trial"]) if "trial" in options else int(self.np_random.integers(count))
+        if not 0 <= trial < count:
             raise ValueError(f"trial {trial} out of range: {self.task.suite}/{self.task.name} has "
-                             f"{self.num_trials} init states")
+                             f"{count} init states")
         if self._proc is not None and self._proc.proc.poll() is not None:  # died in an earlier episode: a new one
             self._proc.close()
             self._start_worker()
-        out = self._worker.call("restore", trial=trial, read=self._read)
+        given = None if self.init_states is None else self.init_states[trial]
+        out = self._worker.call("restore", trial=trial, read=self._read, state=given)
         self._read = ()
         init_hash = wire.state_digest(out["init_state"])
-        if self.hashes is not None and init_hash != self.hashes[trial]:
+        if given is None and self.hashes is not None and init_hash != self.hashes[trial]:
             raise InitStateError(f"{self.task.suite}/{self.task.name} trial {trial}: the installed benchmark's init "
                                  f"state {init_hash} differs from the suite's manifest ({self.hashes[trial]}); "
                                  f"`gdbench plan --suite {self.task.suite} --verify` lists every difference")
@@ -260,6 +265,25 @@ class OfficialLiberoEnv(gym.Env):
 
     def eef_position(self) -> np.ndarray:
         return np.asarray(self._worker.call("eef_position"), dtype=np.float64)
+
+    # ------------------------------------------------------------------ demonstrations
+    demo_orientation = "rot180"  # demo_frame's images: as openpi's LIBERO client sees them
+
+    def sample_state(self, rng: np.random.Generator) -> np.ndarray:
+        """A new init state drawn by the benchmark's own placement (its BDDL regions and samplers, as
+        LIBERO drew the init states it ships), seeded from ``rng``: a scene for demonstrations, apart
+        from the shipped trials. Restore it by setting :attr:`init_states`."""
+        return np.asarray(self._worker.call("sample_init_state", seed=int(rng.integers(2**32))), dtype=np.float64)
+
+    def demo_frame(self, cameras: tuple[str, ...], image_size: int) -> dict[str, Any]:
+        """What a demonstration stores per step (see the worker's ``demo_frame``): ``states`` (the
+        flattened simulator state), ``state`` (8-D), and per camera ``_image`` and ``_depth`` rotated
+        180 degrees as openpi's client sees them, ``_pose`` (camera to world, OpenCV axes, of the
+        upright image) and ``_fovy``; one round trip."""
+        unknown = [c for c in cameras if c not in CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(CAMERAS)}")
+        return self._worker.call("demo_frame", cameras=tuple(cameras), image_size=int(image_size))
 
     def sim_state(self) -> np.ndarray:
         """The simulator's flattened state (time, qpos, qvel), as the benchmark's init states store it."""

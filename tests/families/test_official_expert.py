@@ -60,7 +60,7 @@ def test_a_drawer_is_opened_before_something_is_put_in_it() -> None:
 def test_the_expert_solves_official_trials_through_gdbench_run(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "gdbench.cli", "run", "--suite", SPATIAL, "--task", BOWL_TASK,
                         "--policy", "scripted", "--trials", "2", "--workers", "1", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=900, env=dict(os.environ))
+                       check=False, capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next((tmp_path / "runs").iterdir())
     records = [json.loads(line) for line in (run_dir / "episodes.jsonl").read_text().splitlines()]

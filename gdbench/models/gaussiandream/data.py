@@ -104,8 +104,11 @@ class DemoData:
                      "state_mean": states.mean(0), "state_std": np.maximum(states.std(0), 1e-2)}
 
     def _load(self, data: Any, name: str, sc: Any, f: Path) -> Demo:
+        from gdbench.geometry import raw_view
+
         g = data[name]
-        agent = g["obs/agentview_rgb"][()]
+        orientation = str(data.attrs.get("image_orientation", "raw"))  # official demos: as openpi's client sees them
+        agent = raw_view(g["obs/agentview_rgb"][()], orientation)
         if agent.shape[1] != self.image_size:
             raise DataError(f"{f}:{name}: images are {agent.shape[1]} px, the model's image_size is "
                             f"{self.image_size}; record demos with --image-size {self.image_size} (inference "
@@ -113,7 +116,7 @@ class DemoData:
         state = np.concatenate([g["obs/ee_pos"][()], g["obs/ee_ori"][()], g["obs/gripper_states"][()]], axis=1)
         d = Demo(task=str(g.attrs.get("task", data.attrs.get("task", ""))),
                  instruction=str(g.attrs.get("instruction", data.attrs.get("instruction", ""))),
-                 agent=agent, wrist=g["obs/eye_in_hand_rgb"][()], state=state.astype(np.float32),
+                 agent=agent, wrist=raw_view(g["obs/eye_in_hand_rgb"][()], orientation), state=state.astype(np.float32),
                  actions=g["actions"][()].astype(np.float32))
         if sc is None:
             return d
@@ -124,7 +127,7 @@ class DemoData:
         if self.K_map is None:
             self.K_map, self.K_render = scaled_intrinsics(K, s, m), scaled_intrinsics(K, s, r)
         up = agent[:, ::-1]  # upright rows, as the intrinsics
-        depth = g["obs/agentview_depth"][()][..., 0][:, ::-1].astype(np.float32)
+        depth = raw_view(g["obs/agentview_depth"][()], orientation)[..., 0][:, ::-1].astype(np.float32)
         flow = sc[f"{name}/agentview/flow"][()].astype(np.float32)[:, ::-1]
         flow[..., 1] *= -1.0  # rows counted from the top now
         mask = sc[f"{name}/agentview/mask"][()][:, ::-1]

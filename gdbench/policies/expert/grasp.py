@@ -13,7 +13,6 @@ from gdbench.geometry import wrap_half_pi
 from gdbench.policies.expert.motion import Goal, Hand, Scene
 from gdbench.policies.expert.regions import part_below_another
 
-
 NEAR_HOME = 0.25  # metres (horizontal) from the hand's home within which a rim's side is the wrist's choice
 
 
