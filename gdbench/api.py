@@ -84,14 +84,17 @@ class PreparedRun:
         from gdbench.protocol.executor import prune_task_videos, run_jobs
 
         rec = self.config.recording
-        for result in run_jobs(self.jobs, self.workers, self.config.batch):
-            if self.save_actions:
-                self.store.save_actions(result)
-            self.store.append(result)
-            if rec.video == "failures":  # keep the lowest-trial failures, whatever order workers finish in
-                prune_task_videos(self.store.run_dir, result.suite, result.task, rec.video_max)
-            if on_result is not None:
-                on_result(result)
+        try:
+            for result in run_jobs(self.jobs, self.workers, self.config.batch):
+                if self.save_actions:
+                    self.store.save_actions(result)
+                self.store.append(result)
+                if rec.video == "failures":  # keep the lowest-trial failures, whatever order workers finish in
+                    prune_task_videos(self.store.run_dir, result.suite, result.task, rec.video_max)
+                if on_result is not None:
+                    on_result(result)
+        finally:
+            self.store.release()
         return load_run(self.store.run_dir)
 
 
@@ -149,7 +152,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                                           ("policy_args", policy_args), ("batch", batch)) if value]
         if given:
             raise GdbenchError(f"a resumed run continues with its own settings; drop {', '.join(given)}")
-        store = RunStore.open(resolve_run_dir(resume, root))
+        store = RunStore.open(resolve_run_dir(resume, root), lock=True)  # one writer: locked before any repair
         cfg = store.run_config
         suite, tasks, trials, policy_seed = cfg.suite, cfg.tasks, cfg.trials, cfg.policy_seed
         card = dataclasses.replace(load_card(cfg.policy_card), params=dict(cfg.policy_params))  # the run's own
@@ -188,7 +191,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
         store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json(),
-                                versions=versions)
+                                versions=versions, lock=True)
     else:
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()

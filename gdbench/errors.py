@@ -141,6 +141,10 @@ class StoreError(GdbenchError):
     """A run folder that cannot be created, read or resumed (the message names the path)."""
 
 
+class RunLockedError(StoreError):
+    """Another process is writing the run (its lock is held)."""
+
+
 class ReportError(GdbenchError):
     """A table, plot, comparison or grid that cannot be built or written."""
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -86,30 +87,52 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         click.echo("recording: " + ", ".join(
             ([f"videos ({rec.video}, at most {rec.video_max} per task)"] if rec.video != "none" else [])
             + (["rerun .rrd per episode"] if rec.record != "none" else [])))
-    counts = {"success": 0, "errors": 0}
+    counts = {"success": 0, "failures": 0, "errors": 0}
     t0 = time.time()
     bar = tqdm(total=len(prepared.jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
 
     def progress(result: Any) -> None:
-        counts["success"] += result.success
-        counts["errors"] += result.error is not None
+        kind = "errors" if result.error is not None else "success" if result.success else "failures"
+        counts[kind] += 1
         bar.update(1)
         bar.set_postfix(success=f"{counts['success']}/{bar.n}", errors=counts["errors"])
 
+    def terminated(signum: int, frame: Any) -> None:
+        raise RunTerminated(signum)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         prepared.execute(progress)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunTerminated) as e:
         bar.close()
-        click.echo(f"\ninterrupted; every finished episode is saved. Resume with: gdbench run --resume {store.run_dir}",
-                   err=True)
-        sys.exit(130)
+        how = "terminated (SIGTERM)" if isinstance(e, RunTerminated) else "interrupted"
+        click.echo(f"\n{how}; every finished episode is saved ({_counted(counts)}). Resume with: "
+                   f"gdbench run --resume {store.run_dir}", err=True)
+        sys.exit(EXIT_TERMINATED if isinstance(e, RunTerminated) else EXIT_INTERRUPTED)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        store.release()
     bar.close()
-    click.echo(f"done in {time.time() - t0:.1f} s")
+    click.echo(f"done in {time.time() - t0:.1f} s: {_counted(counts)}")
     agg = aggregate(load_episodes([store.run_dir]))
     click.echo(suite_summary(agg))
     if counts["errors"]:
-        click.echo(f"{counts['errors']} episode(s) ended with an error; see 'error' in {store.episodes_path}. Run "
-                   f"them again with: gdbench run --resume {store.run_dir}", err=True)
+        click.echo(f"{counts['errors']} episode(s) ended with an error (not counted as failures; see 'error' in "
+                   f"{store.episodes_path}). Run them again with: gdbench run --resume {store.run_dir}", err=True)
+        sys.exit(EXIT_EPISODE_ERRORS)
+
+
+class RunTerminated(BaseException):
+    """SIGTERM reached ``gdbench run``: stop like an interrupt (workers stopped, results kept)."""
+
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+EXIT_EPISODE_ERRORS = 3  # the run finished, but some episodes ended in errors (resume runs them again)
+
+
+def _counted(counts: dict[str, int]) -> str:
+    return f"{counts['success']} succeeded, {counts['failures']} failed, {counts['errors']} ended in errors"
 
 
 # ---------------------------------------------------------------------------- ablate

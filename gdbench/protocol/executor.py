@@ -13,6 +13,7 @@ is the same with or without it.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import sys
 import traceback
 from collections import OrderedDict
@@ -149,11 +150,36 @@ def _error_result(job: Job, error: EpisodeError) -> EpisodeResult:
 _WORKER: _Worker | None = None
 
 
+def die_with_parent() -> None:
+    """Ask Linux to end this process when the process that started it dies, however it dies (a
+    SIGKILLed or out-of-memory driver leaves no worker behind holding its memory)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() == 1:  # the driver died before the request took effect
+            os._exit(1)
+
+
 def _init_worker() -> None:
     global _WORKER
     import gdbench.sim  # noqa: F401 - GL backend selection before MuJoCo loads
 
     _WORKER = _Worker()
+
+
+def _init_pool_worker() -> None:
+    """A pool worker: it ends with the driver, and leaves Ctrl-C (sent to the whole terminal's
+    process group) to the driver, which stops every worker itself."""
+    import signal
+
+    die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker()
 
 
 def _run_group(group: list[Job]) -> list[EpisodeResult]:
@@ -228,7 +254,7 @@ def _pool_run(groups: list[list[Job]], workers: int, suspects: list[Job]) -> Ite
     one task); jobs in flight when the pool breaks are appended to ``suspects``."""
     ctx = mp.get_context("spawn")  # no GL context or MuJoCo state is ever forked
     pending = list(reversed(groups))
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_pool_worker)
     in_flight: dict[Future[list[EpisodeResult]], list[Job]] = {}
     try:
         while pending or in_flight:
@@ -249,10 +275,23 @@ def _pool_run(groups: list[list[Job]], workers: int, suspects: list[Job]) -> Ite
                     suspects.extend(g)
                 in_flight.clear()
                 pool.shutdown(wait=False, cancel_futures=True)
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in getattr(pool, "_processes", {}).values():
-            p.terminate()
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_pool_worker)
+    except BaseException:  # an interrupt or a termination: stop every worker, leave nothing running
+        stop_pool(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def stop_pool(pool: ProcessPoolExecutor, grace: float = 5.0) -> None:
+    """Stop a pool now: its queued work cancelled, its workers terminated (killed if they do not end
+    within ``grace`` seconds) and waited for, so no process outlives the run."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # None once shut down
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    for p in processes:
+        p.join(grace)
+        if p.is_alive():
+            p.kill()
+            p.join(grace)

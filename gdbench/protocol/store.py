@@ -25,6 +25,7 @@ error, :meth:`RunStore.load` keeps the first and warns.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import platform
@@ -43,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gdbench.errors import StoreError
+from gdbench.errors import RunLockedError, StoreError
 
 if TYPE_CHECKING:
     from gdbench.protocol.config import RunConfig
@@ -53,6 +54,7 @@ from gdbench.protocol.results import EpisodeResult
 RUN_SCHEMA_VERSION = 1
 RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.jsonl"
+LOCK_FILE = "run.lock"  # the writer's lock (see RunStore.lock)
 DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
 
 EpisodeKey = tuple[str, str, int]
@@ -226,6 +228,7 @@ class RunStore:
         self.meta = meta
         self._keys: set[EpisodeKey] | None = None  # keys with a result that is not an error
         self._errors: set[EpisodeKey] = set()  # keys whose only results are errors (may be re-run)
+        self._lock_fd: int | None = None  # the writer's lock on run.lock (see lock)
 
     # --- construction
 
@@ -239,6 +242,7 @@ class RunStore:
         versions: dict[str, Any] | None = None,
         git_rev: str | None | _Collect = _COLLECT,
         machine: dict[str, Any] | None = None,
+        lock: bool = False,
     ) -> RunStore:
         """Create ``<root>/runs/<run_id>/`` with its ``run.json`` and an empty ``episodes.jsonl``.
 
@@ -291,16 +295,20 @@ class RunStore:
         _fsync_dir(run_dir.parent)
         store = cls(run_dir, meta)
         store._keys = set()
+        if lock:
+            store.lock()
         return store
 
     @classmethod
-    def open(cls, run_dir: str | os.PathLike[str], *, repair: bool = True) -> RunStore:
+    def open(cls, run_dir: str | os.PathLike[str], *, repair: bool = True, lock: bool = False) -> RunStore:
         """Open an existing run directory, e.g. for ``--resume``.
 
         With ``repair`` (the default) an unparsable partial last line of ``episodes.jsonl`` is
         copied to ``episodes.jsonl.corrupt-<timestamp>`` and cut off, and a missing final newline is
         added, so that appending can continue. With ``repair=False`` nothing is modified (for
-        read-only use such as reports); :meth:`load` then skips such a line with a warning.
+        read-only use such as reports); :meth:`load` then skips such a line with a warning. With
+        ``lock`` the writer's lock is taken first (:meth:`lock`), so a repair never cuts a line
+        another writer is appending.
         """
         path = Path(run_dir)
         run_file = path / RUN_FILE
@@ -313,9 +321,53 @@ class RunStore:
         if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
             raise StoreError(f"{run_file} is not a run description (no 'config' object)")
         store = cls(path, meta)
+        if lock:
+            store.lock()
         if repair:
             store._repair()
         return store
+
+    # --- the writer's lock
+
+    def lock(self) -> None:
+        """Take the run's writer lock (``run.lock``, an advisory ``flock``): one process appends to a
+        run at a time. The operating system drops the lock when its holder exits, however it exits,
+        so a lock left by a dead process is never in the way. Raises :class:`RunLockedError` naming
+        the holder when another process has it."""
+        import fcntl
+
+        if self._lock_fd is not None:
+            return
+        path = self.run_dir / LOCK_FILE
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise StoreError(f"cannot lock {self.run_dir}: {exc.strerror or exc}") from exc
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 300, 0).decode("utf-8", errors="replace").strip() or "another process"
+            os.close(fd)
+            raise RunLockedError(f"run {self.run_dir} is being written by {holder}; wait for it to end (or stop "
+                                 f"it), then resume") from None
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"gdbench pid {os.getpid()} on {socket.gethostname()} since {_utc_stamp()}\n".encode(), 0)
+        except OSError:
+            pass  # the lock holds without its note
+        self._lock_fd = fd
+
+    def release(self) -> None:
+        """Drop the writer's lock (also dropped when the process exits)."""
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            os.close(fd)
+
+    def __del__(self) -> None:
+        try:
+            self.release()
+        except Exception:  # noqa: BLE001, S110 - interpreter shutdown
+            pass
 
     # --- metadata
 
@@ -422,12 +474,19 @@ class RunStore:
         if result.actions is None:
             return
         path = episode_actions_path(self.run_dir, *result.key)
+        buf = io.BytesIO()  # compressed in memory: a full disk fails a plain write, never inside the zip writer
+        np.savez_compressed(buf, actions=np.asarray(result.actions, dtype=np.float64))
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")  # unique per writer
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
-            np.savez_compressed(tmp, actions=np.asarray(result.actions, dtype=np.float64))
+            with open(tmp, "wb") as f:
+                f.write(buf.getvalue())
             os.replace(tmp, path)
         except OSError as exc:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
             raise StoreError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
     def append(self, result: EpisodeResult) -> None:
