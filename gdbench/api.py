@@ -20,13 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gdbench.errors import GdbenchError, PolicySetupError, SettingError, UnknownNameError
+from gdbench.errors import GdbenchError, PolicySetupError, SettingError, StoreError, UnknownNameError
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.results import EpisodeResult
+from gdbench.protocol.sources import changed_sources, keep_sources, run_sources
 from gdbench.protocol.store import RunStore, collect_versions, new_run_id
 
 DEFAULT_VIDEO_MAX = 5
+SERVER_PARAMS = ("host", "port")  # the policy parameters a resume may change: where a policy server lives
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,7 @@ def check_rerun() -> None:
 def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
                 trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
                 workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
-                save_actions: bool = True, video: str | None = None, video_max: int | None = None,
+                save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
                 record: str | None = None, resume: str | os.PathLike[str] | None = None,
                 run_id: str | None = None, label: str | None = None) -> PreparedRun:
     """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
@@ -134,6 +136,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     the suite's robot cannot serve) is a :class:`GdbenchError` naming it, raised before any episode.
     """
     from gdbench.families import family_of, load_suite, load_task_states
+    from gdbench.families.init_states import manifest_path
     from gdbench.policies.registry import load_card
     from gdbench.protocol.executor import Job
 
@@ -149,16 +152,27 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     cfg: RunConfig | None = None
     if resume is not None:
         given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
-                                          ("policy_args", policy_args), ("batch", batch)) if value]
+                                          ("batch", batch)) if value]
         if given:
             raise GdbenchError(f"a resumed run continues with its own settings; drop {', '.join(given)}")
+        moved = dict(policy_args or {})
+        other = sorted(set(moved) - set(SERVER_PARAMS))
+        if other:
+            raise SettingError("policy_args", f"a resumed run keeps its policy's settings; of its parameters only "
+                                              f"where its server lives may change ({', '.join(SERVER_PARAMS)}), "
+                                              f"not {', '.join(other)}")
         store = RunStore.open(resolve_run_dir(resume, root), lock=True)  # one writer: locked before any repair
         cfg = store.run_config
         suite, tasks, trials, policy_seed = cfg.suite, cfg.tasks, cfg.trials, cfg.policy_seed
-        card = dataclasses.replace(load_card(cfg.policy_card), params=dict(cfg.policy_params))  # the run's own
+        if "suite" in cfg.sources:
+            suite = cfg.sources["suite"]["path"]  # the file the run was started from, not a same-named one
+        # the run's own parameters (where its server lives may have moved)
+        card = dataclasses.replace(load_card(cfg.policy_card), params={**cfg.policy_params, **moved})
         batch = cfg.batch
         video, video_max, record = (video or cfg.recording.video, video_max or cfg.recording.video_max,
                                     record or cfg.recording.record)
+        if save_actions is None:
+            save_actions = cfg.save_actions
     else:
         if not suite:
             raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
@@ -168,6 +182,14 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         check_rerun()
     spec = load_suite(suite)
     suites_root = _suites_root(suite, spec.name)
+    sources = run_sources(spec.path, manifest_path(spec.name, Path(suites_root) if suites_root else None),
+                          card.path or None)
+    if store is not None and cfg is not None:
+        changed = changed_sources(store.run_dir, cfg.sources, sources)
+        if changed:
+            store.release()
+            raise StoreError(f"cannot resume {store.run_dir}: " + "; ".join(changed) + ". Its episodes so far ran "
+                             "with the recorded files: restore them to finish the run, or start a new run")
     task_specs = [spec.task(t) for t in dict.fromkeys(tasks)] if tasks else list(spec.tasks)
     n_trials = trials or spec.trials
     for t in task_specs:
@@ -186,12 +208,13 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             observation=req.record(),  # the convention (image orientation, size, state) the policy saw
             protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
                                    {t.name: t.group for t in spec.tasks if t.group}),
-            recording=recording)
+            recording=recording, save_actions=save_actions is not False, sources=sources)
         versions: dict[str, Any] = dict(collect_versions())
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
         store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json(),
                                 versions=versions, lock=True)
+        keep_sources(store.run_dir, sources)
     else:
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()
@@ -199,11 +222,11 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     jobs = [
         Job(spec.name, spec.version, suites_root, t.name, i, card.name, card.adapter,
             tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
-            recording.video_max, recording.record)
+            recording.video_max, recording.record, task_spec=t)  # the validated spec itself, never looked up again
         for t in task_specs for i in range(n_trials) if (spec.name, t.name, i) not in done
     ]
-    return PreparedRun(store, config, jobs, n_workers, save_actions, resume is not None, len(done), retried,
-                       card.name, req.convention)
+    return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
+                       retried, card.name, req.convention)
 
 
 def _suites_root(suite: str, name: str) -> str | None:
@@ -252,7 +275,7 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int]:
 def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
              trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
              workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
-             save_actions: bool = True, video: str | None = None, video_max: int | None = None,
+             save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
              record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
              label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
     """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.

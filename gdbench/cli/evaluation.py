@@ -25,14 +25,16 @@ from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
 @click.option("--trials", type=int, callback=positive, help="Trials per task (default: the suite's, 50).")
 @click.option("--policy", "policy_name", default="scripted", show_default=True,
               help="Policy card name or path to a card .toml (see `gdbench list policies`).")
-@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE", help="Override a card parameter.")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE",
+              help="Override a card parameter (with --resume: only host and port, where a policy server lives).")
 @click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed for stochastic policies.")
 @click.option("--workers", type=int, callback=positive, help="Worker processes (default: all cores).")
 @click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
 @click.option("--batch", type=int, callback=positive, help="Episodes of a task each worker runs at once, their "
               "policy queries answered in one batched call (policies with act_batch; default 1).")
-@click.option("--save-actions/--no-save-actions", default=True, show_default=True,
-              help="Keep each episode's actions in the run (actions/), for the replay policy.")
+@click.option("--save-actions/--no-save-actions", default=None,
+              help="Keep each episode's actions in the run (actions/), for the replay policy (default: keep; a "
+                   "resumed run keeps its own choice).")
 @click.option("--video", type=click.Choice(VIDEO_MODES), help="Write mp4s of the agent and wrist views with the "
               "instruction and outcome to videos/<suite>/<task>/ (default: none; a resumed run keeps its own).")
 @click.option("--video-max", type=int, callback=positive, help="At most this many videos per task, the lowest "
@@ -45,7 +47,7 @@ from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
 @click.option("--label", hidden=True, help="Policy name in tables (default: the card's name).")
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
-        batch: int | None, save_actions: bool, video: str | None, video_max: int | None,
+        batch: int | None, save_actions: bool | None, video: str | None, video_max: int | None,
         record_mode: str | None, resume: str | None, run_id: str | None = None,
         label: str | None = None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
@@ -64,7 +66,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
 
     if resume:
         given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
-                                          ("--policy-arg", policy_args), ("--batch", batch)) if value]
+                                          ("--batch", batch)) if value]
         if given:
             raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
     elif not suite_name:

@@ -64,6 +64,10 @@ class RunConfig:
     observation: dict[str, Any]  # the policy's requirements and convention (Requirements.record())
     protocol: SuiteProtocol | None  # None in runs written before run.json recorded it
     recording: Recording = Recording()
+    save_actions: bool = True  # each episode's actions kept in actions/ (a resume keeps the run's choice)
+    # the files the run was configured from, with their content hashes (see gdbench.protocol.sources):
+    # {"suite": {"path", "sha256"}, "init_states": {...}, "policy_card": {...}}; a resume refuses changed ones
+    sources: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.trials <= 0 or self.batch <= 0 or self.workers <= 0:
@@ -104,6 +108,8 @@ class RunConfig:
                                        dict(p.get("task_groups", {}))) if p else None,
                 recording=Recording(str(r.get("video", "none")), int(r.get("video_max", 5)),
                                     str(r.get("record", "none"))),
+                save_actions=bool(d.get("save_actions", True)),
+                sources={str(k): dict(v) for k, v in (d.get("sources") or {}).items()},
             )
         except (KeyError, TypeError, ValueError) as e:
             raise StoreError(f"{where}: not a gdbench run configuration ({type(e).__name__}: {e})") from None

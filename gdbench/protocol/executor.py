@@ -51,6 +51,8 @@ class Job:
     video: str = "none"  # none | failures | all
     video_max: int = 5  # videos kept per task (the lowest trials)
     record: str = "none"  # none | rerun
+    # the validated task spec the run recorded (a worker never reloads the suite by name); None: by name
+    task_spec: TaskSpec | None = None
 
     def recorder(self) -> RecordingHook | None:
         """The recording hook of this job's episode (``None`` when nothing is recorded, or when the
@@ -76,7 +78,7 @@ class _Worker:
 
     def envs_for(self, job: Job, n: int = 1) -> tuple[list[TaskEnv], TaskSpec]:
         """``n`` envs of the job's task (built once, kept for the two most recent tasks)."""
-        from gdbench.families import family_of, open_task
+        from gdbench.families import family_of, load_task_states, open_task
 
         key = (job.suite, job.task)
         if key in self.envs:
@@ -86,7 +88,11 @@ class _Worker:
                 _, (old, _, _) = self.envs.popitem(last=False)
                 for e in old:
                     e.close()
-            task, states = open_task(job.suite, job.task, job.suites_root)
+            if job.task_spec is not None:
+                task = job.task_spec
+                states = load_task_states(task, Path(job.suites_root) if job.suites_root else None)
+            else:
+                task, states = open_task(job.suite, job.task, job.suites_root)
             self.envs[key] = ([], task, states)
         envs, task, states = self.envs[key]
         if len(envs) < n:
