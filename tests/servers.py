@@ -6,15 +6,18 @@ import os
 import select
 import subprocess
 import sys
+from typing import Any
 
 from gdbench.paths import REPO_DIR
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 
 
-def start_server(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.Popen[str], int]:
-    """`gdbench serve ARGS` (pass `--port 0` for a free port); returns it and the port it printed."""
-    proc = subprocess.Popen([*CLI, "serve", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+def start_server(*args: str, env: dict[str, str] | None = None, stderr: Any = subprocess.PIPE
+                 ) -> tuple[subprocess.Popen[str], int]:
+    """`gdbench serve ARGS` (pass `--port 0` for a free port); returns it and the port it printed.
+    ``stderr``: where its log goes (a file for a server that logs much: nobody drains the pipe)."""
+    proc = subprocess.Popen([*CLI, "serve", *args], stdout=subprocess.PIPE, stderr=stderr, text=True,
                             env=env or dict(os.environ), cwd=REPO_DIR)
     assert proc.stdout is not None
     ready, _, _ = select.select([proc.stdout], [], [], 120)

@@ -21,8 +21,12 @@ from gdbench.cli.base import cli
               help="Port (0 picks a free one and prints it).")
 @click.option("--api-key", envvar="GDBENCH_API_KEY", default="", help="Require 'Authorization: Api-Key KEY' "
               "(default: $GDBENCH_API_KEY; none when unset).")
+@click.option("--max-frame-mb", type=click.FloatRange(min=0.001), default=16.0, show_default=True,
+              help="Largest request frame accepted, in MiB (a larger one closes its connection, code 1009).")
+@click.option("--max-connections", type=click.IntRange(min=1), default=64, show_default=True,
+              help="Connections served at once (more are refused with HTTP 503).")
 def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host: str, port: int,
-          api_key: str) -> None:
+          api_key: str, max_frame_mb: float, max_connections: int) -> None:
     """Serve a gdbench policy over the openpi / GaussianDream websocket protocol (and /healthz)."""
     import signal
     import threading
@@ -34,7 +38,7 @@ def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host
     card = load_card(policy_name).with_overrides(parse_policy_args(policy_args))
     try:
         server = PolicyServer(lambda: make_policy(card, seed=policy_seed), card.name, card.adapter, host, port,
-                              api_key)
+                              api_key, max_frame=int(max_frame_mb * 2**20), max_connections=max_connections)
     except OSError as e:
         raise GdbenchError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
     conv = server.requirements.convention

@@ -28,7 +28,7 @@ import numpy as np
 from gdbench.errors import PolicySetupError
 from gdbench.policies.base import PolicyError, Requirements, TaskInfo
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention
-from gdbench.policies.wire import WireError, packb, unpackb
+from gdbench.policies.wire import MAX_FRAME, WireError, packb, unpackb
 
 TASK_KEY = "gdbench/task"  # the episode's TaskInfo, sent to gdbench servers at its first query
 DEFAULT_CAMERAS = {"libero": ("agentview", "robot0_eye_in_hand"),
@@ -121,12 +121,12 @@ class RemotePolicy:
                 delay = min(2 * delay, 8.0)
             try:
                 headers = {"Authorization": f"Api-Key {self.api_key}"} if self.api_key else None
-                ws = connect(self.url, compression=None, max_size=None, additional_headers=headers,
+                ws = connect(self.url, compression=None, max_size=MAX_FRAME, additional_headers=headers,
                              open_timeout=self.connect_timeout, close_timeout=1.0)
             except websockets.InvalidStatus as e:
                 status = e.response.status_code
                 hint = " (wrong or missing API key: set the variable named by params.api_key_env)" \
-                    if status in (401, 403) else ""
+                    if status in (401, 403) else " (it is serving its maximum of connections)" if status == 503 else ""
                 raise ServerUnavailableError(f"policy server {self.url} refused the connection: HTTP {status}{hint}") \
                     from None
             except (OSError, TimeoutError, websockets.InvalidHandshake) as e:

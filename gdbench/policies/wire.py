@@ -16,6 +16,9 @@ import numpy as np
 from gdbench.errors import WireError
 
 _REFUSED_KINDS = ("O", "V", "c")
+# the largest frame either side accepts by default (bytes): the libero convention's request is ~0.6 MB,
+# gdbench's with depth and a frame history a few MB, a reply a few KB
+MAX_FRAME = 16 * 2**20
 
 
 def _default(obj: Any) -> Any:

@@ -201,8 +201,9 @@ def test_killed_server_mid_run_records_errors_then_resume_finishes(tmp_path: Pat
         lines = eps[0].read_text().splitlines() if eps else []
     proc.kill()  # SIGKILL: no goodbye on the socket
     proc.wait()
-    _, err = run.communicate(timeout=300)
-    assert run.returncode == 0, err
+    out_text, err = run.communicate(timeout=300)
+    assert run.returncode == 3, err  # finished, with episodes that ended in errors: not a success
+    assert "ended in errors" in out_text
     first = _outcomes(out)
     assert len(first) == 6
     failed = {k: v for k, v in first.items() if v[4] is not None}
@@ -210,10 +211,12 @@ def test_killed_server_mid_run_records_errors_then_resume_finishes(tmp_path: Pat
     assert any("policy server" in v[4] or "connection" in v[4] for v in failed.values()), failed
     assert "--resume" in err and "ended with an error" in err
 
-    proc2, _ = start_server("--policy", "scripted", "--port", str(port))
+    proc2, port2 = start_server("--policy", "scripted", "--port", "0")  # the server comes back elsewhere
     try:
         (run_dir,) = [p for p in (out / "runs").iterdir() if p.is_dir()]
-        p = gdbench("run", "--resume", str(run_dir))
+        refused = gdbench("run", "--resume", str(run_dir), "--policy-arg", "retries=5")
+        assert refused.returncode == 2 and "only where its server lives may change" in refused.stderr
+        p = gdbench("run", "--resume", str(run_dir), "--policy-arg", f"port={port2}")
     finally:
         stop(proc2)
     assert p.returncode == 0, p.stderr
