@@ -195,10 +195,18 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     for t in task_specs:
         if n_trials > t.trials:
             raise SettingError("trials", f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
-        load_task_states(t, Path(suites_root) if suites_root else None)  # fail now, not in a worker
+        frozen = len(load_task_states(t, Path(suites_root) if suites_root else None))  # fail now, not in a worker
+        if n_trials > frozen:
+            raise SettingError("trials", f"trials {n_trials}: {spec.name}/{t.name} has {frozen} frozen init states "
+                                         f"(valid: 1 to {frozen}); freeze more with `gdbench plan --suite "
+                                         f"{spec.name} --write` after raising its trials")
     family = family_of(spec)
     req, batch = _check_policy(card, family.name, batch or 1)
     n_workers = workers or os.cpu_count() or 1
+    most = max_workers()
+    if n_workers > most:
+        raise SettingError("workers", f"workers {n_workers}: at most {most} on this machine ({os.cpu_count()} cores; "
+                                      f"valid: 1 to {most})")
     if store is None or cfg is None:
         config = RunConfig(
             suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
@@ -227,6 +235,11 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
                        retried, card.name, req.convention)
+
+
+def max_workers() -> int:
+    """The most worker processes a run may start here (four per core, at least 8): beyond it a typo."""
+    return max(8, 4 * (os.cpu_count() or 1))
 
 
 def _suites_root(suite: str, name: str) -> str | None:

@@ -10,6 +10,8 @@ regenerates every state and reports any difference; loading checks the hashes.
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,8 +120,9 @@ def load_task_states(task: TaskSpec, root: Path | None = None) -> np.ndarray:
             states = np.array(f["states"], dtype=np.float64)
         manifest = json.loads(mpath.read_text())
         hashes = manifest["tasks"][task.name]["hashes"]
-    except (OSError, KeyError, ValueError) as e:
-        raise InitStateError(f"cannot read frozen init states {path}: {e}; {hint}") from None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:  # a damaged file
+        raise InitStateError(f"cannot read frozen init states {path} ({type(e).__name__}: {e}): the file is "
+                             f"damaged or not gdbench's; {hint}") from None
     if len(hashes) != len(states):
         raise InitStateError(f"{path}: {len(states)} states but the manifest lists {len(hashes)}; {hint}")
     for i, (s, h) in enumerate(zip(states, hashes)):

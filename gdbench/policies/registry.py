@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -69,13 +70,20 @@ def load_card(name_or_path: str, directory: Path | None = None) -> PolicyCard:
         if not path.is_file():
             raise UnknownNameError("policy", name_or_path, available_policies(d))
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise PolicyCardError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); save it as UTF-8") from None
     except tomllib.TOMLDecodeError as e:
         raise PolicyCardError(f"{path}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise PolicyCardError(f"{path}: cannot read it: {e.strerror or e}") from None
     pol = data.get("policy")
     if not isinstance(pol, dict):
         raise PolicyCardError(f"{path}: missing [policy] table with name and adapter")
     adapter = pol.get("adapter")
+    if not isinstance(adapter, str):
+        raise PolicyCardError(f"{path}: field 'policy.adapter': expected a string naming the adapter, got "
+                              f"{adapter!r}; valid adapters: {choices_text(ADAPTERS)}")
     if adapter not in ADAPTERS:
         raise PolicyCardError(
             f"{path}: field 'policy.adapter': unknown adapter {adapter!r}{did_you_mean(str(adapter), ADAPTERS)}; "
@@ -123,6 +131,8 @@ def make_policy(card: PolicyCard, seed: int = 0) -> Any:
         raise PolicyCardError(
             f"policy {card.name!r} (adapter {card.adapter}): unknown parameter(s) {unknown}; valid: {choices_text(valid)}"
         )
+    for key, value in card.params.items():
+        check_param_type(card, key, value, sig.parameters[key].default)
     kwargs = dict(card.params)
     if "seed" in sig.parameters:
         kwargs.setdefault("seed", seed)
@@ -132,6 +142,31 @@ def make_policy(card: PolicyCard, seed: int = 0) -> Any:
         raise PolicyCardError(
             f"policy {card.name!r} (adapter {card.adapter}) rejected its parameters {card.params}: {e}"
         ) from None
+
+
+def check_param_type(card: PolicyCard, key: str, value: Any, default: Any) -> None:
+    """A parameter of the type its adapter's default has (an integer where the default is one, a finite
+    number where it is a float, ...), else a :class:`PolicyCardError` naming it."""
+    def bad(expected: str) -> PolicyCardError:
+        return PolicyCardError(f"policy {card.name!r} (adapter {card.adapter}): parameter {key!r} must be {expected} "
+                               f"(its default is {default!r}), got {value!r}")
+
+    if default is inspect.Parameter.empty or default is None:
+        return
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+    elif isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise bad("a finite number")
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise bad("a string")
+    elif isinstance(default, (list, tuple)) and not isinstance(value, (list, tuple)):
+        raise bad("a list")
 
 
 def _make_python_policy(card: PolicyCard, seed: int) -> Any:

@@ -409,10 +409,14 @@ class RunStore:
         try:
             if scan.tail:
                 corrupt = path.with_name(f"{EPISODES_FILE}.corrupt-{_utc_stamp()}")
-                with open(corrupt, "xb") as f:
-                    f.write(scan.tail)
-                    f.flush()
-                    os.fsync(f.fileno())
+                try:
+                    with open(corrupt, "xb") as f:
+                        f.write(scan.tail)
+                        f.flush()
+                        os.fsync(f.fileno())
+                except OSError:
+                    corrupt.unlink(missing_ok=True)  # no empty copy left behind (a full disk)
+                    raise
                 with open(path, "r+b") as f:
                     f.truncate(scan.tail_offset)
                     f.flush()
@@ -503,10 +507,19 @@ class RunStore:
             raise StoreError(f"{self.episodes_path}: episode {result.key} is already recorded")
         line = (json.dumps(result.to_json(), separators=(",", ":")) + "\n").encode("utf-8")
         try:
-            with open(self.episodes_path, "ab") as f:
-                f.write(line)
-                f.flush()
-                os.fsync(f.fileno())
+            fd = os.open(self.episodes_path, os.O_WRONLY | os.O_APPEND)
+            try:
+                end = os.lseek(fd, 0, os.SEEK_END)
+                try:
+                    view = memoryview(line)
+                    while view:  # unbuffered: a short write continues, a failed one raises here
+                        view = view[os.write(fd, view):]
+                    os.fsync(fd)
+                except OSError:
+                    os.ftruncate(fd, end)  # a full disk: no partial line left behind (the episode runs again)
+                    raise
+            finally:
+                os.close(fd)
         except OSError as exc:
             raise StoreError(f"cannot append to {self.episodes_path}: {exc.strerror or exc}") from exc
         if result.error is None:

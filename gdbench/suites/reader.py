@@ -8,6 +8,7 @@ parses the rest is :mod:`gdbench.families`' business: this module knows no famil
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from pathlib import Path
@@ -22,6 +23,7 @@ from gdbench.suites.spec import ObjectSpec, Placement, SuiteSpec
 NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 # RoboCasa's task names are CamelCase (PnPCounterToCab); gdbench's own are lower_snake_case
 CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+MAX_STEPS, MAX_TRIALS, MAX_SETTLE = 100_000, 10_000, 1_000  # far above any benchmark's; beyond them a typo
 HEAD_KEYS = {"name", "version", "description", "max_steps", "settle_steps", "trials", "groups", "family"}
 
 
@@ -45,10 +47,30 @@ def read_suite_file(name_or_path: str | Path, directory: Path | None = None) -> 
         if not path.is_file():
             raise UnknownNameError("suite", str(name_or_path), available_suites(d))
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise SuiteFileError(str(path), f"not UTF-8 text (byte {e.start}: {e.reason}); save it as UTF-8") from None
     except tomllib.TOMLDecodeError as e:
         raise SuiteFileError(str(path), f"not valid TOML: {e}") from None
+    except OSError as e:
+        raise SuiteFileError(str(path), f"cannot read it: {e.strerror or e}") from None
+    bad = _non_finite(data)
+    if bad:
+        raise SuiteFileError(str(path), f"field {bad}: not a finite number (nan and inf are refused)")
     return data, path
+
+
+def _non_finite(value: Any, where: str = "") -> str | None:
+    """The first field holding nan or inf (TOML allows both; no suite field means them)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return where or "(top level)"
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        found = _non_finite(v, f"{where}.{k}" if isinstance(k, str) and where else
+                            str(k) if isinstance(k, str) else f"{where}[{k}]")
+        if found:
+            return found
+    return None
 
 
 def parse_head(ctx: SuiteContext, data: dict[str, Any], families: tuple[str, ...]) -> SuiteSpec:
@@ -67,11 +89,11 @@ def parse_head(ctx: SuiteContext, data: dict[str, Any], families: tuple[str, ...
     groups = get_field(ctx, suite, "groups", list, "suite.", default=[])
     if not all(isinstance(g, str) and g for g in groups) or len(set(groups)) != len(groups):
         raise ctx.err(f"expected a list of distinct group names, got {groups!r}", None, "suite.groups")
-    for key, v in (("max_steps", max_steps), ("trials", trials)):
-        if v <= 0:
-            raise ctx.err(f"must be positive, got {v}", None, f"suite.{key}")
-    if settle < 0:
-        raise ctx.err(f"must be zero or positive, got {settle}", None, "suite.settle_steps")
+    for key, v, top in (("max_steps", max_steps, MAX_STEPS), ("trials", trials, MAX_TRIALS)):
+        if not 0 < v <= top:
+            raise ctx.err(f"must be between 1 and {top}, got {v}", None, f"suite.{key}")
+    if not 0 <= settle <= MAX_SETTLE:
+        raise ctx.err(f"must be between 0 and {MAX_SETTLE}, got {settle}", None, "suite.settle_steps")
     family = get_field(ctx, suite, "family", str, "suite.", default="libero")
     if family not in families:
         raise ctx.err(f"unknown family {family!r}{did_you_mean(family, families)}; valid: {', '.join(families)}",

@@ -91,6 +91,9 @@ class ScriptedExpert:
     families = tuple(ROBOTS)  # the suite families it can act in (a run of another is refused before it starts)
 
     def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0) -> None:
+        for name, value, top in (("carry_clearance", carry_clearance, 0.5), ("noise", noise, 10.0)):
+            if not 0.0 <= float(value) <= top:  # nan fails too
+                raise ValueError(f"{name} must be between 0 and {top}, got {value!r}")
         self.carry_clearance = float(carry_clearance)
         self.noise = float(noise)
         self.base_seed = int(seed)
