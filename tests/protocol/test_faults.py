@@ -290,3 +290,16 @@ def test_server_survives_a_protocol_fuzz_and_limits_frames_and_connections(tmp_p
     err = (tmp_path / "serve.log").read_text()
     assert proc.returncode == 0, err[-3000:]
     assert "TypeError" in err  # the errors went to the server's own log, the clients got one line each
+
+
+def test_a_resume_keeps_the_runs_own_no_save_actions(tmp_path: Path) -> None:
+    run_dir = tmp_path / "runs" / "n"
+    p = gdbench("run", *TASK, "--trials", "2", "--workers", "1", "--no-save-actions", "--out", str(tmp_path),
+                "--run-id", "n")
+    assert p.returncode == 0, p.stderr
+    lines = (run_dir / "episodes.jsonl").read_text().splitlines(keepends=True)
+    (run_dir / "episodes.jsonl").write_text(lines[0])
+    p = gdbench("run", "--resume", str(run_dir))
+    assert p.returncode == 0, p.stderr
+    assert_exactly_once(run_dir, 2)
+    assert not list(run_dir.rglob("*.npz"))  # the resumed episode kept the run's --no-save-actions
