@@ -201,7 +201,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                 continue
             click.echo(f"== {spec.name}: variant {v.name} on {suite}")
             if (rdir / "run.json").is_file():
-                cfg = RunStore.open(rdir).run_config
+                cfg = RunStore.open(rdir, repair=False).run_config  # read only: never repairs a run being written
                 want_tasks = tuple(spec.tasks) if spec.tasks else None
                 if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
                     raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "

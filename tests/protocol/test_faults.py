@@ -139,6 +139,7 @@ def test_sigkill_cycles_lose_and_duplicate_nothing(tmp_path: Path, reference: di
         kills += 1
         proc = start_run("--resume", str(run_dir))
     assert kills >= 2, "the run finished before it could be killed twice"
+    print(f"{kills} SIGKILLs survived, 12 episodes each exactly once")
     assert_exactly_once(run_dir, 12)
     assert outcomes(run_dir) == reference
 
