@@ -129,7 +129,8 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                 workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
                 save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
                 record: str | None = None, resume: str | os.PathLike[str] | None = None,
-                run_id: str | None = None, label: str | None = None) -> PreparedRun:
+                run_id: str | None = None, label: str | None = None,
+                shard: tuple[int, int] | None = None) -> PreparedRun:
     """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
 
     Every mistake (an unknown suite, task or policy, more trials than are frozen, a policy that
@@ -152,7 +153,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     cfg: RunConfig | None = None
     if resume is not None:
         given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
-                                          ("batch", batch)) if value]
+                                          ("batch", batch), ("shard", shard)) if value]
         if given:
             raise GdbenchError(f"a resumed run continues with its own settings; drop {', '.join(given)}")
         moved = dict(policy_args or {})
@@ -173,6 +174,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                                     record or cfg.recording.record)
         if save_actions is None:
             save_actions = cfg.save_actions
+        shard = cfg.shard
     else:
         if not suite:
             raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
@@ -216,22 +218,24 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             observation=req.record(),  # the convention (image orientation, size, state) the policy saw
             protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
                                    {t.name: t.group for t in spec.tasks if t.group}),
-            recording=recording, save_actions=save_actions is not False, sources=sources)
+            recording=recording, save_actions=save_actions is not False, sources=sources, shard=shard)
         versions: dict[str, Any] = dict(collect_versions())
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
-        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}"), config.to_json(),
+        shard_tag = f"-shard{shard[0]}of{shard[1]}" if shard else ""
+        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}{shard_tag}"), config.to_json(),
                                 versions=versions, lock=True)
         keep_sources(store.run_dir, sources)
     else:
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()
     retried = len(store.done_keys(include_errors=True)) - len(done)
+    by_name = {t.name: t for t in task_specs}
     jobs = [
-        Job(spec.name, spec.version, suites_root, t.name, i, card.name, card.adapter,
+        Job(spec.name, spec.version, suites_root, name, i, card.name, card.adapter,
             tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
-            recording.video_max, recording.record, task_spec=t)  # the validated spec itself, never looked up again
-        for t in task_specs for i in range(n_trials) if (spec.name, t.name, i) not in done
+            recording.video_max, recording.record, task_spec=by_name[name])  # the validated spec, not a name
+        for name, i in config.planned() if (spec.name, name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
                        retried, card.name, req.convention)
@@ -290,7 +294,8 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
              workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
              save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
              record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
-             label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
+             label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None,
+             shard: tuple[int, int] | None = None) -> Run:
     """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
 
     ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
@@ -302,5 +307,5 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
     prepared = prepare_run(suite, policy, tasks=tasks, trials=trials, policy_args=policy_args,
                            policy_seed=policy_seed, workers=workers, out=out, batch=batch,
                            save_actions=save_actions, video=video, video_max=video_max, record=record,
-                           resume=resume, run_id=run_id, label=label)
+                           resume=resume, run_id=run_id, label=label, shard=shard)
     return prepared.execute(on_result)

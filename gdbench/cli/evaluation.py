@@ -43,12 +43,14 @@ from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
               "recordings/<suite>/<task>/ (cameras, eef path, actions, chunks, subgoals, outcome; default: none).")
 @click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
               "that ended with an error are run again.")
+@click.option("--shard", "shard_text", metavar="I/N", help="Run only slice I of N of the plan (1 <= I <= N), into "
+              "a run of its own, for job arrays; `gdbench merge` joins the shards' runs.")
 @click.option("--run-id", hidden=True, help="Name of the new run (default: <time>-<suite>-<policy>-<random>).")
 @click.option("--label", hidden=True, help="Policy name in tables (default: the card's name).")
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
         batch: int | None, save_actions: bool | None, video: str | None, video_max: int | None,
-        record_mode: str | None, resume: str | None, run_id: str | None = None,
+        record_mode: str | None, resume: str | None, shard_text: str | None = None, run_id: str | None = None,
         label: str | None = None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
 
@@ -60,28 +62,35 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     from gdbench.api import prepare_run
     from gdbench.errors import SettingError
     from gdbench.policies.registry import parse_policy_args
+    from gdbench.protocol.config import parse_shard
     from gdbench.report.aggregate import aggregate
     from gdbench.report.load import load_episodes
     from gdbench.report.pipeline import suite_summary
 
     if resume:
         given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
-                                          ("--batch", batch)) if value]
+                                          ("--batch", batch), ("--shard", shard_text)) if value]
         if given:
             raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
     elif not suite_name:
         raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
     try:
+        shard = parse_shard(shard_text) if shard_text else None
+    except ValueError as e:
+        raise click.BadParameter(str(e), param_hint="--shard") from None
+    try:
         prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
                                policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
                                out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
-                               record=record_mode, resume=resume, run_id=run_id, label=label)
+                               record=record_mode, resume=resume, run_id=run_id, label=label, shard=shard)
     except SettingError as e:  # name the option it came from
         raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
     store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
     if prepared.resumed:
         click.echo(f"resuming {store.run_dir} ({prepared.done} episodes already done"
                    + (f", {prepared.retried} that ended with an error run again)" if prepared.retried else ")"))
+    if cfg.shard:
+        click.echo(f"shard {cfg.shard[0]}/{cfg.shard[1]}: {len(cfg.planned())} of the plan's {len(cfg.plan())} episodes")
     click.echo(f"run {store.run_id}: {cfg.suite}, {len(cfg.tasks)} tasks x {cfg.trials} trials, policy "
                f"{prepared.policy_name} (convention {prepared.convention}), {prepared.workers} workers"
                + (f", batches of {cfg.batch}" if cfg.batch > 1 else "") + f" -> {store.run_dir}")
@@ -135,6 +144,28 @@ EXIT_EPISODE_ERRORS = 3  # the run finished, but some episodes ended in errors (
 
 def _counted(counts: dict[str, int]) -> str:
     return f"{counts['success']} succeeded, {counts['failures']} failed, {counts['errors']} ended in errors"
+
+
+# ---------------------------------------------------------------------------- merge
+
+
+@cli.command()
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Results root of the merged run (default: results/).")
+@click.option("--run-id", help="Name of the merged run (default: <time>-<suite>-<policy>-merged-<random>).")
+def merge(runs: tuple[str, ...], out: str | None, run_id: str | None) -> None:
+    """Merge shard runs (`gdbench run --shard I/N`) of one configuration into one run; episodes no shard
+    finished are listed, and `gdbench run --resume` of the merged run runs them."""
+    from gdbench.protocol.merge import merge_runs
+
+    m = merge_runs([Path(r) for r in runs], Path(out) if out else results_dir(), run_id)
+    shards = ", ".join(f"{s[0]}/{s[1]}" if s else "whole" for s in m.shards)
+    click.echo(f"merged {len(runs)} runs (shards {shards}) into {m.store.run_dir}: {m.episodes} episodes"
+               + (f", {m.duplicates} duplicate result(s) dropped" if m.duplicates else ""))
+    if m.missing:
+        shown = ", ".join(f"{t} trial {i}" for t, i in m.missing[:8]) + (" ..." if len(m.missing) > 8 else "")
+        click.echo(f"{len(m.missing)} episode(s) not finished by any shard: {shown}. Run them with: "
+                   f"gdbench run --resume {m.store.run_dir}")
 
 
 # ---------------------------------------------------------------------------- ablate

@@ -44,6 +44,27 @@ class Recording:
             raise ValueError(f"video_max must be positive, got {self.video_max}")
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """``"I/N"`` (1 <= I <= N) as ``(I, N)``; a ValueError naming the form otherwise."""
+    head, sep, tail = text.partition("/")
+    try:
+        i, n = int(head), int(tail)
+    except ValueError:
+        i = n = 0
+    if not sep or not 1 <= i <= n:
+        raise ValueError(f"a shard is I/N with 1 <= I <= N (e.g. 2/8: the second of eight), got {text!r}")
+    return i, n
+
+
+def shard_of(plan: list[tuple[str, int]], shard: tuple[int, int] | None) -> list[tuple[str, int]]:
+    """Slice ``I`` of ``N`` of a plan: contiguous (so a shard builds few tasks' envs), the slices
+    disjoint and together the whole plan, the same on every machine."""
+    if shard is None:
+        return list(plan)
+    i, n = shard
+    return list(plan[(i - 1) * len(plan) // n: i * len(plan) // n])
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything that decides a run's episodes, and how they are labelled in tables."""
@@ -68,6 +89,7 @@ class RunConfig:
     # the files the run was configured from, with their content hashes (see gdbench.protocol.sources):
     # {"suite": {"path", "sha256"}, "init_states": {...}, "policy_card": {...}}; a resume refuses changed ones
     sources: dict[str, dict[str, str]] = field(default_factory=dict)
+    shard: tuple[int, int] | None = None  # (I, N): this run holds slice I of N of the plan (see shard_of)
 
     def __post_init__(self) -> None:
         if self.trials <= 0 or self.batch <= 0 or self.workers <= 0:
@@ -75,6 +97,16 @@ class RunConfig:
                              f"{self.workers}")
         if not self.tasks:
             raise ValueError("a run needs at least one task")
+        if self.shard is not None and not (len(self.shard) == 2 and 1 <= self.shard[0] <= self.shard[1]):
+            raise ValueError(f"shard must be (I, N) with 1 <= I <= N, got {self.shard}")
+
+    def plan(self) -> list[tuple[str, int]]:
+        """Every (task, trial) of the run's full plan, in the order shards slice it."""
+        return [(t, i) for t in self.tasks for i in range(self.trials)]
+
+    def planned(self) -> list[tuple[str, int]]:
+        """The (task, trial) pairs this run holds: its shard's slice of the plan, or all of it."""
+        return shard_of(self.plan(), self.shard)
 
     @property
     def replan_every(self) -> int:
@@ -110,6 +142,7 @@ class RunConfig:
                                     str(r.get("record", "none"))),
                 save_actions=bool(d.get("save_actions", True)),
                 sources={str(k): dict(v) for k, v in (d.get("sources") or {}).items()},
+                shard=tuple(int(x) for x in d["shard"]) if d.get("shard") else None,  # type: ignore[arg-type]
             )
         except (KeyError, TypeError, ValueError) as e:
             raise StoreError(f"{where}: not a gdbench run configuration ({type(e).__name__}: {e})") from None
