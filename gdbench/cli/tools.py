@@ -25,8 +25,12 @@ from gdbench.cli.base import cli
               help="Largest request frame accepted, in MiB (a larger one closes its connection, code 1009).")
 @click.option("--max-connections", type=click.IntRange(min=1), default=64, show_default=True,
               help="Connections served at once (more are refused with HTTP 503).")
+@click.option("--max-batch", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Answer up to this many connections' queries with one act_batch call (policies with act_batch).")
+@click.option("--max-wait-ms", type=click.FloatRange(min=0.0), default=5.0, show_default=True,
+              help="With --max-batch: how long the first query of a batch waits for others.")
 def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host: str, port: int,
-          api_key: str, max_frame_mb: float, max_connections: int) -> None:
+          api_key: str, max_frame_mb: float, max_connections: int, max_batch: int, max_wait_ms: float) -> None:
     """Serve a gdbench policy over the openpi / GaussianDream websocket protocol (and /healthz)."""
     import signal
     import threading
@@ -38,13 +42,16 @@ def serve(policy_name: str, policy_args: tuple[str, ...], policy_seed: int, host
     card = load_card(policy_name).with_overrides(parse_policy_args(policy_args))
     try:
         server = PolicyServer(lambda: make_policy(card, seed=policy_seed), card.name, card.adapter, host, port,
-                              api_key, max_frame=int(max_frame_mb * 2**20), max_connections=max_connections)
+                              api_key, max_frame=int(max_frame_mb * 2**20), max_connections=max_connections,
+                              max_batch=max_batch, max_wait_ms=max_wait_ms)
     except OSError as e:
         raise GdbenchError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
     conv = server.requirements.convention
     click.echo(f"serving policy {card.name} ({card.adapter}, convention {conv}) on ws://{server.host}:{server.port}"
                f" (health: http://{server.host}:{server.port}/healthz"
-               + (", API key required)" if api_key else ")"), err=False)
+               + (", API key required)" if api_key else ")")
+               + (f"; batches of up to {max_batch} queries, waiting {max_wait_ms:g} ms" if max_batch > 1 else ""),
+               err=False)
     if host not in ("127.0.0.1", "localhost", "::1") and not api_key:
         click.echo(f"warning: listening on {host} without an API key: anyone who reaches it can query the policy",
                    err=True)

@@ -13,7 +13,15 @@ the frame is buffered whole; at most ``max_connections`` connections are served 
 HTTP 503). A failed request's error frame is one line (the error's type and message, any file
 path cut to its name); its traceback goes only to the server's own log (stderr).
 
-Each connection gets its own policy instance (a policy holds per-episode state). A request
+Batching (``max_batch`` > 1, for policies with ``act_batch``): one policy instance serves every
+connection; each connection keeps its episode's state (``batch_state(task)`` at each reset), and an
+inference thread gathers the queries that arrive within ``max_wait_ms`` of the first (at most
+``max_batch``) into one ``act_batch`` call, answering each connection with its own actions (and
+``server_timing.batch_size``). A failed batch is retried one query at a time, so a malformed
+request fails alone. Inference never runs on a connection's thread: pings and other
+connections go on while the model computes.
+
+Without batching each connection gets its own policy instance (a policy holds per-episode state). A request
 carrying ``gdbench/task`` resets it with that task (what gdbench's remote client sends at each
 episode's first query); a client that never sends one (e.g. ``openpi_client``) gets a reset with
 the request's prompt at its first request and whenever the prompt changes.
@@ -23,6 +31,7 @@ from __future__ import annotations
 
 import hmac
 import http
+import queue
 import re
 import sys
 import threading
@@ -31,7 +40,8 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
-from gdbench.policies.base import Policy, TaskInfo, check_actions
+from gdbench.errors import PolicySetupError
+from gdbench.policies.base import Policy, PolicyError, TaskInfo, check_actions
 from gdbench.policies.remote import TASK_KEY
 from gdbench.policies.wire import MAX_FRAME, WireError, packb, unpackb
 
@@ -49,22 +59,111 @@ def error_line(e: BaseException, limit: int = 400) -> str:
     return f"gdbench serve: {type(e).__name__}: {text}"
 
 
+class _Query:
+    __slots__ = ("batch", "done", "error", "obs", "result", "state", "task")
+
+    def __init__(self, obs: dict[str, Any], task: TaskInfo, state: Any) -> None:
+        self.obs, self.task, self.state = obs, task, state
+        self.done = threading.Event()
+        self.result: Any = None
+        self.error: BaseException | None = None
+        self.batch = 0
+
+
+class Batcher:
+    """The inference thread of a batching server: queries from many connections, one ``act_batch``."""
+
+    def __init__(self, policy: Any, max_batch: int, max_wait_s: float) -> None:
+        self.policy, self.max_batch, self.max_wait_s = policy, int(max_batch), float(max_wait_s)
+        self.queue: queue.Queue[_Query | None] = queue.Queue()
+        self.batches = 0
+        self.sizes: list[int] = []  # size of each batch run (for the server's log and tests)
+        self.thread = threading.Thread(target=self._loop, name="gdbench-batcher", daemon=True)
+        self.thread.start()
+
+    def ask(self, obs: dict[str, Any], task: TaskInfo, state: Any) -> tuple[Any, int]:
+        """One query, answered by the next batch: (actions, batch size); the policy's error re-raised."""
+        q = _Query(obs, task, state)
+        self.queue.put(q)
+        q.done.wait()
+        if q.error is not None:
+            raise q.error
+        return q.result, q.batch
+
+    def _loop(self) -> None:
+        while True:
+            first = self.queue.get()
+            if first is None:
+                return
+            batch = [first]
+            deadline = time.monotonic() + self.max_wait_s
+            stop = False
+            while len(batch) < self.max_batch:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                try:
+                    item = self.queue.get(timeout=left)
+                except queue.Empty:
+                    break
+                if item is None:
+                    stop = True
+                    break
+                batch.append(item)
+            self._run(batch)
+            if stop:
+                return
+
+    def _run(self, batch: list[_Query]) -> None:
+        try:
+            outs = self.policy.act_batch([q.obs for q in batch], [q.task for q in batch], [q.state for q in batch])
+            if len(outs) != len(batch):
+                raise PolicyError(f"act_batch answered {len(outs)} queries of {len(batch)}")
+        except Exception:  # noqa: BLE001 - one query at a time, so a bad request fails alone
+            if len(batch) > 1:
+                for q in batch:
+                    self._run([q])
+                return
+            q = batch[0]
+            q.error = sys.exc_info()[1]
+            q.done.set()
+            return
+        self.batches += 1
+        self.sizes.append(len(batch))
+        for q, out in zip(batch, outs, strict=True):
+            q.result, q.batch = out, len(batch)
+            q.done.set()
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.thread.join(timeout=5)
+
+
 class PolicyServer:
-    """A websocket server around a policy factory (one policy per connection)."""
+    """A websocket server around a policy factory (one policy per connection, or one batching policy)."""
 
     def __init__(self, make: Callable[[], Policy], name: str, adapter: str, host: str = "127.0.0.1",
                  port: int = 8000, api_key: str = "", action_dim: int = 7, max_frame: int = MAX_FRAME,
-                 max_connections: int = MAX_CONNECTIONS) -> None:
+                 max_connections: int = MAX_CONNECTIONS, max_batch: int = 1, max_wait_ms: float = 5.0) -> None:
         from websockets.sync.server import serve
 
-        if max_frame <= 0 or max_connections <= 0:
-            raise ValueError(f"max_frame and max_connections must be positive, got {max_frame}, {max_connections}")
+        if max_frame <= 0 or max_connections <= 0 or max_batch <= 0 or max_wait_ms < 0:
+            raise ValueError(f"max_frame, max_connections and max_batch must be positive and max_wait_ms not "
+                             f"negative, got {max_frame}, {max_connections}, {max_batch}, {max_wait_ms}")
         self.make, self.name, self.adapter = make, name, adapter
         self.api_key, self.action_dim = api_key, action_dim
         self.max_frame, self.max_connections = int(max_frame), int(max_connections)
         probe = make()  # fails now (bad card, missing weights) rather than at the first client
         self.requirements = probe.requirements
-        probe.close()
+        self.batcher: Batcher | None = None
+        if max_batch > 1:
+            if not (callable(getattr(probe, "act_batch", None)) and callable(getattr(probe, "batch_state", None))):
+                probe.close()
+                raise PolicySetupError(f"policy {name!r} ({adapter}) has no act_batch and batch_state, so its "
+                                       f"queries cannot be batched; serve it without --max-batch")
+            self.batcher = Batcher(probe, max_batch, max_wait_ms / 1000.0)  # the one shared instance
+        else:
+            probe.close()
         self.requests = 0
         self.refused = 0  # connections refused at the limit
         self._lock = threading.Lock()
@@ -110,11 +209,13 @@ class PolicyServer:
         policy: Policy | None = None
         prompt: str | None = None
         dim = self.action_dim  # until a gdbench client says which suite's action it needs
+        episode: tuple[TaskInfo, Any] | None = None  # batching: the connection's task and episode state
         with self._lock:
             self._live.add(ws)
         try:
             ws.send(packb(self.metadata()))
-            policy = self.make()
+            if self.batcher is None:
+                policy = self.make()
             for frame in ws:
                 if isinstance(frame, str):
                     ws.send("gdbench serve: expected a binary msgpack frame, got a text frame")
@@ -125,17 +226,27 @@ class PolicyServer:
                     if not isinstance(obs, dict):
                         raise WireError(f"expected a map of observations, got {type(obs).__name__}")
                     task = obs.pop(TASK_KEY, None)
+                    started: TaskInfo | None = None
                     if task is not None:
-                        info = TaskInfo.from_wire(task)
-                        dim = info.action_dim  # the client's suite decides the action size
-                        policy.reset(info)
+                        started = TaskInfo.from_wire(task)
+                        dim = started.action_dim  # the client's suite decides the action size
                         prompt = str(obs.get("prompt", obs.get("instruction", "")))
                     else:
                         p = str(obs.get("prompt", obs.get("instruction", "")))
                         if p != prompt:  # a client that sends no task: a new prompt starts a new episode
-                            policy.reset(TaskInfo("", "", p, ()))
+                            started = TaskInfo("", "", p, ())
                             prompt = p
-                    actions = check_actions(policy.act(obs), dim)
+                    if self.batcher is None:
+                        assert policy is not None
+                        if started is not None:
+                            policy.reset(started)
+                        actions, size = check_actions(policy.act(obs), dim), 1
+                    else:
+                        if started is not None:
+                            episode = (started, self.batcher.policy.batch_state(started))
+                        assert episode is not None
+                        raw, size = self.batcher.ask(obs, *episode)
+                        actions = check_actions(raw, dim)
                 except Exception as e:  # noqa: BLE001 - the client gets the error as a text frame
                     # the log keeps the traceback of a policy's failure; a malformed frame gets one line
                     detail = error_line(e) if isinstance(e, WireError) else traceback.format_exc(limit=8)
@@ -145,7 +256,8 @@ class PolicyServer:
                 infer_ms = 1000 * (time.perf_counter() - t0)
                 with self._lock:
                     self.requests += 1
-                ws.send(packb({"actions": actions, "server_timing": {"infer_ms": infer_ms}}))
+                timing = {"infer_ms": infer_ms} if self.batcher is None else {"infer_ms": infer_ms, "batch_size": size}
+                ws.send(packb({"actions": actions, "server_timing": timing}))
         except ConnectionClosed:
             pass
         finally:
@@ -164,3 +276,6 @@ class PolicyServer:
             live = list(self._live)
         for ws in live:
             ws.close(1001, "server shutting down")
+        if self.batcher is not None:
+            self.batcher.close()
+            self.batcher.policy.close()
