@@ -32,7 +32,7 @@ venv: $(BIN)/gdbench
 $(BIN)/gdbench: pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade "pip>=24"
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -e ".[dev,ray]"
 	@touch $@
 
 venv-libero: $(LIBERO_VENV)/.gdbench-ready

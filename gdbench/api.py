@@ -28,6 +28,7 @@ from gdbench.protocol.sources import changed_sources, keep_sources, run_sources
 from gdbench.protocol.store import RunStore, collect_versions, new_run_id
 
 DEFAULT_VIDEO_MAX = 5
+EXECUTORS = ("pool", "ray")
 SERVER_PARAMS = ("host", "port")  # the policy parameters a resume may change: where a policy server lives
 
 
@@ -80,14 +81,22 @@ class PreparedRun:
     retried: int  # of the stored ones, those that ended with an error and run again
     policy_name: str = ""  # the card's name
     convention: str = "gdbench"  # the observation convention the policy is served
+    executor: str = "pool"  # pool (this machine's processes) | ray (actors on a Ray cluster)
+    ray_address: str | None = None  # the cluster (None: a new local one)
 
     def execute(self, on_result: Callable[[EpisodeResult], None] | None = None) -> Run:
         """Run every missing episode, storing each as it finishes; ``on_result`` sees each one."""
         from gdbench.protocol.executor import prune_task_videos, run_jobs
 
         rec = self.config.recording
+        if self.executor == "ray":
+            from gdbench.protocol.ray_executor import run_jobs_ray
+
+            results = run_jobs_ray(self.jobs, self.workers, self.config.batch, self.ray_address)
+        else:
+            results = run_jobs(self.jobs, self.workers, self.config.batch)
         try:
-            for result in run_jobs(self.jobs, self.workers, self.config.batch):
+            for result in results:
                 if self.save_actions:
                     self.store.save_actions(result)
                 self.store.append(result)
@@ -130,7 +139,8 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                 save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
                 record: str | None = None, resume: str | os.PathLike[str] | None = None,
                 run_id: str | None = None, label: str | None = None,
-                shard: tuple[int, int] | None = None) -> PreparedRun:
+                shard: tuple[int, int] | None = None, executor: str = "pool",
+                ray_address: str | None = None) -> PreparedRun:
     """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
 
     Every mistake (an unknown suite, task or policy, more trials than are frozen, a policy that
@@ -143,6 +153,12 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
 
     tasks = tuple(tasks)
     root = Path(out) if out else results_dir()
+    if executor not in EXECUTORS:
+        raise UnknownNameError("executor", executor, EXECUTORS)
+    if executor == "ray":
+        from gdbench.protocol.ray_executor import _ray
+
+        _ray()  # installed, or a clear error before anything is created
     for name, value, valid in (("video", video, VIDEO_MODES), ("record", record, RECORD_MODES)):
         if value is not None and value not in valid:
             raise UnknownNameError(f"{name} mode", value, valid)
@@ -238,7 +254,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         for name, i in config.planned() if (spec.name, name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
-                       retried, card.name, req.convention)
+                       retried, card.name, req.convention, executor, ray_address)
 
 
 def max_workers() -> int:
@@ -295,7 +311,7 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
              save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
              record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
              label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None,
-             shard: tuple[int, int] | None = None) -> Run:
+             shard: tuple[int, int] | None = None, executor: str = "pool", ray_address: str | None = None) -> Run:
     """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
 
     ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
@@ -307,5 +323,6 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
     prepared = prepare_run(suite, policy, tasks=tasks, trials=trials, policy_args=policy_args,
                            policy_seed=policy_seed, workers=workers, out=out, batch=batch,
                            save_actions=save_actions, video=video, video_max=video_max, record=record,
-                           resume=resume, run_id=run_id, label=label, shard=shard)
+                           resume=resume, run_id=run_id, label=label, shard=shard, executor=executor,
+                           ray_address=ray_address)
     return prepared.execute(on_result)

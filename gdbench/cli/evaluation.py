@@ -43,6 +43,9 @@ from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
               "recordings/<suite>/<task>/ (cameras, eef path, actions, chunks, subgoals, outcome; default: none).")
 @click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
               "that ended with an error are run again.")
+@click.option("--executor", type=click.Choice(("pool", "ray")), default="pool", show_default=True,
+              help="pool: worker processes on this machine; ray: Ray actors on a cluster (--workers of them).")
+@click.option("--ray-address", help="With --executor ray: the cluster to join (default: a new local one).")
 @click.option("--shard", "shard_text", metavar="I/N", help="Run only slice I of N of the plan (1 <= I <= N), into "
               "a run of its own, for job arrays; `gdbench merge` joins the shards' runs.")
 @click.option("--run-id", hidden=True, help="Name of the new run (default: <time>-<suite>-<policy>-<random>).")
@@ -50,8 +53,8 @@ from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
 def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
         policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
         batch: int | None, save_actions: bool | None, video: str | None, video_max: int | None,
-        record_mode: str | None, resume: str | None, shard_text: str | None = None, run_id: str | None = None,
-        label: str | None = None) -> None:
+        record_mode: str | None, resume: str | None, executor: str = "pool", ray_address: str | None = None,
+        shard_text: str | None = None, run_id: str | None = None, label: str | None = None) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
 
     Recording (``--video``, ``--record``) renders extra views but never changes an outcome. The
@@ -82,7 +85,8 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
                                policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
                                out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
-                               record=record_mode, resume=resume, run_id=run_id, label=label, shard=shard)
+                               record=record_mode, resume=resume, run_id=run_id, label=label, shard=shard,
+                               executor=executor, ray_address=ray_address)
     except SettingError as e:  # name the option it came from
         raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
     store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
@@ -93,7 +97,8 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         click.echo(f"shard {cfg.shard[0]}/{cfg.shard[1]}: {len(cfg.planned())} of the plan's {len(cfg.plan())} episodes")
     click.echo(f"run {store.run_id}: {cfg.suite}, {len(cfg.tasks)} tasks x {cfg.trials} trials, policy "
                f"{prepared.policy_name} (convention {prepared.convention}), {prepared.workers} workers"
-               + (f", batches of {cfg.batch}" if cfg.batch > 1 else "") + f" -> {store.run_dir}")
+               + (f", batches of {cfg.batch}" if cfg.batch > 1 else "")
+               + (f", on Ray ({ray_address or 'a local cluster'})" if executor == "ray" else "") + f" -> {store.run_dir}")
     if rec.video != "none" or rec.record != "none":
         click.echo("recording: " + ", ".join(
             ([f"videos ({rec.video}, at most {rec.video_max} per task)"] if rec.video != "none" else [])
