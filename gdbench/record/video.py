@@ -130,7 +130,7 @@ class VideoRecorder:
     def start(self, env: TaskEnv, task: TaskSpec, trial: int) -> None:
         self.views, self.held = [], []
         self.instruction, self.key = task.instruction, (task.suite, task.name, trial)
-        self.n_goals = len(task.goal)
+        self.n_goals = len(getattr(task, "goal", ()))  # an official task's goal is its BDDL's: counted per step
         self._held = 0
 
     def wants_frame(self, step: int) -> bool:
@@ -145,6 +145,7 @@ class VideoRecorder:
 
     def on_step(self, env: TaskEnv, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
         self._held = sum(bool(v) for v in info["subgoals"].values())
+        self.n_goals = len(info["subgoals"])
 
     def finish(self, result: EpisodeResult) -> Path | None:
         outcome = outcome_name(result)

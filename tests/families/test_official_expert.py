@@ -59,10 +59,14 @@ def test_a_drawer_is_opened_before_something_is_put_in_it() -> None:
 
 def test_the_expert_solves_official_trials_through_gdbench_run(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "gdbench.cli", "run", "--suite", SPATIAL, "--task", BOWL_TASK,
-                        "--policy", "scripted", "--trials", "2", "--workers", "1", "--out", str(tmp_path)],
+                        "--policy", "scripted", "--trials", "2", "--workers", "1", "--video", "all", "--video-max",
+                        "1", "--out", str(tmp_path)],
                        check=False, capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next((tmp_path / "runs").iterdir())
     records = [json.loads(line) for line in (run_dir / "episodes.jsonl").read_text().splitlines()]
     assert [(e["trial"], e["error"], e["success"]) for e in records] == [(0, None, True), (1, None, True)]
     assert all(e["steps"] < 10 + 220 for e in records)  # within openpi's budget for the Spatial suite
+    assert "no recording" not in r.stderr, r.stderr[-2000:]
+    videos = sorted((run_dir / "videos").rglob("*.mp4"))
+    assert [v.name for v in videos] == ["trial_000_success.mp4"]  # videos record on the official scenes too
