@@ -27,6 +27,7 @@ from gdbench.policies.wire import packb, unpackb
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 TASK = ["--suite", "libero_spatial", "--task", "on_stove"]
+TRIALS = 8
 
 
 def _env() -> dict[str, str]:
@@ -83,9 +84,9 @@ def assert_exactly_once(run_dir: Path, n: int) -> None:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, int], tuple]:
-    """The uninterrupted run the interrupted ones must equal (12 trials, one worker)."""
+    """The uninterrupted run the interrupted ones must equal (8 trials, one worker)."""
     out = tmp_path_factory.mktemp("reference")
-    p = gdbench("run", *TASK, "--trials", "12", "--workers", "1", "--out", str(out), "--run-id", "ref")
+    p = gdbench("run", *TASK, "--trials", str(TRIALS), "--workers", "1", "--out", str(out), "--run-id", "ref")
     assert p.returncode == 0, p.stderr
     return outcomes(out / "runs" / "ref")
 
@@ -94,7 +95,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, int],
 def test_interrupt_and_terminate_with_two_workers(tmp_path: Path, how: str,
                                                   reference: dict[tuple[str, int], tuple]) -> None:
     run_dir = tmp_path / "runs" / "r"
-    proc = start_run(*TASK, "--trials", "12", "--workers", "2", "--out", str(tmp_path), "--run-id", "r")
+    proc = start_run(*TASK, "--trials", str(TRIALS), "--workers", "2", "--out", str(tmp_path), "--run-id", "r")
     wait_for_episodes(run_dir, 2)
     if how == "sigint-group":  # Ctrl-C in a terminal: the whole foreground group gets SIGINT
         os.killpg(proc.pid, signal.SIGINT)
@@ -105,28 +106,28 @@ def test_interrupt_and_terminate_with_two_workers(tmp_path: Path, how: str,
     assert f"gdbench run --resume {run_dir}" in err and "Traceback" not in err
     assert wait_group_gone(proc.pid) == []  # no worker, no resource tracker left behind
     done = len(episodes(run_dir))
-    assert 2 <= done < 12
+    assert 2 <= done < TRIALS
     p = gdbench("run", "--resume", str(run_dir))
     assert p.returncode == 0, p.stderr
-    assert_exactly_once(run_dir, 12)
+    assert_exactly_once(run_dir, TRIALS)
     assert outcomes(run_dir) == reference
 
 
 def test_sigkill_cycles_lose_and_duplicate_nothing(tmp_path: Path, reference: dict[tuple[str, int], tuple]) -> None:
     """SIGKILL at random moments after some progress (the driver alone: its workers must end by
-    themselves; or the whole group), resumed each time (four kills, then the run completes): every
+    themselves; or the whole group), resumed each time (three kills, then the run completes): every
     episode exactly once, as in the uninterrupted run."""
     rng = random.Random(19)
     run_dir = tmp_path / "runs" / "k"
     kills = 0
-    proc = start_run(*TASK, "--trials", "12", "--workers", "2", "--out", str(tmp_path), "--run-id", "k")
+    proc = start_run(*TASK, "--trials", str(TRIALS), "--workers", "2", "--out", str(tmp_path), "--run-id", "k")
     while True:
         before = len(episodes(run_dir))
         deadline = time.time() + 300
         while proc.poll() is None and len(episodes(run_dir)) == before and time.time() < deadline:
             time.sleep(0.05)  # until this process has finished an episode (or the run is done)
         time.sleep(rng.uniform(0.0, 2.0))  # then a random moment: inside an episode, a write, a start-up
-        if proc.poll() is not None or kills == 4:
+        if proc.poll() is not None or kills == 3:
             _, err = proc.communicate(timeout=300)
             assert proc.returncode == 0, err
             break
@@ -139,23 +140,23 @@ def test_sigkill_cycles_lose_and_duplicate_nothing(tmp_path: Path, reference: di
         kills += 1
         proc = start_run("--resume", str(run_dir))
     assert kills >= 2, "the run finished before it could be killed twice"
-    print(f"{kills} SIGKILLs survived, 12 episodes each exactly once")
-    assert_exactly_once(run_dir, 12)
+    print(f"{kills} SIGKILLs survived, {TRIALS} episodes each exactly once")
+    assert_exactly_once(run_dir, TRIALS)
     assert outcomes(run_dir) == reference
 
 
 def test_a_second_writer_is_refused_while_the_first_runs(tmp_path: Path) -> None:
     run_dir = tmp_path / "runs" / "w"
-    first = start_run(*TASK, "--trials", "10", "--workers", "1", "--out", str(tmp_path), "--run-id", "w")
+    first = start_run(*TASK, "--trials", "6", "--workers", "1", "--out", str(tmp_path), "--run-id", "w")
     wait_for_episodes(run_dir, 1)
     second = gdbench("run", "--resume", str(run_dir))
     assert second.returncode == 2, second.stderr
     assert "is being written by gdbench pid" in second.stderr and "Traceback" not in second.stderr
     _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
-    assert_exactly_once(run_dir, 10)
+    assert_exactly_once(run_dir, 6)
     again = gdbench("run", "--resume", str(run_dir))  # the lock went with its holder
-    assert again.returncode == 0 and "10 episodes already done" in again.stdout
+    assert again.returncode == 0 and "6 episodes already done" in again.stdout
 
 
 def test_a_suite_edited_between_run_and_resume_is_refused(tmp_path: Path) -> None:

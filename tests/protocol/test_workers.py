@@ -86,7 +86,7 @@ def test_a_dying_worker_is_an_error_and_the_run_goes_on(tmp_path: Path) -> None:
     out = tmp_path / "out"
     p = _run(tmp_path, "run", "--suite", "libero_spatial", "--task", "table_center", "--trials", "4",
              "--workers", "2", "--policy", "mypolicies:make_crashy", "--out", str(out))
-    assert p.returncode == 0, p.stderr[-3000:]
+    assert p.returncode == 3, p.stderr[-3000:]  # the run went on to the end, one episode ended in an error
     eps = {e["trial"]: e for e in _episodes(out)}
     assert sorted(eps) == [0, 1, 2, 3]  # every episode exactly once
     assert eps[1]["error"]["type"] == "WorkerCrashed" and not eps[1]["success"]
