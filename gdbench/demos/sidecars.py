@@ -115,9 +115,9 @@ def write_sidecars(demo_file: Path, out: Path | None = None, progress: Callable[
     the ``depth_target`` attribute), attrs camera, episode, task. Demos already done are skipped."""
     import h5py
 
-    out = out or demo_file.with_suffix(".sidecars.hdf5")
     from gdbench.geometry import raw_view
 
+    out = out or demo_file.with_suffix(".sidecars.hdf5")
     with h5py.File(demo_file, "r") as src, h5py.File(out, "a") as dst:
         data = src["data"]
         orientation = str(data.attrs.get("image_orientation", "raw"))

@@ -76,8 +76,6 @@ class Batcher:
     def __init__(self, policy: Any, max_batch: int, max_wait_s: float) -> None:
         self.policy, self.max_batch, self.max_wait_s = policy, int(max_batch), float(max_wait_s)
         self.queue: queue.Queue[_Query | None] = queue.Queue()
-        self.batches = 0
-        self.sizes: list[int] = []  # size of each batch run (for the server's log and tests)
         self.thread = threading.Thread(target=self._loop, name="gdbench-batcher", daemon=True)
         self.thread.start()
 
@@ -128,15 +126,22 @@ class Batcher:
             q.error = sys.exc_info()[1]
             q.done.set()
             return
-        self.batches += 1
-        self.sizes.append(len(batch))
         for q, out in zip(batch, outs, strict=True):
             q.result, q.batch = out, len(batch)
             q.done.set()
 
     def close(self) -> None:
+        """Stop the inference thread; a query still waiting gets an error instead of waiting forever."""
         self.queue.put(None)
         self.thread.join(timeout=5)
+        while True:
+            try:
+                q = self.queue.get_nowait()
+            except queue.Empty:
+                return
+            if q is not None:
+                q.error = PolicyError("the server is shutting down")
+                q.done.set()
 
 
 class PolicyServer:
@@ -165,7 +170,6 @@ class PolicyServer:
         else:
             probe.close()
         self.requests = 0
-        self.refused = 0  # connections refused at the limit
         self._lock = threading.Lock()
         self._live: set[Any] = set()  # open connections, closed at shutdown
         self._server = serve(self._handle, host, port, compression=None, max_size=self.max_frame,
@@ -197,7 +201,6 @@ class PolicyServer:
                 return connection.respond(http.HTTPStatus.UNAUTHORIZED, "missing or wrong API key\n")
         with self._lock:
             if len(self._live) >= self.max_connections:
-                self.refused += 1
                 return connection.respond(http.HTTPStatus.SERVICE_UNAVAILABLE,
                                           f"the server has its maximum of {self.max_connections} connections; "
                                           f"try again later\n")

@@ -47,14 +47,6 @@ class RayWorker:
     def run(self, group: list[Job]) -> list[EpisodeResult]:
         return self.worker.run(group)
 
-    def node(self) -> str:
-        import ray
-
-        return str(ray.get_runtime_context().get_node_id())
-
-    def close(self) -> None:
-        self.worker.close()
-
 
 def _ray() -> Any:
     try:

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 HEADER = struct.Struct(">I")
+# gdbench.geometry's, repeated: this program runs in the benchmark's interpreter and imports no gdbench
 MUJOCO_TO_OPENCV = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look down -z with y up
 PROMPT_SOURCES = ("registry", "bddl")
 

@@ -66,8 +66,8 @@ def _non_finite(value: Any, where: str = "") -> str | None:
         return where or "(top level)"
     items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
     for k, v in items:
-        found = _non_finite(v, f"{where}.{k}" if isinstance(k, str) and where else
-                            str(k) if isinstance(k, str) else f"{where}[{k}]")
+        key = (f"{where}.{k}" if where else k) if isinstance(k, str) else f"{where}[{k}]"
+        found = _non_finite(v, key)
         if found:
             return found
     return None

@@ -10,12 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+from ray.cluster_utils import Cluster  # `make setup` installs gdbench[ray]: a missing Ray fails, never skips
 
 from gdbench.paths import REPO_DIR
-
-ray = pytest.importorskip("ray")
-from ray.cluster_utils import Cluster
 
 CLI = [sys.executable, "-m", "gdbench.cli"]
 PLAN = ["--suite", "libero_spatial", "--task", "on_stove", "--task", "next_to_plate", "--trials", "4"]
