@@ -14,7 +14,7 @@ from typing import Any
 import click
 
 from gdbench.cli.base import cli, positive
-from gdbench.cli.training import model_config
+from gdbench.cli.training import model_config, train_ablation_variant
 from gdbench.errors import SettingError, count
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
@@ -283,7 +283,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                                      param_hint="--data")
         model_cfg = model_config("small", model_sets)
         spec = dataclasses.replace(spec, variants=tuple(
-            _train_ablation_variant(spec.name, v, Path(data_dir), root, steps, threads, model_cfg)
+            train_ablation_variant(spec.name, v, Path(data_dir), root, steps, threads, model_cfg)
             for v in spec.variants))
     run_dirs = []
     for v in spec.variants:
@@ -333,40 +333,6 @@ def _checked_perturbations(spec: Any, suites: tuple[str, ...], report_only: bool
             raise click.BadParameter(f"{spec.path}: variant {v.name!r}: {e}", param_hint="--spec") from None
         variants.append(dataclasses.replace(v, perturb=tuple(keys(ps))))
     return dataclasses.replace(spec, variants=tuple(variants))
-
-
-def _train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
-                            model_cfg: Any) -> Any:
-    """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
-    runs that checkpoint through the gaussiandream-native card."""
-    from gdbench.errors import require_extra
-
-    require_extra("gdbench ablate --train", "torch", "safetensors")
-    import torch
-    from tqdm import tqdm
-
-    from gdbench.errors import GdbenchError
-    from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
-    from gdbench.models.gaussiandream.train import train as run_training
-
-    torch.set_num_threads(threads)
-    ckpt = root / "checkpoints" / spec / v.name
-    cfg = TrainConfig(variant="full", steps=steps, seed=v.seed, switches=switches_for(v.on))
-    done = 0
-    if (ckpt / "checkpoint.json").is_file():
-        meta = read_meta(ckpt)
-        if int(meta["train"]["steps"]) != steps:
-            raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
-                               f"--steps {meta['train']['steps']} or delete it")
-        done = int(meta["step"])
-    if done < steps:
-        click.echo(f"== {spec}: training variant {v.name} ({', '.join(v.on) or 'no Gaussian objective'}) "
-                   f"-> {ckpt}")
-        bar = tqdm(total=steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
-        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0,
-                     progress=lambda logs: bar.update(1))
-        bar.close()
-    return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
 
 
 # ---------------------------------------------------------------------------- replay

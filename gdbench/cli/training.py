@@ -208,4 +208,38 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
                f"{len(tr.data.demos)} demos{rate}")
 
 
+def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
+                            model_cfg: Any) -> Any:
+    """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
+    runs that checkpoint through the gaussiandream-native card."""
+    from gdbench.errors import require_extra
+
+    require_extra("gdbench ablate --train", "torch", "safetensors")
+    import torch
+    from tqdm import tqdm
+
+    from gdbench.errors import GdbenchError
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
+    from gdbench.models.gaussiandream.train import train as run_training
+
+    torch.set_num_threads(threads)
+    ckpt = root / "checkpoints" / spec / v.name
+    cfg = TrainConfig(variant="full", steps=steps, seed=v.seed, switches=switches_for(v.on))
+    done = 0
+    if (ckpt / "checkpoint.json").is_file():
+        meta = read_meta(ckpt)
+        if int(meta["train"]["steps"]) != steps:
+            raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
+                               f"--steps {meta['train']['steps']} or delete it")
+        done = int(meta["step"])
+    if done < steps:
+        click.echo(f"== {spec}: training variant {v.name} ({', '.join(v.on) or 'no Gaussian objective'}) "
+                   f"-> {ckpt}")
+        bar = tqdm(total=steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
+        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0,
+                     progress=lambda logs: bar.update(1))
+        bar.close()
+    return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
+
+
 # ---------------------------------------------------------------------------- serve
