@@ -26,8 +26,11 @@ from gdbench.cli.base import cli, positive
 @click.option("--format", "fmt", type=click.Choice(["hdf5", "lerobot"]), default="hdf5", show_default=True,
               help="lerobot: also write the demos as one LeRobot v3.0 dataset, <out>/lerobot/<suite> (the HDF5 "
                    "files stay: the resumable record, with depth and camera poses).")
+@click.option("--noise", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Execute the expert's arm actions with N(0, NOISE) added and store what the expert meant in each "
+                   "state as the label (DART: demos that show recoveries; executed_actions keeps what ran).")
 def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int | None, out: str,
-          fmt: str) -> None:
+          fmt: str, noise: float) -> None:
     """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
     the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file. On the
     official LIBERO suites the scenes are new init states drawn by the benchmark's own placement and the
@@ -49,7 +52,7 @@ def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: in
     bar = tqdm(total=episodes * len(specs), unit="demo", dynamic_ncols=True, file=sys.stderr)
     paths = []
     for t in specs:
-        paths.append(record_task_demos(t, episodes, Path(out), size=size, progress=bar.update))
+        paths.append(record_task_demos(t, episodes, Path(out), size=size, progress=bar.update, noise=noise))
         bar.write(f"{t.name}: {paths[-1]}")
     bar.close()
     if fmt == "lerobot":

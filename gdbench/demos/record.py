@@ -57,15 +57,17 @@ class DemoRecorder:
     """An episode recorder keeping every step's views, depth, state and camera poses (the env's
     ``demo_frame``: one call per step)."""
 
-    def __init__(self, size: int = 128) -> None:
+    def __init__(self, size: int = 128, labels: Any = None) -> None:
         self.size = int(size)
+        self.labels = labels  # a policy whose ``clean_action`` is the label of each step (else the executed action)
         self.frames: dict[str, list[np.ndarray]] = {}
-        self.actions: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []  # the labels
+        self.executed: list[np.ndarray] = []  # what the env was stepped with
         self.fovy: dict[str, float] = {}
         self.result: Any = None
 
     def start(self, env: Any, task: Any, trial: int) -> None:
-        self.frames, self.actions, self.result = {}, [], None
+        self.frames, self.actions, self.executed, self.result = {}, [], [], None
 
     def _frame(self, env: Any) -> None:
         f = env.demo_frame(tuple(CAMERAS), self.size)
@@ -84,7 +86,9 @@ class DemoRecorder:
             self._frame(env)  # the first observation, after the settle steps
 
     def on_step(self, env: Any, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
-        self.actions.append(np.asarray(action, dtype=np.float64))
+        self.executed.append(np.asarray(action, dtype=np.float64))
+        label = action if self.labels is None else self.labels.clean_action
+        self.actions.append(np.asarray(label, dtype=np.float64))
         self._frame(env)
 
     def finish(self, env: Any, result: Any) -> None:
@@ -97,6 +101,8 @@ def _write_demo(group: Any, rec: DemoRecorder, orientation: str, init_state: np.
     t = len(rec.actions)
     group.create_dataset("init_state", data=np.asarray(init_state, dtype=np.float64))
     group.create_dataset("actions", data=np.stack(rec.actions))
+    if rec.labels is not None:
+        group.create_dataset("executed_actions", data=np.stack(rec.executed))
     group.create_dataset("states", data=np.stack(rec.frames["states"][:t]))
     rewards = np.zeros(t)
     rewards[-1] = 1.0
@@ -119,8 +125,13 @@ def _write_demo(group: Any, rec: DemoRecorder, orientation: str, init_state: np.
 
 
 def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, max_attempts: int | None = None,
-                      progress: Callable[[int], None] | None = None) -> Path:
-    """Record ``episodes`` successful expert demos of ``task`` (resuming an existing file)."""
+                      progress: Callable[[int], None] | None = None, noise: float = 0.0) -> Path:
+    """Record ``episodes`` successful expert demos of ``task`` (resuming an existing file).
+
+    ``noise`` > 0: the expert's arm actions are executed with N(0, noise) added (its ``noise``
+    argument), so the demos visit the states a policy's errors lead to, while ``actions`` holds what
+    the expert meant in each of them (DART, Laskey et al. 2017: noisy execution, clean labels);
+    ``executed_actions`` holds what was executed, and replaying those reproduces the demo."""
     import h5py
 
     from gdbench.errors import GdbenchError
@@ -145,8 +156,8 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                 return path
     frozen = {str(h) for h in load_task_hashes(task)}
     env = family.build_env(task, cameras=(), image_size=size, privileged=True)
-    policy = ScriptedExpert()
-    rec = DemoRecorder(size)
+    policy = ScriptedExpert(noise=noise)
+    rec = DemoRecorder(size, labels=policy if noise > 0 else None)
     orientation = env.demo_orientation
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     try:
@@ -155,9 +166,15 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
             if data.attrs.get("image_size", size) != size:
                 raise GdbenchError(f"{path} holds demos at {data.attrs['image_size']} px; record more at that "
                                    f"size (--image-size {data.attrs['image_size']}) or into another folder")
+            if float(data.attrs.get("action_noise", noise)) != noise:
+                raise GdbenchError(f"{path} holds demos recorded with --noise {data.attrs['action_noise']}; record "
+                                   f"more with that noise or into another folder")
             data.attrs.update({"suite": task.suite, "suite_version": task.suite_version, "task": task.name,
                                "instruction": task.instruction, "family": family.name, "image_size": size,
                                "image_orientation": orientation,
+                               "action_noise": noise, "actions_are": "clean expert labels (executed_actions: "
+                               "what ran)" if noise > 0 else "the executed actions",
+                               "recorded_by": recorded_by(),
                                "env_args": json.dumps({"env_name": task.env_id, "type": family.name, "env_kwargs": {
                                    "cameras": list(CAMERAS), "image_size": size, "control_freq": 20,
                                    "controller": "OSC_POSE", "settle_steps": task.settle_steps,
@@ -188,6 +205,22 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     finally:
         env.close()
     return path
+
+
+def recorded_by() -> str:
+    """gdbench's version and, in a git checkout, the commit (``+dirty`` with uncommitted changes) that
+    recorded a file: demos of an older renderer differ in pixels (before 2026-12 robosuite's grip-site
+    markers were visible in them)."""
+    from importlib import metadata
+
+    from gdbench.paths import REPO_DIR
+    from gdbench.protocol.store import git_revision
+
+    try:
+        version = metadata.version("gdbench")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    return f"gdbench {version} ({git_revision(REPO_DIR) or 'not a git checkout'})"
 
 
 def demo_env_kwargs(task: Any) -> dict[str, Any]:

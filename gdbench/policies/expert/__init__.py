@@ -147,11 +147,13 @@ class ScriptedExpert:
                 self.phase.finished = False
                 self.goal_index += 1
         action = hand.servo(pos, rot, target, r_des, grip)
+        clean = np.clip(action, -1.0, 1.0)
         if self.noise > 0:
             action[:6] += self.rng.normal(0.0, self.noise, 6)
         action = np.clip(action, -1.0, 1.0)
         if self.robot.base_action:
-            action = np.concatenate([self.robot.base_action, action])
+            action, clean = (np.concatenate([self.robot.base_action, a]) for a in (action, clean))
+        self.clean_action = clean  # what the expert meant before the noise: a demo's label (DART)
         return action[None]
 
     def _step(self, scene: Scene, hand: Hand, pos: np.ndarray, rot: np.ndarray) -> Step:
