@@ -12,7 +12,10 @@ samplers), restored as the benchmark restores the init states it ships. One file
                                      image_orientation, total (steps), env_args
       demo_0/                 attrs: num_samples, seed, attempt, init_state_hash, instruction, task
         init_state            (S0,) float64    the scene the episode started from (before the settle steps)
-        actions               (T, 7) float64   the expert's executed actions (after the settle steps)
+        actions               (T, 7) float64   the expert's actions (after the settle steps): the executed
+                                               ones, or with --noise what the expert meant in each state
+        executed_actions      (T, 7) float64   with --noise only: what the env ran (replayed from
+                                               init_state after the settle steps, they reproduce the demo)
         states                (T, S) float64   the simulator state before each action (gdbench's
                                                suites: MuJoCo's full integration state; official:
                                                the flattened state its init states are stored in)

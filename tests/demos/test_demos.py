@@ -9,9 +9,11 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
 from gdbench.demos.record import record_task_demos
 from gdbench.demos.sidecars import pending_sidecars
+from gdbench.errors import GdbenchError
 from gdbench.families import load_suite
 from gdbench.families.init_states import load_task_states
 from gdbench.paths import REPO_DIR
@@ -51,6 +53,33 @@ def test_demos_layout_resume_and_replay(tmp_path: Path) -> None:
         assert info["success"]  # the recorded actions replay to success from the recorded state
     finally:
         env.close()
+
+
+def test_noisy_demos_store_the_experts_clean_labels_and_replay_from_what_ran(tmp_path: Path) -> None:
+    """DART demos (--noise): the env ran noisy actions, the labels are the expert's own in each state."""
+    path = record_task_demos(TASK, 1, tmp_path, size=64, noise=0.2)
+    with h5py.File(path) as f:
+        data = f["data"]
+        assert data.attrs["action_noise"] == 0.2 and data.attrs["recorded_by"].startswith("gdbench ")
+        d = data["demo_0"]
+        labels, ran, init, state0 = d["actions"][()], d["executed_actions"][()], d["init_state"][()], d["states"][0]
+    assert labels.shape == ran.shape
+    arm = np.abs(labels[:, :6] - ran[:, :6])
+    assert arm.mean() > 0.05  # the noise was executed ...
+    np.testing.assert_array_equal(labels[:, 6], ran[:, 6])  # ... on the arm only, never the gripper
+    env = GdbenchEnv(TASK, cameras=())
+    try:  # the episode as it ran: the initial scene, the settle steps, the executed actions
+        env.restore_trial({"state": init})
+        for _ in range(TASK.settle_steps):
+            env.advance(env.noop_action)
+        np.testing.assert_array_equal(env.demo_frame((), 64)["states"], state0)
+        for a in ran:
+            *_, info = env.advance(a)
+        assert info["success"]  # what ran reproduces the successful demo
+    finally:
+        env.close()
+    with pytest.raises(GdbenchError, match="--noise 0.2"):
+        record_task_demos(TASK, 2, tmp_path, size=64)  # one file, one noise level
 
 
 def test_sidecars_command(tmp_path: Path) -> None:
