@@ -43,7 +43,14 @@ INSTRUCTION_CHARSET = "".join(chr(c) for c in range(32, 127))
 FIXED_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview")  # what the camera axis moves
 TABLE_XY = (-0.45, 0.45, 0.4, 0.9)  # where a shifted object or goal may stand (x min, max, y min, max)
 TABLE_Z = 0.0
-ARM_LEVER_M = 0.5  # robot_init: a joint offset of s radians moves the hand about s * 0.5 m (the arm's reach)
+# robot_init: the hand's start offset by N(0, joint_std_rad x ARM_LEVER_M) per axis (1.25 / 2.5 / 5 cm).
+# Meta-World's scripted policies are reactive state machines that are sensitive to where the hand
+# starts (door-open failed trials after 3 cm offsets): at 0.5 m the expert solved 93% of the large
+# level (100 trials), at 0.25 m 96% (200), which keeps the level a test of the policy, not the expert.
+ARM_LEVER_M = 0.25
+# object_shift: the level's distance x SHIFT_SCALE (2.25 / 4.5 cm): Meta-World's placement regions are
+# 10-20 cm (LIBERO's are a few cm) and at the full 6 cm the expert solved 94% of the medium level
+SHIFT_SCALE = 0.75
 MIN_GOAL_DISTANCE = 0.15  # pick-place's reset redraws until object and goal are this far apart (frozen: never)
 
 
@@ -279,12 +286,11 @@ class MetaWorldTaskEnv(gym.Env):
         return perturbation_rng(self.task.suite, self.task.name, self._trial, p.axis, p.level)
 
     def _perturbed_config(self, rand_vec: np.ndarray) -> np.ndarray:
-        """The trial's configuration with ``object_shift`` applied (the object's and the goal's x, y
-        each moved ``shift_m`` in a direction drawn per trial; ``swap``: the object mirrored across the
-        table's centre line), and
-        the hand's start moved for ``robot_init`` (Meta-World's Sawyer is driven by a mocap weld,
-        which pulls joint offsets back: the hand's start is offset instead, N(0, joint_std_rad x
-        0.5 m) per axis inside the hand's bounds)."""
+        """The trial's configuration with ``object_shift`` applied (the object's x, y moved
+        ``shift_m`` x SHIFT_SCALE in a direction drawn per trial; ``swap``: the object mirrored across
+        its placement region), and the hand's start moved for ``robot_init`` (Meta-World's Sawyer is
+        driven by a mocap weld, which pulls joint offsets back: the hand's start is offset instead,
+        N(0, joint_std_rad x ARM_LEVER_M) per axis inside the hand's bounds)."""
         if self._trial is None:
             return rand_vec
         out = rand_vec.copy()
@@ -292,13 +298,15 @@ class MetaWorldTaskEnv(gym.Env):
         for p in self.perturbations:
             rng = self._rng(p)
             if p.axis == "object_shift":
-                self._detail[p.key] = _shift_config(out, p.params, rng)
+                region = (mw._random_reset_space.low, mw._random_reset_space.high)  # the task's own placement box
+                self._detail[p.key] = _shift_config(out, p.params, rng, region)
             elif p.axis == "robot_init":
                 std = float(p.params["joint_std_rad"]) * ARM_LEVER_M
                 lo, hi = np.asarray(mw.hand_low, dtype=np.float64), np.asarray(mw.hand_high, dtype=np.float64)
                 new = np.clip(self._hand_init + rng.normal(0.0, std, 3), lo, hi)
                 mw.hand_init_pos = new
-                self._detail[p.key] = {"hand_offset_m": pt._r(new - self._hand_init), "hand_start": pt._r(new)}
+                self._detail[p.key] = {"hand_offset_m": pt._r(new - self._hand_init), "hand_start": pt._r(new),
+                                       "hand_std_m": round(std, 4)}
         for p in self.perturbations:
             if p.axis in ("object_shift", "robot_init"):
                 self._detail[p.key]["perturbed_config_hash"] = state_hash(out)
@@ -335,42 +343,45 @@ class MetaWorldTaskEnv(gym.Env):
                 "step": self._steps, "init_state_hash": self._init_hash}
 
 
-def _shift_config(vec: np.ndarray, params: Any, rng: np.random.Generator) -> dict[str, Any]:
-    """Apply ``object_shift`` to a Meta-World configuration vector in place (object x, y at 0:2; a goal,
-    when the vector has one, at 3:5); returns the detail."""
+def _shift_config(vec: np.ndarray, params: Any, rng: np.random.Generator, region: tuple[np.ndarray, np.ndarray]
+                  ) -> dict[str, Any]:
+    """Apply ``object_shift`` to a Meta-World configuration vector in place and return the detail.
+
+    The vector holds the object's x, y at 0:2 (the task's one movable object, or its fixture: the
+    door, drawer, button or window) and, in reach / push / pick-place / peg-insert, the goal at 3:5.
+    Only the object moves: the goal is a target place (peg-insert's box is a fixture), not a
+    movable object. ``region`` is the task's own placement box (Meta-World's reset space), which
+    ``swap`` mirrors the object across, as the kitchens' swap does."""
     has_goal = len(vec) >= 6
-    parts = {"object": slice(0, 2), **({"goal": slice(3, 5)} if has_goal else {})}
-    orig = {k: vec[s].copy() for k, s in parts.items()}
+    orig = vec[0:2].copy()
 
     def ok(v: np.ndarray) -> bool:
         x0, x1, y0, y1 = TABLE_XY
-        inside = all(x0 <= v[s][0] <= x1 and y0 <= v[s][1] <= y1 for s in parts.values())
+        inside = x0 <= v[0] <= x1 and y0 <= v[1] <= y1
         apart = not has_goal or np.linalg.norm(v[0:2] - v[3:5]) >= MIN_GOAL_DISTANCE
         return bool(inside and apart)
 
     if params.get("swap"):
-        # Meta-World's scene has one object: its place traded with its mirror image across the table's
-        # centre line (x -> -x; the goal stays). Trading object and goal places failed the expert on
-        # 12 of 30 trials (reach, push, pick-place, peg-insert), so that is not this level.
+        # the object's place traded with its mirror image across the task's own placement region
+        # (left for right; front for back where the region has no width). Mirroring across the table's
+        # centre line put door-open's door at x < 0, where the expert failed 5 of 10 trials; trading
+        # object and goal places failed it on 12 of 30 (reach, push, pick-place, peg-insert).
+        lo, hi = (np.asarray(a, dtype=np.float64) for a in region)
+        axis = 0 if hi[0] - lo[0] > 1e-6 else 1
         trial = vec.copy()
-        trial[0] = -vec[0]
-        how = "object mirrored across the table's centre line"
+        trial[axis] = lo[axis] + hi[axis] - vec[axis]
+        how = f"object mirrored across its placement region ({'x' if axis == 0 else 'y'} -> {lo[axis] + hi[axis]:.3f} - it)"
         if ok(trial) and not np.array_equal(trial, vec):
             vec[:] = trial
-            return {"mode": how, **{k: {"from": pt._r(orig[k]), "to": pt._r(vec[s])} for k, s in parts.items()}}
-        return {"mode": "kept", "note": "the swap would leave the table or bring object and goal too close"}
-    step = float(params["shift_m"])
-    out: dict[str, Any] = {}
-    for name, s in parts.items():
-        for attempt in range(1, 51):
-            theta = float(rng.uniform(0.0, 2 * np.pi))
-            trial = vec.copy()
-            trial[s] = vec[s] + step * np.array([np.cos(theta), np.sin(theta)])
-            if ok(trial):
-                vec[:] = trial
-                out[name] = {"offset_m": pt._r(vec[s] - orig[name]), "direction_deg": round(float(np.degrees(theta)), 2),
-                             "attempts": attempt}
-                break
-        else:
-            out[name] = {"offset_m": [0.0, 0.0], "kept": "no direction keeps it on the table"}
-    return out
+            return {"mode": how, "object": {"from": pt._r(orig), "to": pt._r(vec[0:2])}}
+        return {"mode": "kept", "note": "the mirror image is the same place, off the table, or too close to the goal"}
+    step = float(params["shift_m"]) * SHIFT_SCALE
+    for attempt in range(1, 51):
+        theta = float(rng.uniform(0.0, 2 * np.pi))
+        trial = vec.copy()
+        trial[0:2] = vec[0:2] + step * np.array([np.cos(theta), np.sin(theta)])
+        if ok(trial):
+            vec[:] = trial
+            return {"object": {"offset_m": pt._r(vec[0:2] - orig), "direction_deg": round(float(np.degrees(theta)), 2),
+                               "attempts": attempt}, "shift_m": round(step, 4)}
+    return {"object": {"offset_m": [0.0, 0.0], "kept": "no direction keeps it on the table"}}

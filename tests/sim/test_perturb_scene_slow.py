@@ -82,7 +82,7 @@ def test_metaworld_shifts_its_configuration_and_refuses_distractors() -> None:
             assert info["init_state_hash"] == clean.restore_trial({"trial": trial})["init_state_hash"]
             d = env.perturbation_detail()
             moved = np.array(d["object_shift=medium"]["object"]["offset_m"])
-            assert np.linalg.norm(moved) == pytest.approx(0.06, abs=1e-3)
+            assert np.linalg.norm(moved) == pytest.approx(0.06 * 0.75, abs=1e-3)  # Meta-World's scale
             obj = env.observe(cameras=())["state"][4:6]
             np.testing.assert_allclose(obj - clean.observe(cameras=())["state"][4:6], moved, atol=0.01)
             assert np.linalg.norm(d["robot_init=small"]["hand_offset_m"]) > 0
