@@ -97,6 +97,7 @@ class PreparedRun:
                 self._run_until_decided(on_result)
             else:
                 self._run(self.jobs, on_result)
+                self._note_completion()
         finally:
             self.store.release()
         return load_run(self.store.run_dir)
@@ -116,6 +117,21 @@ class PreparedRun:
             if block:
                 self._run(block, on_result)
         self.record_decision(m)
+
+    def _note_completion(self) -> None:
+        """A run stopped by ``until_decided`` and resumed without the rule: its run.json entry keeps the
+        decision and says the rest of the plan ran after it (no trials saved any more)."""
+        import json
+
+        from gdbench.protocol.store import RUN_FILE, atomic_write_text
+
+        rule = self.store.meta.get("until_decided")
+        if not rule or not self.jobs:
+            return
+        done = len(self.store.done_keys(include_errors=True))
+        rule.update({"trials_run": done, "trials_saved": max(0, rule["trials_planned"] - done),
+                     "resumed_after_decision": True})
+        atomic_write_text(self.store.run_dir / RUN_FILE, json.dumps(self.store.meta, indent=2) + "\n")
 
     def record_decision(self, block_trials: int = 0) -> Any:
         """The test over the pairs stored now, recorded in run.json (``until_decided``); returns it."""

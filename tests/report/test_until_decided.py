@@ -31,6 +31,15 @@ def test_run_until_decided_stops_early_and_records_the_decision(tmp_path: Path) 
     assert rule["run_a"] == str(a) and rule["alpha"] == 0.05 and rule["block_trials"] == 3
     lines = (tmp_path / "runs" / "B" / "episodes.jsonl").read_text().splitlines()
     assert sorted(json.loads(x)["trial"] for x in lines) == list(range(6))
+    # resumed without the rule, the rest of the plan runs and run.json says so beside the decision
+    res = CliRunner().invoke(cli, ["run", "--resume", str(tmp_path / "runs" / "B"), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "resuming" in res.output and "6 episodes already done" in res.output
+    lines = (tmp_path / "runs" / "B" / "episodes.jsonl").read_text().splitlines()
+    assert sorted(json.loads(x)["trial"] for x in lines) == list(range(9))
+    rule = json.loads((tmp_path / "runs" / "B" / "run.json").read_text())["until_decided"]
+    assert (rule["decision"], rule["pairs_used"], rule["trials_run"], rule["trials_saved"]) == ("A better", 6, 9, 0)
+    assert rule["resumed_after_decision"] is True
     bad = CliRunner().invoke(cli, ["run", "--suite", "libero_spatial", "--task", task, "--trials", "9", "--out",
                                    str(tmp_path), "--run-id", "C", "--until-decided", str(tmp_path / "nope")])
     assert bad.exit_code == 2 and not (tmp_path / "runs" / "C").exists()
