@@ -203,6 +203,9 @@ def until_decided(prepared: PreparedRun, run_a: str | os.PathLike[str], *, alpha
     return prepared
 
 
+_until_decided = until_decided  # for evaluate(), whose argument of that name shadows it
+
+
 def load_run(run_dir: str | os.PathLike[str]) -> Run:
     """A stored run (its configuration and episodes)."""
     store = RunStore.open(run_dir, repair=False)
@@ -451,7 +454,8 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
              record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
              label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None,
              shard: tuple[int, int] | None = None, executor: str = "pool", ray_address: str | None = None,
-             perturb: Iterable[str] | None = None) -> Run:
+             perturb: Iterable[str] | None = None, until_decided: str | os.PathLike[str] | None = None,
+             stopping: Mapping[str, Any] | None = None) -> Run:
     """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
 
     ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
@@ -461,11 +465,18 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
     run's own settings. ``label`` names the run's row in tables (default: the card's name with what
     tells its runs apart, see :mod:`gdbench.protocol.labels`; a resumed run keeps its own). ``perturb``:
     ``["camera=medium", "sensor=noise"]``, every episode's perturbations (trial i perturbed, paired
-    with clean trial i; a resumed run keeps its own). Returns the :class:`Run` with every stored episode.
+    with clean trial i; a resumed run keeps its own). ``until_decided`` (a finished run A of the same
+    suite, tasks and trials): stop scheduling trials once the paired sequential comparison with A is
+    decided; ``stopping`` its rule's keyword arguments (alpha, beta, effect, max_pairs, block_trials;
+    see :func:`until_decided`). Returns the :class:`Run` with every stored episode.
     """
+    if stopping and until_decided is None:
+        raise SettingError("stopping", "sets the rule of until_decided; give the run to compare with too")
     prepared = prepare_run(suite, policy, tasks=tasks, trials=trials, policy_args=policy_args,
                            policy_seed=policy_seed, workers=workers, out=out, batch=batch,
                            save_actions=save_actions, video=video, video_max=video_max, record=record,
                            resume=resume, run_id=run_id, label=label, shard=shard, executor=executor,
                            ray_address=ray_address, perturb=perturb)
+    if until_decided is not None:
+        _until_decided(prepared, until_decided, **dict(stopping or {}))
     return prepared.execute(on_result)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from gdbench.cli import cli
@@ -43,3 +44,20 @@ def test_run_until_decided_stops_early_and_records_the_decision(tmp_path: Path) 
     bad = CliRunner().invoke(cli, ["run", "--suite", "libero_spatial", "--task", task, "--trials", "9", "--out",
                                    str(tmp_path), "--run-id", "C", "--until-decided", str(tmp_path / "nope")])
     assert bad.exit_code == 2 and not (tmp_path / "runs" / "C").exists()
+
+
+def test_evaluate_until_decided_from_python(tmp_path: Path) -> None:
+    from gdbench.api import evaluate
+    from gdbench.errors import SettingError
+
+    task = "between_plate_ramekin"
+    a = make_synthetic_run(tmp_path, "A", "expert", "libero_spatial", [
+        EpisodeResult(suite="libero_spatial", suite_version="1", task=task, trial=i, seed=i, init_state_hash="",
+                      policy="scripted", policy_seed=0, success=True, steps=50) for i in range(9)])
+    run = evaluate("libero_spatial", tasks=[task], trials=9, workers=1, policy_args={"noise": 1.5}, out=tmp_path,
+                   run_id="B", until_decided=a, stopping={"block_trials": 3})
+    assert sorted(r.trial for r in run.records) == list(range(6))  # decided after two blocks of three
+    rule = json.loads((run.run_dir / "run.json").read_text())["until_decided"]
+    assert (rule["decision"], rule["trials_saved"]) == ("A better", 3)
+    with pytest.raises(SettingError, match="until_decided"):
+        evaluate("libero_spatial", tasks=[task], trials=9, out=tmp_path, run_id="C", stopping={"alpha": 0.1})
