@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -67,3 +68,26 @@ def episode_video_path(run_dir: str | os.PathLike[str], suite: str, task: str, t
 def episode_recording_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
     """The rerun recording (``.rrd``) of one episode in a run."""
     return Path(run_dir) / "recordings" / suite / task / f"{int(trial):03d}.rrd"
+
+
+def git_revision(path: str | os.PathLike[str]) -> str | None:
+    """Return the commit of the git work tree containing ``path`` (``+dirty`` if it has changes).
+
+    Returns None if ``path`` is not in a git repository, the repository has no commit yet, or git
+    is not available.
+    """
+    def run(*args: str) -> str | None:
+        try:
+            proc = subprocess.run(
+                ["git", "-C", os.fspath(path), *args],
+                capture_output=True, text=True, timeout=10, check=False,
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return proc.stdout.strip() if proc.returncode == 0 else None
+
+    rev = run("rev-parse", "--verify", "HEAD")
+    if not rev:
+        return None
+    status = run("status", "--porcelain", "--untracked-files=no")
+    return f"{rev}+dirty" if status else rev

@@ -216,8 +216,7 @@ def recorded_by() -> str:
     markers were visible in them)."""
     from importlib import metadata
 
-    from gdbench.paths import REPO_DIR
-    from gdbench.protocol.store import git_revision
+    from gdbench.paths import REPO_DIR, git_revision
 
     try:
         version = metadata.version("gdbench")

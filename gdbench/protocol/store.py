@@ -32,7 +32,6 @@ import platform
 import re
 import secrets
 import socket
-import subprocess
 import sys
 import tempfile
 import warnings
@@ -45,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gdbench.errors import RunLockedError, StoreError
+from gdbench.paths import git_revision  # run.json records it (and tests import it from here)
 
 if TYPE_CHECKING:
     from gdbench.protocol.config import RunConfig
@@ -90,29 +90,6 @@ def collect_versions(packages: list[str] | tuple[str, ...] = DEFAULT_PACKAGES) -
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-def git_revision(path: str | os.PathLike[str]) -> str | None:
-    """Return the commit of the git work tree containing ``path`` (``+dirty`` if it has changes).
-
-    Returns None if ``path`` is not in a git repository, the repository has no commit yet, or git
-    is not available.
-    """
-    def run(*args: str) -> str | None:
-        try:
-            proc = subprocess.run(
-                ["git", "-C", os.fspath(path), *args],
-                capture_output=True, text=True, timeout=10, check=False,
-            )
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return proc.stdout.strip() if proc.returncode == 0 else None
-
-    rev = run("rev-parse", "--verify", "HEAD")
-    if not rev:
-        return None
-    status = run("status", "--porcelain", "--untracked-files=no")
-    return f"{rev}+dirty" if status else rev
 
 
 def machine_info() -> dict[str, Any]:
