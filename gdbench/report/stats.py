@@ -9,13 +9,21 @@
 - :func:`holm`: Holm's (1979) step-down adjustment of a family of p-values.
 - :func:`stratified_bootstrap_mean`: a percentile bootstrap interval for the mean of per-task rates,
   resampling trials within each task (seeded: the same interval on every machine).
+- :func:`hierarchical_bootstrap_mean`: the same for the mean over training seeds, resampling the seeds
+  and then the trials within each drawn seed (ablation grids with ``seeds``).
+- :func:`sign_flip_exact`: the exact two-sided paired permutation (sign-flip) test of integer paired
+  differences; with 0/1 outcomes of one run per side it is the exact McNemar test.
+- :func:`minimum_detectable_effect`: the smallest increase over a base rate that a two-sided test at
+  ``alpha`` detects with the given power on the given trials (normal approximation, Fleiss).
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from statistics import NormalDist
 
 Z95 = 1.959963984540054
 
@@ -144,3 +152,127 @@ def stratified_bootstrap_mean(counts: Sequence[tuple[int, int]], n_boot: int = 2
     means = draws.mean(axis=1)
     lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
     return (float(lo), float(hi))
+
+
+def hierarchical_bootstrap_mean(seeds: Sequence[Sequence[tuple[int, int]]], weights: Sequence[float] | None = None,
+                                n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
+    """Two-stage percentile bootstrap interval for a mean over training seeds of (weighted) stratum rates.
+
+    ``seeds`` holds, per training seed, each stratum's ``(successes, trials)`` (a stratum: one task of
+    one suite; every seed has the same strata in the same order). A seed's rate is the weighted mean
+    of its stratum rates (``weights``, default equal; they are normalised), the estimate the mean of
+    the seed rates. Each replicate (Davison and Hinkley 1997, section 3.8: resample the clusters, then
+    within each cluster)
+
+    1. draws as many seeds as there are, with replacement, from the seeds (the variation between
+       training runs);
+    2. for each drawn seed (a seed drawn twice is resampled twice, independently) resamples the trials
+       of each stratum with replacement: for 0/1 outcomes a Binomial(trials, successes / trials) draw
+       (the variation between evaluation trials);
+    3. averages the drawn seeds' rates.
+
+    The interval is the replicates' ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles. With one
+    seed it is :func:`stratified_bootstrap_mean`'s interval (the same distribution, other draws); with
+    seeds that agree exactly only the trials vary, and it is the interval of all their trials pooled;
+    the more the seeds disagree, the wider it is. With few seeds the first stage sees only a few
+    distinct draws and tends to be too narrow (its spread is ``(S - 1) / S`` of the seeds' variance):
+    two seeds show how far apart two training runs land, not a calibrated interval over all of them.
+    A stratum with no (or only) successes in every seed adds no width: the bootstrap does not see
+    variation it never observed. Seeded (``numpy`` PCG64 from ``seed``): the same outcomes give the same
+    interval on every machine. No seeds -> ``(0, 1)``."""
+    import numpy as np
+
+    if not seeds:
+        return (0.0, 1.0)
+    shape = {len(s) for s in seeds}
+    if len(shape) != 1 or not seeds[0]:
+        raise ValueError(f"every seed needs the same, non-empty strata; got {[len(s) for s in seeds]} per seed")
+    if any(n <= 0 or not 0 <= k <= n for s in seeds for k, n in s):
+        raise ValueError(f"need 0 <= successes <= trials and trials > 0 per stratum, got {[list(s) for s in seeds]}")
+    k = np.array([[c[0] for c in s] for s in seeds], dtype=np.int64)  # (seeds, strata)
+    n = np.array([[c[1] for c in s] for s in seeds], dtype=np.int64)
+    w = np.full(k.shape[1], 1.0) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (k.shape[1],) or (w < 0).any() or w.sum() <= 0:
+        raise ValueError(f"need one non-negative weight per stratum, got {weights}")
+    w = w / w.sum()
+    rng = np.random.Generator(np.random.PCG64(seed))
+    drawn = rng.integers(0, len(seeds), size=(n_boot, len(seeds)))  # stage 1: seeds, with replacement
+    nn = n[drawn]  # (replicates, drawn seeds, strata)
+    rates = rng.binomial(nn, k[drawn] / nn) / nn  # stage 2: trials within each drawn seed and stratum
+    means = (rates @ w).mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return (float(lo), float(hi))
+
+
+def sign_flip_exact(differences: Sequence[int]) -> float:
+    """Exact two-sided p-value of the paired sign-flip (permutation) test of integer differences.
+
+    Under the null hypothesis each pair's two sides are exchangeable, so each difference ``d_i`` is as
+    likely ``-d_i``: the statistic ``T = sum d_i`` is compared with its distribution over all ``2^n``
+    sign assignments, computed exactly (the convolution of each magnitude's Binomial(count, 1/2)
+    distribution), and ``p = P(|T| >= |t|)``. Zero differences carry no information (their flips
+    change nothing). With 0/1 outcomes of one run per side the differences are -1, 0, 1 and this is
+    :func:`mcnemar_exact` (``p = 2 P(X <= min(b, c))`` for the discordant counts). No non-zero
+    difference -> 1.0."""
+    import numpy as np
+
+    mags = Counter(abs(int(d)) for d in differences if d)
+    if not mags:
+        return 1.0
+    dist = np.ones(1)  # dist[j] = P(T = j - offset), offset the largest |T| so far
+    offset = 0
+    for m, c in sorted(mags.items()):
+        # m * (2X - c) for X ~ Binomial(c, 1/2): support -m*c .. m*c in steps of 2m
+        part = np.zeros(2 * m * c + 1)
+        log_half = c * math.log(2.0)
+        for x in range(c + 1):
+            part[2 * m * x] = math.exp(math.lgamma(c + 1) - math.lgamma(x + 1) - math.lgamma(c - x + 1) - log_half)
+        dist = np.convolve(dist, part)
+        offset += m * c
+    t = abs(sum(int(d) for d in differences))
+    values = np.abs(np.arange(len(dist)) - offset)
+    return float(min(1.0, dist[values >= t].sum()))
+
+
+def normal_quantile(p: float) -> float:
+    """The standard normal quantile (``normal_quantile(0.975) = 1.95996...``)."""
+    return NormalDist().inv_cdf(p)
+
+
+def two_proportion_power(n_a: float, n_b: float, p_a: float, p_b: float, alpha: float = 0.05) -> float:
+    """Power of the two-sided test of equal rates at level ``alpha`` with ``n_a`` and ``n_b`` trials when
+    the true rates are ``p_a`` and ``p_b`` (normal approximation without continuity correction, the
+    pooled variance under the null: Fleiss, Levin and Paik 2003, section 4.2; the far tail ignored)."""
+    if n_a <= 0 or n_b <= 0:
+        return 0.0
+    delta = abs(p_b - p_a)
+    pbar = (n_a * p_a + n_b * p_b) / (n_a + n_b)
+    null_sd = math.sqrt(pbar * (1 - pbar) * (1 / n_a + 1 / n_b))
+    alt_sd = math.sqrt(p_a * (1 - p_a) / n_a + p_b * (1 - p_b) / n_b)
+    if alt_sd == 0:
+        return 1.0 if delta > normal_quantile(1 - alpha / 2) * null_sd else 0.0
+    return NormalDist().cdf((delta - normal_quantile(1 - alpha / 2) * null_sd) / alt_sd)
+
+
+def minimum_detectable_effect(n_base: float, n_variant: float, base_rate: float, alpha: float = 0.05,
+                              power: float = 0.8) -> float | None:
+    """The smallest increase ``delta`` over ``base_rate`` that the two-sided test at ``alpha`` detects with
+    ``power``, with ``n_base`` and ``n_variant`` trials (:func:`two_proportion_power`, solved by bisection
+    to 1e-6); None when not even a variant at 100% would be detected that often.
+
+    It treats the two sides as independent samples: for paired trials whose outcomes agree more often
+    than chance (the same scene is easy or hard for both) the paired test needs fewer trials, so this is
+    an upper bound on the paired test's MDE. Textbook check: 388 trials per arm detect 50% -> 60%
+    (Fleiss' formula without continuity correction gives n = 387.3)."""
+    if not 0.0 <= base_rate <= 1.0:
+        raise ValueError(f"base_rate must lie in [0, 1], got {base_rate}")
+    if two_proportion_power(n_base, n_variant, base_rate, 1.0, alpha) < power:
+        return None
+    lo, hi = 0.0, 1.0 - base_rate
+    while hi - lo > 1e-6:
+        mid = (lo + hi) / 2
+        if two_proportion_power(n_base, n_variant, base_rate, base_rate + mid, alpha) >= power:
+            hi = mid
+        else:
+            lo = mid
+    return hi
