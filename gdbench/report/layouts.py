@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
-from gdbench.report.ablation import Grid
+from gdbench.report.ablation import ALPHA, AVERAGE, POWER, Grid, PairedTest, SeedCell, TrainedRun, data_digest
 from gdbench.report.aggregate import Aggregates, Stats, pooled
 from gdbench.report.benchmarks import (
     LIBERO_PRO,
@@ -45,7 +46,7 @@ from gdbench.report.benchmarks import (
 )
 from gdbench.report.compare import Comparison
 from gdbench.report.load import Protocol, Reference, RunEpisode, load_reference
-from gdbench.report.table import Cell, Row, Table, mark_best, pct
+from gdbench.report.table import Cell, Row, Table, mark_best, pct, points
 
 # ----------------------------------------------------------------------------- notes and helpers
 
@@ -338,20 +339,93 @@ def suite_data_table(agg: Aggregates) -> Table:
 
 # ----------------------------------------------------------------------------- ablation grid
 
+GRID_BOLD_NOTE = ("bold (Markdown, LaTeX): significantly better than the base ({base}) in the paired test on the same "
+                  "trials, after Holm's correction across the variants (two-sided alpha {alpha}); never the best mean "
+                  "alone. The rows 'vs {base}' give each difference and its Holm-adjusted p")
+GRID_NO_BASE_NOTE = ("no paired tests and nothing bold: the spec has no base variant (train = \"base\", or a variant "
+                     "named base) to test the others against")
+GRID_SEEDED_NOTE = ("each cell: the mean over training seeds of the seed's success rate (each seed the mean of its "
+                    "tasks' rates; the Average the mean of the suites), its 95% hierarchical bootstrap interval (seeds "
+                    "resampled, then trials within each seed and task) and (seeds x trials per seed)")
+GRID_SINGLE_NOTE = ("each suite: the success rate with its 95% Wilson interval and (trials); Average: the mean of "
+                    "the suite rates with a stratified bootstrap 95% interval (trials resampled within each task)")
+TEST_NOTE = ("paired test: each scene (task, trial: the same frozen scene in every run) compares the variant's success "
+             "fraction over its seeds with the base's; exact two-sided sign-flip test (with one seed each: exact "
+             "McNemar), Holm across the variants of each row; it conditions on the trained checkpoints (the spread "
+             "between training seeds is in the cells' intervals). MDE: the smallest increase over the base rate "
+             "detected with power {power} at two-sided alpha {alpha} with these trials (independent-arms normal "
+             "approximation: an upper bound for paired trials)")
+
+
+def _seeded_text(cell: SeedCell | None) -> str:
+    if cell is None:
+        return "-"
+    lo, hi = cell.interval
+    per = cell.trials // len(cell.seeds)
+    n = f"{len(cell.seeds)}x{per}" if per * len(cell.seeds) == cell.trials else f"{len(cell.seeds)} seeds, {cell.trials}"
+    return f"{pct(cell.mean)} [{pct(lo)}, {pct(hi)}] ({n})"
+
+
+def _single_text(stats: Stats | None) -> str:
+    if stats is None or not stats.trials:
+        return "-"
+    lo, hi = stats.ci
+    return f"{pct(stats.rate)} [{pct(lo)}, {pct(hi)}] ({stats.trials})"
+
+
+def _grid_cell(g: Grid, variant: str, scope: str, text: str) -> Cell:
+    """A grid cell, bold where the variant is significantly better than the base on this scope."""
+    t = g.tests.get((variant, scope))
+    return Cell(text=text, best=t is not None and t.better)
+
+
+def _test_text(t: PairedTest | None) -> str:
+    if t is None:
+        return "-"
+    return f"{points(t.difference)} (p={t.p_holm:.2g})"
+
 
 def grid_table(g: Grid) -> Table:
-    """The grid as the paper prints it: the switches as check/cross rows, one column per variant,
-    the measured rate per suite, their average (best in bold) and the reported average."""
+    """The grid as the paper prints it: the switches as check/cross rows (and what ``--train`` trains),
+    one column per variant, per suite the measured rate (with seeds: the mean over seeds with its
+    hierarchical interval), their average, the paired test against the base per suite, and the
+    reported average. Bold only where a variant is significantly better than the base (after Holm)."""
     spec, variants = g.spec, g.spec.variants
     rows = [Row(sw, [Cell(mark=sw in v.on) for v in variants]) for sw in spec.switches]
+    if any(v.train for v in variants):
+        rows.append(Row("Trained as", [Cell(text=v.train or "-") for v in variants]))
     for i, s in enumerate(spec.suites):
-        rows.append(Row(suite_title(s), [Cell(stats=g.rates.get((v.name, s))) for v in variants],
-                        section="" if i == 0 else None))
+        cells = [_grid_cell(g, v.name, s, _seeded_text(g.cells.get((v.name, s))) if g.seeded
+                            else _single_text(g.rates.get((v.name, s)))) for v in variants]
+        rows.append(Row(suite_title(s), cells, section="" if i == 0 else None))
     if len(spec.suites) > 1:
-        avgs = [g.average(v.name) for v in variants]
-        best = mark_best(avgs, [True] * len(avgs))
-        rows.append(Row("Average", [Cell(mean=a, best=b) for a, b in zip(avgs, best, strict=True)]))
-    notes = suite_notes(list(spec.suites))
+        cells = []
+        for v in variants:
+            cell = g.cells.get((v.name, AVERAGE))
+            text = _seeded_text(cell) if g.seeded or cell is None else \
+                f"{pct(cell.mean)} [{pct(cell.interval[0])}, {pct(cell.interval[1])}]"
+            cells.append(_grid_cell(g, v.name, AVERAGE, text))
+        rows.append(Row("Average", cells))
+    notes = [GRID_SEEDED_NOTE if g.seeded else GRID_SINGLE_NOTE]
+    if g.base is not None:
+        scopes = [*spec.suites, *([AVERAGE] if len(spec.suites) > 1 else [])]
+        for i, scope in enumerate(scopes):
+            title = scope if scope == AVERAGE else suite_title(scope)
+            rows.append(Row(f"vs {g.base}: {title}", [Cell(text="base" if v.name == g.base else
+                                                          _test_text(g.tests.get((v.name, scope)))) for v in variants],
+                            section=f"Paired test against {g.base}: difference in points (Holm-adjusted p)"
+                            if i == 0 else None))
+        notes.append(GRID_BOLD_NOTE.format(base=g.base, alpha=ALPHA))
+        notes.append(TEST_NOTE.format(power=POWER, alpha=ALPHA))
+        mdes = sorted({round(100 * t.mde, 1) for (v, scope), t in g.tests.items() if t.mde is not None
+                       and scope == scopes[-1]})
+        if mdes:
+            shown = f"{mdes[0]:.1f}" if len(mdes) == 1 else f"{mdes[0]:.1f}-{mdes[-1]:.1f}"
+            notes.append(f"minimum detectable effect on {scopes[-1]}: {shown} points (see the tests table)")
+    else:
+        notes.append(GRID_NO_BASE_NOTE)
+    notes += suite_notes(list(spec.suites))
+    notes += g.notes
     if g.reported and _comparable(spec.suites):
         rows.append(Row("Reported average", [Cell(reported=g.reported.get(v.name)) for v in variants]))
     elif g.reported:  # published numbers of the official benchmark never sit beside gdbench's own scenes
@@ -359,6 +433,159 @@ def grid_table(g: Grid) -> Table:
                      "and this grid ran on suites not comparable with it")
     return Table(f"ablation_{spec.name}", f"Ablation {spec.name}", "", [v.name for v in variants], rows,
                  notes, align="l" + "c" * len(variants))
+
+
+TESTS_COLUMNS = ["variant", "pairs", "seeds", "base_seeds", "base_rate", "variant_rate", "difference", "p",
+                 "p_holm", "mde", "result", "unpaired"]
+
+
+def grid_tests_table(g: Grid) -> Table | None:
+    """Every paired test of the grid: per scope (suite, Average) and variant the paired scenes, the seeds
+    of each side, both rates on those scenes, the difference (points), p, Holm's p, the minimum
+    detectable effect (points) and the outcome; None without a base or tests."""
+    if not g.tests:
+        return None
+    scopes = [*g.spec.suites, AVERAGE]
+    rows = []
+    for scope in scopes:
+        for v in g.spec.variants:
+            t = g.tests.get((v.name, scope))
+            if t is None:
+                continue
+            result = "better" if t.better else "worse" if t.significant else "not significant"
+            cells = [v.name, str(t.pairs), str(t.seeds_variant), str(t.seeds_base), pct(t.base_rate),
+                     pct(t.variant_rate), points(t.difference), f"{t.p_value:.4g}", f"{t.p_holm:.4g}",
+                     "-" if t.mde is None else pct(t.mde), result, str(t.unpaired)]
+            rows.append(Row(scope, [Cell(text=c) for c in cells]))
+    return Table(f"ablation_{g.spec.name}_tests", f"Ablation {g.spec.name}: paired tests against {g.base}", "scope",
+                 TESTS_COLUMNS, rows, [TEST_NOTE.format(power=POWER, alpha=ALPHA),
+                                       ("rates and difference in percent / points on the paired scenes; mde in points "
+                                       "('-': not even a variant at 100% would be detected); unpaired: scenes some "
+                                       "seed of either side lacks, left out")],
+                 align="ll" + "r" * (len(TESTS_COLUMNS) - 1))
+
+
+GRID_DATA_COLUMNS = ["scope", "seeds", "trials", "mean", "ci_low", "ci_high", "seed_rates", "successes", "errors",
+                     "base", "pairs", "difference", "p", "p_holm", "mde", "better"]
+
+
+def grid_data_table(g: Grid) -> Table:
+    """``grid_data``: every number of the grid, one row per variant and scope (suite, Average): the seeds
+    used, trials, the mean over seeds with its interval and each seed's rate (percent), the pooled
+    successes and errors (suites), and the paired test against the base (empty for the base itself)."""
+    rows = []
+    for v in g.spec.variants:
+        for scope in [*g.spec.suites, AVERAGE]:
+            cell, stats, t = g.cells.get((v.name, scope)), g.rates.get((v.name, scope)), g.tests.get((v.name, scope))
+            if cell is None and stats is None:
+                continue
+            seeds = "" if cell is None else " ".join("-" if s is None else str(s) for s in cell.seeds)
+            values = [scope, seeds, "" if cell is None else str(cell.trials), "" if cell is None else pct(cell.mean),
+                      "" if cell is None else pct(cell.interval[0]), "" if cell is None else pct(cell.interval[1]),
+                      "" if cell is None else " ".join(pct(r) for r in cell.seed_rates),
+                      "" if stats is None else str(stats.successes), "" if stats is None else str(stats.errors),
+                      g.base or ""]
+            values += ["", "", "", "", "", ""] if t is None else [
+                str(t.pairs), points(t.difference), f"{t.p_value:.6g}", f"{t.p_holm:.6g}",
+                "" if t.mde is None else pct(t.mde), "1" if t.better else "0"]
+            rows.append(Row(v.name, [Cell(text=x) for x in values]))
+    return Table("grid_data", "", "variant", GRID_DATA_COLUMNS, rows)
+
+
+def _short(value: Any, n: int = 12) -> str:
+    if value is None:
+        return "-"
+    text = str(value)
+    return text if value in (None, "", "unknown") or len(text) <= n else text[:n]
+
+
+def _number(value: Any, fmt: str) -> str:
+    return format(value, fmt) if isinstance(value, int | float) and not isinstance(value, bool) else str(value)
+
+
+def _losses(final: Any) -> str:
+    if not isinstance(final, dict):
+        return str(final)
+    return ", ".join(f"{k} {_number(v, '.4g')}" for k, v in final.items())
+
+
+def _recorded_by(data: Any) -> str:
+    if not isinstance(data, list):
+        return "unknown"
+    seen = dict.fromkeys(str(d.get("recorded_by", "unknown")) for d in data if isinstance(d, dict))
+    return "; ".join(seen) or "unknown"
+
+
+def _noise(data: Any) -> str:
+    if not isinstance(data, list):
+        return "unknown"
+    return "; ".join(dict.fromkeys(_number(d.get("action_noise", "unknown"), "g") for d in data if isinstance(d, dict)))
+
+
+PROVENANCE_COLUMNS = ["seed", "checkpoint_sha256", "code_commit", "data", "demos", "recorded_by", "action_noise",
+                      "action_steps", "stage1_steps", "wall_time_s", "device", "eval_weights", "final_losses",
+                      "checkpoint"]
+
+
+def provenance_table(trained: list[TrainedRun]) -> Table | None:
+    """One row per trained variant x seed: the checkpoint's hash, the code commit that trained it, the
+    data (one digest of every demo and sidecar hash; the files in :func:`provenance_data_table`), who
+    recorded the demos and with what action noise, the budget (action-loss and Stage I steps, wall
+    time, device), the evaluation weights and the final losses; notes where the variants differ in
+    what a fair comparison holds equal. Hashes and commits shortened to 12 characters."""
+    if not trained:
+        return None
+    rows = []
+    for t in trained:
+        data = t.get("data")
+        demos = sum(int(d.get("demos", 0)) for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int)) \
+            if isinstance(data, list) else "unknown"
+        cells = ["-" if t.seed is None else str(t.seed), _short(t.get("checkpoint_sha256")),
+                 _short(t.get("code_commit")),
+                 f"{data_digest(data)} ({len(data)} files)" if isinstance(data, list) else "unknown", str(demos),
+                 _recorded_by(data), _noise(data), _number(t.get("action_steps"), "d"),
+                 _number(t.get("stage1_steps"), "d"), _number(t.get("wall_time_s"), ".0f"), str(t.get("device")),
+                 str(t.get("eval_weights")), _losses(t.get("final_losses")), t.checkpoint]
+        rows.append(Row(t.variant, [Cell(text=c) for c in cells]))
+    notes = [("data: one digest of every demo file's and sidecar file's sha256 (equal digests: the same demos); "
+              "wall_time_s: training wall time; final_losses: each loss term at the end of training (the mean of its "
+              "last logged steps)")]
+    changed = [t.label for t in trained if t.changed]
+    if changed:
+        notes.append(f"the checkpoint of {', '.join(changed)} has changed since it was evaluated (another hash): this "
+                     f"table shows what the runs recorded, the evaluated checkpoint; its loss curve is not plotted")
+    missing = [t.label for t in trained if not t.provenance]
+    if missing:
+        notes.append(f"no provenance recorded for {', '.join(missing)} (a run made before ablate recorded it, or "
+                     f"gdbench.models.gaussiandream.provenance missing): 'unknown'")
+    for key, what in (("action_steps", "action-loss steps (unequal budgets)"), ("data", "training data"),
+                      ("eval_weights", "evaluation weights"), ("code_commit", "code commits"),
+                      ("model_config", "model configurations"), ("device", "devices")):
+        values = {data_digest(t.get(key)) if key == "data" else repr(t.get(key)) for t in trained if t.provenance}
+        if len(values) > 1:
+            notes.append(f"the variants differ in {what}: compare them with care")
+    return Table("provenance", "Provenance of the trained checkpoints", "variant", PROVENANCE_COLUMNS, rows, notes,
+                 align="l" * (len(PROVENANCE_COLUMNS) + 1))
+
+
+def provenance_data_table(trained: list[TrainedRun]) -> Table | None:
+    """The demo files each trained variant x seed read: file, sha256, demos, sidecars' sha256, who
+    recorded it and with what action noise (hashes shortened to 12 characters)."""
+    rows = []
+    for t in trained:
+        data = t.get("data")
+        for d in data if isinstance(data, list) else []:
+            if isinstance(d, dict):
+                cells = ["-" if t.seed is None else str(t.seed), str(d.get("file", "unknown")),
+                         _short(d.get("sha256", "unknown")), str(d.get("demos", "unknown")),
+                         _short(d.get("sidecars_sha256", "unknown")), str(d.get("recorded_by", "unknown")),
+                         _number(d.get("action_noise", "unknown"), "g")]
+                rows.append(Row(t.variant, [Cell(text=c) for c in cells]))
+    if not rows:
+        return None
+    return Table("provenance_data", "Training data of the trained checkpoints", "variant",
+                 ["seed", "file", "sha256", "demos", "sidecars_sha256", "recorded_by", "action_noise"], rows,
+                 align="l" * 8)
 
 
 def _comparable(suites: tuple[str, ...] | list[str]) -> bool:

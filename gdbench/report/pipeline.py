@@ -12,15 +12,19 @@ from pathlib import Path
 from typing import Any
 
 from gdbench.errors import ReportError, count
-from gdbench.report.ablation import AblationSpec, grid
+from gdbench.report.ablation import AblationSpec, TrainedRun, grid
 from gdbench.report.aggregate import Aggregates, aggregate
 from gdbench.report.benchmarks import PRO_TABLE, TABLE1S
 from gdbench.report.compare import compare_runs
 from gdbench.report.layouts import (
     comparison_summary,
     comparison_table,
+    grid_data_table,
     grid_table,
+    grid_tests_table,
     paper_tables,
+    provenance_data_table,
+    provenance_table,
     suite_data_table,
     suite_table,
     task_data_table,
@@ -134,12 +138,66 @@ def compare_report(run_a: str, run_b: str, runs_root: Path, out_dir: Path | None
     return Report(text, written)
 
 
-def ablation_report(spec: AblationSpec, run_dirs: list[Path], out_dir: Path, reference_dir: Path | None) -> Report:
-    """The grid of an ablation from its runs: printed, and ``grid.{csv,md,tex}`` in ``out_dir``."""
-    table = grid_table(grid(spec, aggregate(episodes_of(load_runs(run_dirs))), reference_dir))
-    written = write_files(out_dir, {"grid.csv": to_csv(table), "grid.md": to_markdown(table),
-                                    "grid.tex": to_latex(table)})
-    return Report(to_text(table), written)
+def ablation_report(spec: AblationSpec, run_dirs: list[Path], out_dir: Path, reference_dir: Path | None,
+                    provenance: dict[str, dict[str, Any]] | None = None, plot: bool = True) -> Report:
+    """The grid of an ablation from its runs, printed with its paired tests and the provenance of its
+    trained checkpoints, and written into ``out_dir``: ``grid.{csv,md,tex}``, ``grid_data.csv`` (every
+    number), ``grid_tests.{csv,md,tex}`` (with a base variant), and for natively trained variants
+    ``provenance.{csv,md,json}``, ``provenance_data.{csv,md}``, ``losses.csv`` and ``losses.{png,pdf}``
+    (with ``plot``). ``provenance``: per checkpoint path, what the caller read from the checkpoint, for
+    runs whose ``run.json`` does not record it."""
+    from gdbench.report.ablation import run_metas, trained_runs
+
+    g = grid(spec, episodes_of(load_runs(run_dirs)), reference_dir)
+    table, tests = grid_table(g), grid_tests_table(g)
+    files = {"grid.csv": to_csv(table), "grid.md": to_markdown(table), "grid.tex": to_latex(table),
+             "grid_data.csv": to_csv(grid_data_table(g))}
+    text = to_text(table)
+    if tests is not None:
+        files |= {"grid_tests.csv": to_csv(tests), "grid_tests.md": to_markdown(tests), "grid_tests.tex": to_latex(tests)}
+        text += "\n" + to_text(tests)
+    trained = trained_runs(spec, run_metas(run_dirs), provenance)
+    prov, data = provenance_table(trained), provenance_data_table(trained)
+    if prov is not None:
+        files |= {"provenance.csv": to_csv(prov), "provenance.md": to_markdown(prov),
+                  "provenance.json": json.dumps(provenance_json(trained), indent=1, default=str) + "\n",
+                  "losses.csv": losses_csv(trained)}
+        text += "\n" + to_text(prov)
+    if data is not None:
+        files |= {"provenance_data.csv": to_csv(data), "provenance_data.md": to_markdown(data)}
+    written = write_files(out_dir, files)
+    if plot and any(isinstance(t.get("history"), list) and t.get("history") for t in trained):
+        from gdbench.report.ablation_plot import plot_losses  # matplotlib only when plotting
+
+        written += plot_losses(trained, out_dir)
+    return Report(text, written)
+
+
+def provenance_json(trained: list[TrainedRun]) -> list[dict[str, Any]]:
+    """Each trained variant x seed's provenance without its loss history (``losses.csv`` holds that)."""
+    return [{"variant": t.variant, "seed": t.seed, "checkpoint": t.checkpoint,
+             **{k: v for k, v in t.provenance.items() if k != "history"}} for t in trained]
+
+
+LOSS_COLUMNS = ("step", "loss", "action", "gd", "lr")
+
+
+def losses_csv(trained: list[TrainedRun]) -> str:
+    """Every logged training step of every trained variant x seed: variant, seed and
+    :data:`LOSS_COLUMNS` (empty where a step did not log the term: no action loss in Stage I, no
+    Gaussian loss for the base)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["variant", "seed", *LOSS_COLUMNS])
+    for t in trained:
+        history = t.get("history")
+        for h in history if isinstance(history, list) else []:
+            if isinstance(h, dict):
+                w.writerow([t.variant, "" if t.seed is None else t.seed, *(h.get(k, "") for k in LOSS_COLUMNS)])
+    return buf.getvalue()
 
 
 def robustness_report(paths: list[Path], out_dir: Path, reference_dir: Path | None, per_task: bool = False,

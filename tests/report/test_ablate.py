@@ -15,7 +15,6 @@ import pytest
 
 from gdbench.paths import REPO_DIR, ablations_dir, reference_dir
 from gdbench.report.ablation import AblationSpecError, grid, load_spec
-from gdbench.report.aggregate import aggregate
 from gdbench.report.layouts import grid_table
 from gdbench.report.render import latex_document, to_csv, to_latex
 
@@ -38,8 +37,9 @@ def test_example_ablation_runs_resumes_and_prints_the_grid(tmp_path: Path) -> No
     assert list(rows["Large noise"].values()) == ["Large noise", "0", "0", "1"]
     assert "LIBERO-Spatial" not in rows  # gdbench's procedural scenes are not named as LIBERO's suite
     clean = rows["libero_spatial (procedural)"]["clean"]
-    assert clean == "100.0 (2)"  # the expert without noise solves the slice
-    assert rows["libero_spatial (procedural)"]["very_noisy"] == "0.0 (2)"  # std 1.5 on every arm action: hopeless
+    assert clean == "100.0 [34.2, 100.0] (2)"  # the expert without noise solves the slice (Wilson interval)
+    assert rows["libero_spatial (procedural)"]["very_noisy"] == "0.0 [0.0, 65.8] (2)"  # std 1.5 on every arm action
+    assert "no base variant" in (out / "grid.md").read_text()  # no variant is the base: no tests, nothing bold
     md = (out / "grid.md").read_text()
     assert "| Action noise | ✗ | ✓ | ✓ |" in md
     assert "not comparable with published LIBERO numbers" in md
@@ -51,7 +51,7 @@ def test_example_ablation_runs_resumes_and_prints_the_grid(tmp_path: Path) -> No
     assert (out / "grid.csv").read_text() == before
     r = gdbench("ablate", "--spec", "example_noise", "--suite", "libero_spatial", "--report-only", "--out",
                 str(tmp_path))
-    assert r.returncode == 0 and "100.0 (2)" in r.stdout
+    assert r.returncode == 0 and "100.0 [34.2, 100.0] (2)" in r.stdout
     s = gdbench("ablate", "--spec", "example_noise", "--suite", "libero_spatial", "--task", "on_stove",
                 "--trials", "3", "--out", str(tmp_path))
     assert s.returncode == 2 and "exists with trials=2" in s.stderr
@@ -59,24 +59,28 @@ def test_example_ablation_runs_resumes_and_prints_the_grid(tmp_path: Path) -> No
 
 def test_the_papers_spec_and_its_reported_averages() -> None:
     spec = load_spec(ablations_dir() / "gaussiandream_libero.toml")
-    assert [v.name for v in spec.variants] == ["A", "B", "C", "D", "full"]
+    assert [v.name for v in spec.variants] == ["base", "A", "B", "C", "D", "full"]
     assert spec.switches == ("Current Reconstruction", "Future Prediction", "Rendering Branch", "Depth Branch")
-    assert {v.policy for v in spec.variants} == {"gaussiandream"}
-    assert spec.variants[0].on == ("Current Reconstruction",) and len(spec.variants[4].on) == 4
-    g = grid(spec, aggregate([]), reference_dir())
+    assert [v.policy for v in spec.variants] == ["pi05"] + ["gaussiandream"] * 5
+    assert spec.variants[0].on == () and spec.variants[1].on == ("Current Reconstruction",)
+    assert len(spec.variants[5].on) == 4 and spec.base is spec.variants[0]
+    g = grid(spec, [], reference_dir())
     assert g.reported == pytest.approx({"A": 0.970, "B": 0.973, "C": 0.975, "D": 0.972, "full": 0.984})
     header, *rows = csv.reader(to_csv(grid_table(g)).splitlines())
-    assert header == ["row", "A", "B", "C", "D", "full"]
-    assert rows[0] == ["Current Reconstruction", "1", "1", "1", "1", "1"]
-    assert rows[1] == ["Future Prediction", "0", "0", "1", "1", "1"]
-    assert rows[-1] == ["Reported average", "97.0", "97.3", "97.5", "97.2", "98.4"]
-    assert rows[-2][0] == "Average" and set(rows[-2][1:]) == {"-"}  # nothing measured yet
+    assert header == ["row", "base", "A", "B", "C", "D", "full"]
+    by_label = {r[0]: r[1:] for r in rows}
+    assert rows[0] == ["Current Reconstruction", "0", "1", "1", "1", "1", "1"]
+    assert rows[1] == ["Future Prediction", "0", "0", "0", "1", "1", "1"]
+    assert by_label["Trained as"] == ["base", "A", "B", "C", "D", "full"]
+    assert rows[-1] == ["Reported average", "-", "97.0", "97.3", "97.5", "97.2", "98.4"]
+    assert set(by_label["Average"]) == {"-"}  # nothing measured yet
+    assert by_label["vs base: Average"] == ["base", "-", "-", "-", "-", "-"]  # no tests without runs
 
 
 def test_reported_averages_never_sit_beside_procedural_suites() -> None:
     spec = dataclasses.replace(load_spec(ablations_dir() / "gaussiandream_libero.toml"),
                                suites=("libero_spatial", "libero_object"))
-    table = grid_table(grid(spec, aggregate([]), reference_dir()))
+    table = grid_table(grid(spec, [], reference_dir()))
     assert "Reported average" not in [r.label for r in table.rows]
     assert any("reported averages are not shown" in n for n in table.notes)
 
@@ -84,7 +88,7 @@ def test_reported_averages_never_sit_beside_procedural_suites() -> None:
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no LaTeX engine (make setup installs one)")
 def test_grid_latex_compiles(tmp_path: Path) -> None:
     spec = load_spec(ablations_dir() / "gaussiandream_libero.toml")
-    (tmp_path / "grid.tex").write_text(latex_document([to_latex(grid_table(grid(spec, aggregate([]), reference_dir())))]))
+    (tmp_path / "grid.tex").write_text(latex_document([to_latex(grid_table(grid(spec, [], reference_dir())))]))
     p = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "grid.tex"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120, check=False)
     assert p.returncode == 0, p.stdout[-2000:]
