@@ -242,26 +242,36 @@ def merge(runs: tuple[str, ...], out: str | None, run_id: str | None) -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
 @click.option("--report-only", is_flag=True, help="Only build the grid from the runs that exist.")
 @click.option("--train", "train_variants", is_flag=True,
-              help="Train every variant natively first (gdbench train on --data, the same seed and steps; the "
-                   "variant's switches pick the objective), then evaluate its checkpoint in-process.")
+              help="Train every variant (and, with the spec's seeds, every seed) natively first (gdbench train on "
+                   "--data, the same steps; the variant's train kind, else its switches, picks the objective), then "
+                   "evaluate its checkpoint in-process.")
 @click.option("--data", "data_dir", type=click.Path(exists=True), help="With --train: the demos folder.")
 @click.option("--steps", type=int, default=3000, show_default=True, callback=positive,
               help="With --train: optimiser steps per variant.")
 @click.option("--threads", type=int, default=1, show_default=True, callback=positive,
               help="With --train: torch CPU threads.")
+@click.option("--device", help="With --train: where to train (cpu, cuda, cuda:N, mps; default cpu); checked before "
+              "anything runs.")
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
               help="With --train: override a model size of the small preset (JSON value).")
 @click.pass_context
 def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: tuple[str, ...], trials: int | None,
            workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
-           steps: int, threads: int, model_sets: tuple[str, ...]) -> None:
-    """Run (or resume) every variant of an ablation spec and print the grid as the paper does."""
+           steps: int, threads: int, model_sets: tuple[str, ...], device: str | None = None) -> None:
+    """Run (or resume) every variant of an ablation spec and print the grid as the paper does.
+
+    With ``seeds = [...]`` in the spec each variant runs once per seed (trained per seed with --train):
+    the grid shows the mean over seeds with a hierarchical bootstrap interval, and each variant's
+    paired test against the base on the same trials (Holm across the variants); the provenance and
+    loss curves of trained checkpoints are printed and written beside it."""
     from gdbench.errors import GdbenchError
     from gdbench.paths import ablations_dir, reference_dir
     from gdbench.protocol.store import RunStore
     from gdbench.report.ablation import load_spec
     from gdbench.report.pipeline import ablation_report
 
+    if device is not None and not train_variants:
+        raise click.UsageError("--device chooses where --train trains; give --train too (evaluation runs on the CPU)")
     path = Path(spec_name)
     if path.suffix != ".toml":
         path = ablations_dir() / f"{spec_name}.toml"
@@ -277,40 +287,126 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
     spec = dataclasses.replace(spec, suites=tuple(suites) or spec.suites, tasks=tuple(tasks) or spec.tasks,
                                trials=trials or spec.trials)
     root = Path(out) if out else results_dir()
-    if train_variants and not report_only:
+    training = train_variants and not report_only
+    model_cfg = None
+    if training:
         if not data_dir:
             raise click.BadParameter("--train needs --data DIR (demos from gdbench demos + gdbench sidecars)",
                                      param_hint="--data")
+        from gdbench.cli.training import check_device
+
+        device = check_device(device or "cpu")  # before any training or evaluation starts
         model_cfg = model_config("small", model_sets)
-        spec = dataclasses.replace(spec, variants=tuple(
-            train_ablation_variant(spec.name, v, Path(data_dir), root, steps, threads, model_cfg)
-            for v in spec.variants))
     run_dirs = []
-    for v in spec.variants:
-        for suite in spec.suites:
-            rdir = root / "runs" / spec.run_id(v.name, suite)
-            if report_only:
-                if (rdir / "run.json").is_file():
-                    run_dirs.append(rdir)
-                continue
-            click.echo(f"== {spec.name}: variant {v.name} on {suite}")
-            if (rdir / "run.json").is_file():
-                cfg = RunStore.open(rdir, repair=False).run_config  # read only: never repairs a run being written
-                want_tasks = tuple(spec.tasks) if spec.tasks else None
-                if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
-                    raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
-                                       f"ablation asks for other ones. Delete that run or choose another --out")
-                ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb)
-            else:
-                ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
-                           policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
-                           policy_seed=v.seed, workers=workers, out=str(root), run_id=rdir.name,
-                           label=spec.label(v.name), perturb=v.perturb)
-            run_dirs.append(rdir)
+    for v0 in spec.variants:
+        for seed in spec.run_seeds():
+            v = v0
+            if training:
+                v = train_ablation_variant(spec.name, v0, Path(data_dir or "."), root, steps, threads, model_cfg,
+                                           device=device or "cpu", seed=seed)
+            for suite in spec.suites:
+                rdir = root / "runs" / spec.run_id(v.name, suite, seed)
+                if report_only:
+                    if (rdir / "run.json").is_file():
+                        run_dirs.append(rdir)
+                    continue
+                click.echo(f"== {spec.name}: variant {v.name}" + ("" if seed is None else f" seed {seed}") +
+                           f" on {suite}")
+                resume = (rdir / "run.json").is_file()
+                if resume:
+                    cfg = RunStore.open(rdir, repair=False).run_config  # read only: never repairs a run being written
+                    want_tasks = tuple(spec.tasks) if spec.tasks else None
+                    if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
+                        raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
+                                           f"ablation asks for other ones. Delete that run or choose another --out")
+                try:
+                    if resume:
+                        ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb)
+                    else:
+                        ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
+                                   policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
+                                   policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
+                                   run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb)
+                finally:  # also when the run stops on episode errors: its checkpoint is what it evaluated
+                    record_provenance(rdir)
+                run_dirs.append(rdir)
     if not run_dirs:
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
                            f"{spec_name}` first")
-    click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir()).output, nl=False)
+    click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir(),
+                               provenance=native_provenance(run_dirs)).output, nl=False)
+
+
+def _native_checkpoint(meta: dict[str, Any]) -> Path | None:
+    """The checkpoint a run of the gaussiandream-native card evaluated (None for any other run)."""
+    from gdbench.report.ablation import NATIVE_CARD
+
+    cfg = meta.get("config", {})
+    ckpt = (cfg.get("policy_params") or {}).get("checkpoint")
+    return Path(str(ckpt)) if ckpt and Path(str(cfg.get("policy_card", ""))).stem == NATIVE_CARD else None
+
+
+def _provenance_of(ckpt: Path) -> dict[str, Any] | None:
+    """The checkpoint's provenance (gdbench.models.gaussiandream.provenance), or None when it cannot be
+    read here (the module missing, the folder gone or not a checkpoint), with a warning."""
+    try:
+        from gdbench.models.gaussiandream.provenance import provenance
+    except ImportError:
+        click.echo(f"warning: no provenance for {ckpt}: gdbench.models.gaussiandream.provenance is not available",
+                   err=True)
+        return None
+    from gdbench.errors import GdbenchError
+
+    try:
+        return provenance(ckpt)
+    except (GdbenchError, OSError, ValueError) as e:
+        click.echo(f"warning: no provenance for {ckpt}: {e}", err=True)
+        return None
+
+
+def record_provenance(rdir: Path) -> None:
+    """Record in a native run's ``run.json`` (``provenance``) the provenance of the checkpoint it evaluated:
+    its hash, the code and data that trained it, its budget and final losses (the per-step history stays
+    in the checkpoint's checkpoint.json). Under the run's writer lock; a run another process is writing,
+    or any other run, is left alone."""
+    from gdbench.errors import RunLockedError, StoreError
+    from gdbench.protocol.store import RUN_FILE, RunStore, atomic_write_text
+
+    if not (rdir / RUN_FILE).is_file():
+        return
+    try:
+        store = RunStore.open(rdir, repair=False, lock=True)
+    except RunLockedError:
+        return
+    except StoreError as e:
+        click.echo(f"warning: cannot record provenance in {rdir}: {e}", err=True)
+        return
+    try:
+        ckpt = _native_checkpoint(store.meta)
+        prov = _provenance_of(ckpt) if ckpt is not None else None
+        record = None if prov is None else {k: v for k, v in prov.items() if k != "history"}  # curves: in the checkpoint
+        if record is not None and store.meta.get("provenance") != record:
+            store.meta["provenance"] = record
+            atomic_write_text(rdir / RUN_FILE, json.dumps(store.meta, indent=2, default=str) + "\n")
+    finally:
+        store.release()
+
+
+def native_provenance(run_dirs: list[Path]) -> dict[str, dict[str, Any]]:
+    """Per checkpoint path, the provenance of the checkpoint each native run evaluated, read now: for runs
+    whose run.json does not record it (made before ablate recorded it, or by ``gdbench run``), and for the
+    loss curves (run.json holds none)."""
+    from gdbench.protocol.store import RunStore
+
+    out: dict[str, dict[str, Any]] = {}
+    for rdir in run_dirs:
+        ckpt = _native_checkpoint(RunStore.open(rdir, repair=False).meta)
+        if ckpt is None or str(ckpt) in out:
+            continue
+        prov = _provenance_of(ckpt)
+        if prov is not None:
+            out[str(ckpt)] = prov
+    return out
 
 
 def _checked_perturbations(spec: Any, suites: tuple[str, ...], report_only: bool) -> Any:
