@@ -460,11 +460,12 @@ class TrainedRun:
 
 
 def data_digest(data: Any) -> str:
-    """One short hash of the training data (each file's demo and sidecar hashes, in file order):
-    variants trained on the same demos share it; ``unknown`` when the data were not recorded."""
+    """One short hash of the demo files a checkpoint trained on (each file's sha256, in file order):
+    variants trained on the same demos share it, whether or not they read the sidecars (the base reads
+    none); ``unknown`` when the data were not recorded."""
     if not isinstance(data, list) or not data:
         return "unknown"
-    text = "\n".join(f"{d.get('sha256', '?')} {d.get('sidecars_sha256', '?')}" for d in data if isinstance(d, dict))
+    text = "\n".join(str(d.get("sha256", "?")) for d in data if isinstance(d, dict))
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 

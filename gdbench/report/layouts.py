@@ -46,6 +46,7 @@ from gdbench.report.benchmarks import (
 )
 from gdbench.report.compare import Comparison
 from gdbench.report.load import Protocol, Reference, RunEpisode, load_reference
+from gdbench.report.stats import wilson_interval
 from gdbench.report.table import Cell, Row, Table, mark_best, pct, points
 
 # ----------------------------------------------------------------------------- notes and helpers
@@ -426,6 +427,12 @@ def grid_table(g: Grid) -> Table:
         notes.append(GRID_NO_BASE_NOTE)
     notes += suite_notes(list(spec.suites))
     notes += g.notes
+    flat = [(v, scope, c) for (v, scope), c in g.cells.items() if c.interval[0] == c.interval[1]]
+    if flat and g.seeded:
+        shown = "; ".join(f"{v} on {scope}: [{pct(lo)}, {pct(hi)}] of {c.trials} trials pooled"
+                          for v, scope, c in flat for lo, hi in [wilson_interval(round(c.mean * c.trials), c.trials)])
+        notes.append(f"zero-width intervals: every seed and trial had the same outcome, and the bootstrap shows no "
+                     f"variation it never observed; the Wilson 95% intervals instead: {shown}")
     if g.reported and _comparable(spec.suites):
         rows.append(Row("Reported average", [Cell(reported=g.reported.get(v.name)) for v in variants]))
     elif g.reported:  # published numbers of the official benchmark never sit beside gdbench's own scenes
@@ -544,10 +551,11 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
                  _short(t.get("code_commit")),
                  f"{data_digest(data)} ({len(data)} files)" if isinstance(data, list) else "unknown", str(demos),
                  _recorded_by(data), _noise(data), _number(t.get("action_steps"), "d"),
-                 _number(t.get("stage1_steps"), "d"), _number(t.get("wall_time_s"), ".0f"), str(t.get("device")),
+                 _number(t.get("stage1_steps"), "d"), _number(t.get("wall_time_s"), ".1f"), str(t.get("device")),
                  str(t.get("eval_weights")), _losses(t.get("final_losses")), t.checkpoint]
         rows.append(Row(t.variant, [Cell(text=c) for c in cells]))
-    notes = [("data: one digest of every demo file's and sidecar file's sha256 (equal digests: the same demos); "
+    notes = [("data: one digest of the demo files' sha256 (equal digests: the same demos; the sidecars' hashes are in "
+              "provenance_data); "
               "wall_time_s: training wall time; final_losses: each loss term at the end of training (the mean of its "
               "last logged steps)")]
     changed = [t.label for t in trained if t.changed]
@@ -558,10 +566,18 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
     if missing:
         notes.append(f"no provenance recorded for {', '.join(missing)} (a run made before ablate recorded it, or "
                      f"gdbench.models.gaussiandream.provenance missing): 'unknown'")
-    for key, what in (("action_steps", "action-loss steps (unequal budgets)"), ("data", "training data"),
+    def compared(t: TrainedRun, key: str) -> str:
+        value = t.get(key)
+        if key == "data":
+            return data_digest(value)
+        if key == "model_config" and isinstance(value, dict):  # the base has no prefix by definition
+            return repr(sorted((k, v) for k, v in value.items() if k != "use_prefix"))
+        return repr(value)
+
+    for key, what in (("action_steps", "action-loss steps (unequal budgets)"), ("data", "training demos"),
                       ("eval_weights", "evaluation weights"), ("code_commit", "code commits"),
-                      ("model_config", "model configurations"), ("device", "devices")):
-        values = {data_digest(t.get(key)) if key == "data" else repr(t.get(key)) for t in trained if t.provenance}
+                      ("model_config", "model sizes"), ("device", "devices")):
+        values = {compared(t, key) for t in trained if t.provenance}
         if len(values) > 1:
             notes.append(f"the variants differ in {what}: compare them with care")
     return Table("provenance", "Provenance of the trained checkpoints", "variant", PROVENANCE_COLUMNS, rows, notes,

@@ -222,6 +222,16 @@ def test_seeds_that_disagree_widen_the_cell_and_a_missing_seed_is_said(tmp_path:
     assert "(1x40)" in to_text(grid_table(g))
 
 
+def test_zero_width_intervals_are_said_with_the_wilson_interval(tmp_path: Path) -> None:
+    spec = load_spec(spec_file(tmp_path))
+    rules = {(v, s): below(k) for v, k in (("base", 0), ("good", 20), ("meh", 10)) for s in (0, 1)}
+    g = grid(spec, episodes_of(load_runs(make_runs(tmp_path / "res", spec, rules))), None)
+    assert g.cells[("base", SUITE)].interval == (0.0, 0.0) and g.cells[("good", SUITE)].interval == (1.0, 1.0)
+    note = next(n for n in grid_table(g).notes if n.startswith("zero-width intervals"))
+    hi = wilson_interval(0, 80)[1]
+    assert f"base on {SUITE}: [0.0, {100 * hi:.1f}] of 80 trials pooled" in note and "meh" not in note
+
+
 def test_unequal_seed_counts_pair_by_scene_over_seed_means(tmp_path: Path) -> None:
     # base: one seed; good: two seeds, one like the base, one succeeding on 4 more scenes: each of those
     # scenes differs by +1/2 (held as +1 = 1/2 x 1 x 2), the rest by 0: p = 2 / 2^4
@@ -337,11 +347,12 @@ def test_provenance_table_from_run_json(tmp_path: Path) -> None:
     base = rows[("base", "0")]
     assert base["checkpoint_sha256"] == "ab" * 6 and base["code_commit"] == "3d170b900000"
     assert base["recorded_by"] == "gdbench 3d170b9" and base["action_steps"] == "100" and base["stage1_steps"] == "0"
-    assert base["final_losses"] == "action 0.23" and base["wall_time_s"] == "61" and base["device"] == "cpu"
+    assert base["final_losses"] == "action 0.23" and base["wall_time_s"] == "61.2" and base["device"] == "cpu"
     assert base["data"].endswith("(1 files)") and base["demos"] == "50"
     assert rows[("good", "0")]["code_commit"] == "unknown"  # a run without a record
     notes = " ".join(table.notes)
     assert "no provenance recorded for good s0" in notes and "unequal budgets" in notes
+    assert "training demos" not in notes  # the same demos; the base reads no sidecars, the others do
     data = provenance_data_table(trained)
     assert data is not None and len(data.rows) == 2
 
@@ -353,7 +364,7 @@ def test_given_provenance_fills_runs_without_a_record_and_other_data_are_flagged
     trained = trained_runs(spec, run_metas(dirs), {"/ck/good/seed-0": prov("good", 0, sha="99" * 32)})
     assert trained[1].provenance["checkpoint_sha256"] == "ab" * 32
     notes = " ".join(provenance_table(trained).notes)  # type: ignore[union-attr]
-    assert "differ in training data" in notes and "unequal budgets" not in notes
+    assert "differ in training demos" in notes and "unequal budgets" not in notes
 
 
 def test_the_report_writes_grid_tests_provenance_and_loss_plots(tmp_path: Path) -> None:
