@@ -6,7 +6,9 @@ A sample is one step ``t`` of one demo:
   step ``t`` (``gdbench`` convention, robosuite's raw orientation, the demo's render size): the
   agent view at ``t - 10, t - 5, t`` (clamped to the first frame, as the runner pads), the wrist
   view at ``t``, the 8-D state, the instruction; and the action chunk ``t .. t + chunk - 1``
-  (the last action repeated past the end);
+  (the last action repeated past the end). The actions are the file's ``actions``: the executed
+  ones, or with ``gdbench demos --noise`` the expert's clean labels (DART), never
+  ``executed_actions``;
 - **Gaussian targets** for the agent view (whose camera is static), flipped to the upright image
   the intrinsics describe: the current frame and depth at the render size, the depth at the
   decoder's map size, and for each horizon ``D`` the future frame and depth and the pseudo scene
@@ -15,7 +17,16 @@ A sample is one step ``t`` of one demo:
   at the end pixel and back-projects both ends with the intrinsics (camera frame, metres).
   Horizons past the demo's end are masked out.
 
-Everything is held in memory at reduced resolution (uint8 images, float16 maps).
+``frame_stride`` K makes every K-th step of each demo a sample (``t = 0, K, 2K, ...``); its
+history, chunk and targets still come from the full-rate demo, so a sample is what it is at
+stride 1, there are only fewer of them (more epochs per CPU minute over distinct states).
+
+The data path is built to keep a GPU busy: every demo lives in one array per field (uint8
+images, float16 maps), so a batch is a few vectorised gathers (history, chunks, the random-shift
+crops as clamped index grids) rather than a Python loop over samples; the chained scene flows of
+every sample and horizon are computed once at load time, in one vectorised chain per block of
+samples (float16, like the maps they come from), when they fit ``flow_cache_gb``; otherwise each
+batch computes its own with the same function, so both give the same numbers.
 """
 
 from __future__ import annotations
@@ -29,6 +40,9 @@ import numpy as np
 
 from gdbench.errors import DataError
 from gdbench.geometry import DEPTH_RANGE, backproject, bilinear
+
+FLOW_BLOCK = 32  # samples per vectorised chain when precomputing the flows
+FLOW_STORE_UNIT = 0.01  # the flows are held in float16 centimetres (in metres many would be subnormal)
 
 
 def scaled_intrinsics(K: np.ndarray, src: int, dst: int) -> np.ndarray:
@@ -63,18 +77,36 @@ class Demo:
     depth_m: np.ndarray | None = None  # (T, M, M) float16 at the map size
     flow_m: np.ndarray | None = None  # (T-1, M, M, 2) float16, map pixels, t -> t+1
     mask_m: np.ndarray | None = None  # (T-1, M, M) bool
+    start: int = 0  # the demo's first row in DemoData's arrays (its fields are views of them)
 
     def __len__(self) -> int:
         return len(self.actions)
 
 
+@dataclass(frozen=True)
+class DemoFile:
+    """One demo file read for training: its path, the demos used, whether its sidecars were read."""
+
+    path: Path
+    demos: int
+    sidecars: bool
+
+
 class DemoData:
-    """All demos of a folder (``<suite>/<task>.hdf5`` with optional ``.sidecars.hdf5``) in memory."""
+    """All demos of a folder (``<suite>/<task>.hdf5`` with optional ``.sidecars.hdf5``) in memory.
+
+    ``horizons`` and ``max_flow`` (the velocity head's range per horizon step, metres) fix the
+    precomputed scene flows; ``frame_stride`` which steps are samples (module docstring)."""
 
     def __init__(self, root: Path | str, image_size: int, map_size: int, render_size: int,
-                 with_targets: bool, tasks: tuple[str, ...] = (), max_demos: int | None = None) -> None:
+                 with_targets: bool, tasks: tuple[str, ...] = (), max_demos: int | None = None, *,
+                 frame_stride: int = 1, horizons: int = 5, max_flow: float = np.inf,
+                 flow_cache_gb: float = 3.0) -> None:
+        import time
+
         import h5py
 
+        t0 = time.perf_counter()
         root = Path(root)
         files = [root] if root.is_file() else sorted(p for p in root.rglob("*.hdf5")
                                                       if not p.name.endswith(".sidecars.hdf5"))
@@ -82,28 +114,61 @@ class DemoData:
             files = [f for f in files if f.stem in tasks]
         if not files:
             raise DataError(f"no demo files (*.hdf5) under {root}; record them with `gdbench demos`")
+        if frame_stride <= 0:
+            raise DataError(f"frame_stride must be positive, got {frame_stride}")
         self.image_size, self.map_size, self.render_size = image_size, map_size, render_size
-        self.demos: list[Demo] = []
+        self.with_targets, self.frame_stride, self.horizons, self.max_flow = with_targets, frame_stride, horizons, max_flow
         self.K_map: np.ndarray | None = None
         self.K_render: np.ndarray | None = None
-        self.sources: list[str] = []
+        # the demos each file contributes and their lengths: one array per field, filled demo by demo
+        plan: list[tuple[Path, list[str]]] = []
+        lengths: list[int] = []
         for f in files:
             side = f.with_suffix(".sidecars.hdf5")
             if with_targets and not side.is_file():
                 raise DataError(f"{f}: no sidecars ({side.name}); compute them with `gdbench sidecars {f.parent}`")
-            with h5py.File(f, "r") as src, (h5py.File(side, "r") if with_targets else nullcontext()) as sc:
+            with h5py.File(f, "r") as src:
                 data = src["data"]
                 names = sorted((k for k in data if k.startswith("demo_")), key=lambda k: int(k.split("_")[1]))
-                for name in names[:max_demos]:
-                    self.demos.append(self._load(data, name, sc if with_targets else None, f))
-                self.sources.append(f"{f} ({len(names[:max_demos])} demos)")
-        self.index = np.array([(i, t) for i, d in enumerate(self.demos) for t in range(len(d))], dtype=np.int64)
-        acts = np.concatenate([d.actions for d in self.demos])
-        states = np.concatenate([d.state for d in self.demos])
-        self.norm = {"action_mean": acts.mean(0), "action_std": np.maximum(acts.std(0), 1e-2),
-                     "state_mean": states.mean(0), "state_std": np.maximum(states.std(0), 1e-2)}
+                names = names[:max_demos]
+                plan.append((f, names))
+                lengths += [int(data[n]["actions"].shape[0]) for n in names]
+        self.files = [DemoFile(f, len(names), with_targets) for f, names in plan]
+        self.sources = [f"{f} ({len(names)} demos)" for f, names in plan]
+        self.lengths = np.array(lengths, dtype=np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]]).astype(np.int64)
+        self._allocate(int(self.lengths.sum()))
+        self.demos: list[Demo] = []
+        for f, names in plan:
+            side = f.with_suffix(".sidecars.hdf5")
+            with h5py.File(f, "r") as src, (h5py.File(side, "r") if with_targets else nullcontext()) as sc:
+                for name in names:
+                    self.demos.append(self._load(src["data"], name, sc if with_targets else None, f,
+                                                 int(self.starts[len(self.demos)])))
+        self.index = np.array([(i, t) for i, d in enumerate(self.demos) for t in range(0, len(d), frame_stride)],
+                              dtype=np.int64).reshape(-1, 2)
+        self.instructions = [d.instruction for d in self.demos]
+        self.norm = {"action_mean": self.actions.mean(0), "action_std": np.maximum(self.actions.std(0), 1e-2),
+                     "state_mean": self.state.mean(0), "state_std": np.maximum(self.state.std(0), 1e-2)}
+        self.flow_cache: tuple[np.ndarray, np.ndarray] | None = None
+        if with_targets and self.flow_cache_bytes() <= flow_cache_gb * 1e9:
+            self.flow_cache = self._precompute_flows()
+        self.load_seconds = time.perf_counter() - t0
 
-    def _load(self, data: Any, name: str, sc: Any, f: Path) -> Demo:
+    def _allocate(self, n: int) -> None:
+        s, m, r = self.image_size, self.map_size, self.render_size
+        self.agent = np.zeros((n, s, s, 3), np.uint8)
+        self.wrist = np.zeros((n, s, s, 3), np.uint8)
+        self.state = np.zeros((n, 8), np.float32)
+        self.actions = np.zeros((n, 7), np.float32)
+        if self.with_targets:
+            self.rgb_r = np.zeros((n, r, r, 3), np.uint8)
+            self.depth_r = np.zeros((n, r, r), np.float16)
+            self.depth_m = np.zeros((n, m, m), np.float16)
+            self.flow_m = np.zeros((n, m, m, 2), np.float16)  # row t: t -> t + 1 (a demo's last row: none)
+            self.mask_m = np.zeros((n, m, m), bool)
+
+    def _load(self, data: Any, name: str, sc: Any, f: Path, start: int) -> Demo:
         from gdbench.geometry import raw_view
 
         g = data[name]
@@ -113,11 +178,17 @@ class DemoData:
             raise DataError(f"{f}:{name}: images are {agent.shape[1]} px, the model's image_size is "
                             f"{self.image_size}; record demos with --image-size {self.image_size} (inference "
                             f"renders at the model's size, so training must see the same pixels)")
-        state = np.concatenate([g["obs/ee_pos"][()], g["obs/ee_ori"][()], g["obs/gripper_states"][()]], axis=1)
+        n = len(agent)
+        sl = slice(start, start + n)
+        self.agent[sl] = agent
+        self.wrist[sl] = raw_view(g["obs/eye_in_hand_rgb"][()], orientation)
+        self.state[sl] = np.concatenate([g["obs/ee_pos"][()], g["obs/ee_ori"][()], g["obs/gripper_states"][()]],
+                                        axis=1)
+        self.actions[sl] = g["actions"][()]  # clean labels in DART demos (never executed_actions)
         d = Demo(task=str(g.attrs.get("task", data.attrs.get("task", ""))),
                  instruction=str(g.attrs.get("instruction", data.attrs.get("instruction", ""))),
-                 agent=agent, wrist=raw_view(g["obs/eye_in_hand_rgb"][()], orientation), state=state.astype(np.float32),
-                 actions=g["actions"][()].astype(np.float32))
+                 agent=self.agent[sl], wrist=self.wrist[sl], state=self.state[sl], actions=self.actions[sl],
+                 start=start)
         if sc is None:
             return d
         if name not in sc:
@@ -131,73 +202,173 @@ class DemoData:
         flow = sc[f"{name}/agentview/flow"][()].astype(np.float32)[:, ::-1]
         flow[..., 1] *= -1.0  # rows counted from the top now
         mask = sc[f"{name}/agentview/mask"][()][:, ::-1]
-        d.rgb_r = _resize(up, r)
-        d.depth_r = _resize(depth, r).astype(np.float16)
-        d.depth_m = _resize(depth, m).astype(np.float16)
+        self.rgb_r[sl] = _resize(up, r)
+        self.depth_r[sl] = _resize(depth, r)
+        self.depth_m[sl] = _resize(depth, m)
         if len(flow):
-            d.flow_m = (_resize(flow, m, "linear") * (m / s)).astype(np.float16)
-            d.mask_m = _resize(mask.astype(np.float32), m) > 0.999
-        else:
-            d.flow_m = np.zeros((0, m, m, 2), np.float16)
-            d.mask_m = np.zeros((0, m, m), bool)
+            k = len(flow)
+            self.flow_m[start:start + k] = _resize(flow, m, "linear") * (m / s)
+            self.mask_m[start:start + k] = _resize(mask.astype(np.float32), m) > 0.999
+        d.rgb_r, d.depth_r, d.depth_m = self.rgb_r[sl], self.depth_r[sl], self.depth_m[sl]
+        d.flow_m, d.mask_m = self.flow_m[start:start + n - 1], self.mask_m[start:start + n - 1]
         return d
+
+    # ------------------------------------------------------------------ scene flows
+    def flow_cache_bytes(self) -> int:
+        """Memory of the precomputed flows (float16 vectors and a mask for every sample and horizon)."""
+        return len(self.index) * self.horizons * self.map_size ** 2 * (3 * 2 + 1)
+
+    def _precompute_flows(self) -> tuple[np.ndarray, np.ndarray]:
+        n, h, m = len(self.index), self.horizons, self.map_size
+        flows, masks = np.zeros((n, h, m, m, 3), np.float16), np.zeros((n, h, m, m), bool)
+        for a in range(0, n, FLOW_BLOCK):
+            rows = np.arange(a, min(a + FLOW_BLOCK, n))
+            flows[rows], masks[rows] = self._flows(rows, h, self.max_flow)
+        return flows, masks
+
+    def _flows(self, rows: np.ndarray, horizons: int, max_flow: float) -> tuple[np.ndarray, np.ndarray]:
+        di, t = self.index[rows, 0], self.index[rows, 1]
+        f3d, ok = chained_scene_flows(self.flow_m, self.mask_m, self.depth_m, self.starts[di] + t,
+                                      self.lengths[di] - 1 - t, horizons, self.K_map, max_flow)  # type: ignore[arg-type]
+        cm = f3d * np.float32(1.0 / FLOW_STORE_UNIT)
+        cm[np.abs(cm) < 2.0 ** -14] = 0.0  # below 1e-6 m is no motion; float16 subnormals convert slowly
+        return cm.astype(np.float16), ok
 
     # ------------------------------------------------------------------ samples
     def __len__(self) -> int:
         return len(self.index)
 
     def batch(self, rows: np.ndarray, chunk: int, history: tuple[int, ...], horizons: int,
-              rng: np.random.Generator, shift: int = 0, targets: bool = False, max_flow: float = np.inf
-              ) -> dict[str, np.ndarray]:
-        """The samples of ``rows`` (indices into :attr:`index`) as stacked arrays; ``max_flow`` the
-        velocity head's range per horizon step (metres)."""
-        out: dict[str, list[Any]] = {}
-        for row in rows:
-            i, t = self.index[row]
-            for k, v in self.sample(self.demos[i], int(t), chunk, history, horizons, rng, shift, targets,
-                                    max_flow).items():
-                out.setdefault(k, []).append(v)
-        return {k: np.stack(v) if not isinstance(v[0], str) else v for k, v in out.items()}  # type: ignore[misc]
-
-    def sample(self, d: Demo, t: int, chunk: int, history: tuple[int, ...], horizons: int,
-               rng: np.random.Generator, shift: int = 0, targets: bool = False, max_flow: float = np.inf
-               ) -> dict[str, Any]:
-        n = len(d)
-        frames = np.stack([d.agent[max(t - o, 0)] for o in history])
-        wrist = d.wrist[t]
-        if shift:  # the same random shift for the whole history (pad by replication, crop)
-            dy, dx = rng.integers(0, 2 * shift + 1, size=2)
-            frames = _shift(frames, shift, int(dy), int(dx))
-            dy, dx = rng.integers(0, 2 * shift + 1, size=2)
-            wrist = _shift(wrist[None], shift, int(dy), int(dx))[0]
-        idx = np.minimum(np.arange(t, t + chunk), n - 1)
-        s: dict[str, Any] = {"frames": frames, "wrist": wrist, "state": d.state[t], "actions": d.actions[idx],
-                             "prompt": d.instruction}
+              rng: np.random.Generator, shift: int = 0, targets: bool = False, max_flow: float | None = None,
+              images: bool = True) -> dict[str, Any]:
+        """The samples of ``rows`` (indices into :attr:`index`) as stacked arrays, gathered at once;
+        ``max_flow`` the velocity head's range per horizon step (metres; default the loader's);
+        ``images=False`` (a blind model): no frames (zero-length arrays) and no shift draws."""
+        rows = np.asarray(rows, dtype=np.int64)
+        di, t = self.index[rows, 0], self.index[rows, 1]
+        start, last = self.starts[di], self.starts[di] + self.lengths[di] - 1
+        g = start + t
+        hist = start[:, None] + np.maximum(t[:, None] - np.asarray(history, dtype=np.int64)[None], 0)  # (B, T)
+        if not images:
+            frames = np.zeros((len(rows), 0, *self.agent.shape[1:]), np.uint8)
+            wrist = np.zeros((len(rows), *self.agent.shape[1:]), np.uint8)[:, :0]
+        elif shift:  # one random shift for the whole history, another for the wrist (edge replication: clamped indices)
+            d = rng.integers(0, 2 * shift + 1, size=(len(rows), 4)) - shift
+            frames = _shifted(self.agent, hist, d[:, 0], d[:, 1])
+            wrist = _shifted(self.wrist, g[:, None], d[:, 2], d[:, 3])[:, 0]
+        else:
+            frames, wrist = self.agent[hist], self.wrist[g]
+        s: dict[str, Any] = {"frames": frames, "wrist": wrist, "state": self.state[g],
+                             "actions": self.actions[np.minimum(g[:, None] + np.arange(chunk), last[:, None])],
+                             "demo": di, "prompt": [self.instructions[i] for i in di]}
         if not targets:
             return s
-        assert d.rgb_r is not None and d.depth_r is not None and d.depth_m is not None
-        m = self.map_size
-        fut = np.minimum(np.arange(t + 1, t + horizons + 1), n - 1)
-        s.update({"rgb_cur": d.agent[t][::-1].copy(), "rgb_r": d.rgb_r[t], "depth_r": d.depth_r[t].astype(np.float32),
-                  "depth_m": d.depth_m[t].astype(np.float32), "rgb_fut": d.rgb_r[fut],
-                  "depth_fut": d.depth_r[fut].astype(np.float32),
-                  "horizon_ok": (np.arange(t + 1, t + horizons + 1) <= n - 1)})
-        flows, masks = [], []
-        for h in range(1, horizons + 1):
-            if t + h <= n - 1:
-                f3d, ok = chained_scene_flow(d, t, h, self.K_map, max_flow * h)  # type: ignore[arg-type]
-            else:
-                f3d, ok = np.zeros((m, m, 3), np.float32), np.zeros((m, m), bool)
-            flows.append(f3d)
-            masks.append(ok)
-        s["flow3d"], s["flow_mask"] = np.stack(flows), np.stack(masks)
+        steps = np.arange(1, horizons + 1)
+        fut = np.minimum(g[:, None] + steps, last[:, None])
+        s.update({"rgb_cur": self.agent[g][:, ::-1], "rgb_r": self.rgb_r[g], "depth_r": self.depth_r[g].astype(np.float32),
+                  "depth_m": self.depth_m[g].astype(np.float32), "rgb_fut": self.rgb_r[fut],
+                  "depth_fut": self.depth_r[fut].astype(np.float32), "horizon_ok": g[:, None] + steps <= last[:, None]})
+        mf = self.max_flow if max_flow is None else max_flow
+        if self.flow_cache is not None and horizons <= self.horizons and mf == self.max_flow:
+            f3d, ok = self.flow_cache[0][rows, :horizons], self.flow_cache[1][rows, :horizons]
+        else:
+            f3d, ok = self._flows(rows, horizons, mf)
+        s["flow3d"], s["flow_mask"] = f3d.astype(np.float32) * np.float32(FLOW_STORE_UNIT), ok
         return s
 
+    def sample(self, d: Demo, t: int, chunk: int, history: tuple[int, ...], horizons: int,
+               rng: np.random.Generator, shift: int = 0, targets: bool = False, max_flow: float | None = None
+               ) -> dict[str, Any]:
+        """One sample (step ``t`` of demo ``d``, sampled or not at this stride), as :meth:`batch` gives it."""
+        i = next(k for k, x in enumerate(self.demos) if x is d)
+        saved, cache = self.index, self.flow_cache
+        try:  # a one-row index of its own, computed without the cache
+            self.index, self.flow_cache = np.array([[i, t]], dtype=np.int64), None
+            b = self.batch(np.zeros(1, np.int64), chunk, history, horizons, rng, shift, targets, max_flow)
+        finally:
+            self.index, self.flow_cache = saved, cache
+        return {k: v[0] for k, v in b.items()}
 
-def _shift(imgs: np.ndarray, pad: int, dy: int, dx: int) -> np.ndarray:
-    p = np.pad(imgs, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
-    h, w = imgs.shape[1:3]
-    return p[:, dy:dy + h, dx:dx + w]
+
+def _shifted(images: np.ndarray, idx: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    """``images[idx]`` (B, T, S, S, C) shifted by (dy, dx) per sample, borders replicated (as padding
+    by ``shift`` with the edge values and cropping at ``shift + d``)."""
+    s = images.shape[1]
+    ar = np.arange(s)
+    r = np.clip(ar[None] + dy[:, None], 0, s - 1)  # (B, S)
+    c = np.clip(ar[None] + dx[:, None], 0, s - 1)
+    rows = images[idx[:, :, None], r[:, None, :]]  # whole rows (contiguous copies), then the columns
+    b, t = np.arange(len(idx))[:, None, None], np.arange(idx.shape[1])[None, :, None]
+    return rows.swapaxes(2, 3)[b, t, c[:, None, :]].swapaxes(2, 3)
+
+
+class _Bilinear:
+    """Bilinear sampling of rows of (N, H, W, ...) maps at (B, H', W') real pixel coordinates, one
+    map row per batch row: the arithmetic of :func:`gdbench.geometry.bilinear` (clamped inside;
+    callers mask outside), with the weights and flat offsets computed once for every map sampled at
+    the same points, and the maps read where they are (no copy of the rows)."""
+
+    def __init__(self, u: np.ndarray, v: np.ndarray, h: int, w: int) -> None:
+        u = np.clip(u, 0, w - 1)
+        v = np.clip(v, 0, h - 1)
+        u0, v0 = np.floor(u).astype(np.intp), np.floor(v).astype(np.intp)
+        u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
+        a, b = u - u0, v - v0
+        self.weights = ((1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b)
+        self.offsets = (v0 * w + u0, v0 * w + u1, v1 * w + u0, v1 * w + u1)
+        self.hw = h * w
+
+    def __call__(self, maps: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        flat = maps.reshape(len(maps) * self.hw, *maps.shape[3:])
+        base = (rows * self.hw).reshape((-1,) + (1,) * (self.offsets[0].ndim - 1))
+        out = None
+        for wt, off in zip(self.weights, self.offsets, strict=True):
+            x = flat[base + off]  # float16 maps times float64 weights: the float64 maps' values exactly
+            term = (wt[..., None] if x.ndim > wt.ndim else wt) * x
+            out = term if out is None else out + term
+        return out  # type: ignore[return-value]
+
+
+def _backproject(z: np.ndarray, K: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+
+
+def chained_scene_flows(flow_m: np.ndarray, mask_m: np.ndarray, depth_m: np.ndarray, g: np.ndarray,
+                        left: np.ndarray, horizons: int, K: np.ndarray, max_flow: float = np.inf,
+                        depth_range: tuple[float, float] = DEPTH_RANGE) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`chained_scene_flow` of a batch, every horizon ``1 .. horizons`` from one chain.
+
+    ``flow_m`` (N, M, M, 2), ``mask_m`` (N, M, M), ``depth_m`` (N, M, M) the one-step maps of all
+    demos end to end; ``g`` (B,) the rows of the samples' steps ``t``; ``left`` (B,) the steps left
+    in each sample's demo after ``t`` (a horizon past it is masked). Returns (B, H, M, M, 3) float32
+    and (B, H, M, M) bool; ``max_flow`` is per horizon step (the bound at horizon ``D`` is D times it)."""
+    b, m, n = len(g), depth_m.shape[-1], len(depth_m)
+    v, u = np.mgrid[0:m, 0:m].astype(np.float64)
+    pu, pv = np.broadcast_to(u, (b, m, m)).copy(), np.broadcast_to(v, (b, m, m)).copy()
+    ok = np.ones((b, m, m), bool)
+    z0 = depth_m[g].astype(np.float64)
+    near, far = depth_range
+    ok0 = (z0 >= near) & (z0 <= far)
+    x0 = _backproject(z0, K, u, v)
+    f3d = np.zeros((b, horizons, m, m, 3), np.float32)
+    mask = np.zeros((b, horizons, m, m), bool)
+    for k in range(horizons):
+        live = left >= k + 1  # the samples whose horizon k + 1 is in their demo
+        if not live.any():
+            break
+        idx = np.minimum(g + k, n - 1)  # (a dead sample's row is any valid one: it is masked)
+        at = _Bilinear(pu, pv, m, m)
+        ok &= at(mask_m, idx) > 0.999
+        f = at(flow_m, idx)
+        pu, pv = pu + f[..., 0], pv + f[..., 1]
+        ok &= (pu >= 0) & (pu <= m - 1) & (pv >= 0) & (pv <= m - 1)
+        z1 = _Bilinear(pu, pv, m, m)(depth_m, np.minimum(g + k + 1, n - 1))
+        okh = ok & ok0 & (z1 >= near) & (z1 <= far) & live[:, None, None]
+        d = _backproject(z1, K, pu, pv) - x0
+        okh &= np.abs(d).max(axis=-1) <= max_flow * (k + 1)
+        f3d[:, k] = np.where(okh[..., None], d, 0.0)
+        mask[:, k] = okh
+    return f3d, mask
 
 
 def chained_scene_flow(d: Demo, t: int, horizon: int, K: np.ndarray, max_flow: float = np.inf,
@@ -206,7 +377,8 @@ def chained_scene_flow(d: Demo, t: int, horizon: int, K: np.ndarray, max_flow: f
 
     Beside the sidecars' validity, a vector with a component beyond ``max_flow`` (the velocity
     head's range at this horizon) is invalid: those are depth edges, where the flowed pixel samples
-    a mix of foreground and background depth, not motion."""
+    a mix of foreground and background depth, not motion. (One sample, one horizon: the reference
+    :func:`chained_scene_flows` computes batches by.)"""
     assert d.flow_m is not None and d.mask_m is not None and d.depth_m is not None
     m = d.depth_m.shape[-1]
     v, u = np.mgrid[0:m, 0:m].astype(np.float64)
@@ -225,4 +397,3 @@ def chained_scene_flow(d: Demo, t: int, horizon: int, K: np.ndarray, max_flow: f
     f3d = backproject(z1, K, pu, pv) - backproject(z0, K, u, v)
     ok &= np.abs(f3d).max(axis=-1) <= max_flow
     return np.where(ok[..., None], f3d, 0.0).astype(np.float32), ok
-
