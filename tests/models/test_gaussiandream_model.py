@@ -102,3 +102,41 @@ def test_action_expert_fits_a_fixed_batch() -> None:
         opt.step()
         losses.append(loss.item())
     assert sum(losses[-20:]) / 20 < sum(losses[:20]) / 20 / 3
+
+
+def test_spatial_softmax_keypoints() -> None:
+    """A keypoint's position is where its logits peak (x right, y down, in [-1, 1]), its feature the
+    features there; the pool gives the same G*G tokens the TGE and the prefix read."""
+    from gdbench.models.gaussiandream.encoder import SpatialSoftmax
+
+    pool = SpatialSoftmax(2, 1)
+    with torch.no_grad():
+        pool.logits.weight.zero_()
+        pool.logits.bias.zero_()
+        pool.logits.weight[0, 0] = 50.0  # keypoint 0 follows channel 0
+    x = torch.zeros(1, 2, 6, 8)
+    x[0, 0, 1, 6] = 1.0  # the peak: row 1 of 6, column 6 of 8
+    x[0, 1, 1, 6] = 3.0
+    out = pool(x)
+    assert out.shape == (1, 1, 4)
+    torch.testing.assert_close(out[0, 0, 2:], torch.tensor([-1 + 2 * 6 / 7, -1 + 2 * 1 / 5]), atol=1e-4, rtol=0)
+    torch.testing.assert_close(out[0, 0, 1], torch.tensor(3.0), atol=1e-4, rtol=0)
+    cfg = GDConfig(pool="spatial_softmax", grid=3)
+    net = GaussianDreamPolicyNet(cfg)
+    prefix, _, z = net.encode(*_inputs(cfg, 2))
+    assert prefix.shape[1] == 3 * 9 + cfg.prompt_tokens + 1 and z is not None and z.shape == (2, 9, cfg.prefix_width)
+    assert sum(p.numel() for p in net.parameters()) != sum(p.numel() for p in GaussianDreamPolicyNet(GDConfig(grid=3))
+                                                          .parameters())
+    with pytest.raises(ValueError, match="GDConfig.pool must be one of avg, spatial_softmax, got 'max'"):
+        GDConfig(pool="max")
+    with pytest.raises(ValueError, match="use_prefix needs use_images"):
+        GDConfig(use_images=False)
+
+
+def test_blind_policy_reads_no_frames() -> None:
+    cfg = GDConfig(use_prefix=False, use_images=False)
+    net = GaussianDreamPolicyNet(cfg)
+    assert net.encoder is None and net.image_proj is None and net.tge is None
+    frames, wrist, state, prompt = _inputs(cfg, 2)
+    prefix, mask, z = net.encode(frames[:, :0], wrist[:, :0], state, prompt)
+    assert z is None and prefix.shape[1] == cfg.prompt_tokens + 1 and mask.shape == prefix.shape[:2]

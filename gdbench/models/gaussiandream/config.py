@@ -4,12 +4,19 @@
 prefix width 2048 projected to the temporal width 512, 12 TGE blocks with 8 heads, decoder
 channels 512 -> 256 -> 128). The encoder is trained from scratch (the paper taps VGGT, whose
 weights are not reachable here).
+
+``pool`` picks how each frame's features become its G*G visual tokens: ``avg`` pools every tap to
+a G x G grid (the paper's adaptive average pooling); ``spatial_softmax`` gives G*G learned
+keypoints, each an attention over the image's positions carrying its expected position and the
+features there (a small-data recipe: a few precise positions rather than a coarse grid).
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from typing import Any
+
+POOLS = ("avg", "spatial_softmax")
 
 
 @dataclass(frozen=True)
@@ -33,6 +40,8 @@ class GDConfig:
     horizons: int = 5  # future horizons t+1 .. t+5
     velocity_scale: float = 0.1  # metres at the last horizon: tanh scale of the velocity head (2 cm per step)
     use_prefix: bool = True  # False: the base policy without Z (the pi0.5-style row)
+    use_images: bool = True  # False: the blind floor (state + instruction only; no encoder, no image tokens)
+    pool: str = "avg"  # visual tokens: "avg" (G x G average pooling) or "spatial_softmax" (G*G keypoints)
     denoise_steps: int = 10  # Euler steps at inference
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -47,6 +56,10 @@ class GDConfig:
                              f"be multiples of heads ({self.heads})")
         if len(self.decoder_channels) != 3 or len(self.encoder_channels) != 3:
             raise ValueError("encoder_channels and decoder_channels need three entries each")
+        if self.pool not in POOLS:
+            raise ValueError(f"GDConfig.pool must be one of {', '.join(POOLS)}, got {self.pool!r}")
+        if self.use_prefix and not self.use_images:
+            raise ValueError("GDConfig.use_prefix needs use_images: Z is computed from the frames' tokens")
         if self.image_size % 16:
             raise ValueError(f"image_size must be a multiple of 16, got {self.image_size}")
 

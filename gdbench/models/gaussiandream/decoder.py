@@ -7,7 +7,8 @@ from the intermediate resolutions). Heads on the 8G x 8G map:
 
 - static: a 3x3 conv to 8 channels (rotation quaternion 4, log-scale 3, opacity logit 1);
 - depth: two 3x3 conv + GroupNorm + GELU, then a 3x3 conv to 1 (softplus, metres);
-- appearance: the RGB frame fused through a 7x7 conv, then a 3x3 conv to the colour channels;
+- appearance: the RGB frame fused through a 7x7 conv, then a 3x3 conv to the colour channels
+  (without a frame, the map's features alone: the colour then has to come from Z);
 - velocity: a 3x3 projection plus a learnable horizon embedding, a residual block of two 3x3
   conv + GroupNorm, an output 3x3 conv + GroupNorm + GELU + 1x1 conv to 3 channels; tanh,
   scaled, times the horizon factor ``alpha_D = D / horizons``. It moves only the centres.
@@ -85,16 +86,21 @@ class GaussianDecoder(nn.Module):
             maps.append(x)
         return self.fusion(maps)
 
-    def forward(self, z: torch.Tensor, rgb: torch.Tensor, horizons: int | None = None) -> dict[str, torch.Tensor]:
-        """``z`` (B, G*G, P), ``rgb`` (B, 3, H, W) the current frame -> per-pixel Gaussian maps at 8G x 8G:
+    def forward(self, z: torch.Tensor, rgb: torch.Tensor | None, horizons: int | None = None
+                ) -> dict[str, torch.Tensor]:
+        """``z`` (B, G*G, P), ``rgb`` (B, 3, H, W) the current frame (None: the appearance branch sees Z's
+        map alone, its frame input zero) -> per-pixel Gaussian maps at 8G x 8G:
         quats (B, 4, S, S), scales (B, 3, S, S), opacity (B, 1, S, S), depth (B, 1, S, S), colour
         (B, C, S, S) and velocity (B, horizons, 3, S, S) in metres (only the first ``horizons``, when
         given: the curriculum's active ones)."""
         f = self.feature_map(z)
         s = f.shape[-1]
         geo = self.static(f)
-        rgb_s = F.interpolate(rgb, size=(s, s), mode="bilinear", align_corners=False)
-        colour = torch.sigmoid(self.appearance(torch.cat([f, self.rgb_in(rgb_s)], dim=1)))
+        if rgb is None:
+            frame = torch.zeros_like(f)
+        else:
+            frame = self.rgb_in(F.interpolate(rgb, size=(s, s), mode="bilinear", align_corners=False))
+        colour = torch.sigmoid(self.appearance(torch.cat([f, frame], dim=1)))
         base = self.vel_proj(f)
         vel = []
         for d in range(self.cfg.horizons if horizons is None else min(horizons, self.cfg.horizons)):

@@ -4,7 +4,8 @@ flow-matching action expert predicting a chunk of actions (pi0-style).
 Training minimises ``|| v(tau * eps + (1 - tau) * a, c, tau) - (eps - a) ||^2`` with ``eps ~ N(0, I)``
 and ``tau`` from pi0's Beta(1.5, 1) schedule; inference integrates the velocity with Euler steps
 from pure noise at ``tau = 1`` to the actions at ``tau = 0``. With ``use_prefix = False`` the same
-network without Z is the "base" policy. The Gaussian decoder is not part of this module: at
+network without Z is the "base" policy; with ``use_images = False`` neither the encoder nor image
+tokens exist (the "blind" floor: instruction and state only). The Gaussian decoder is not part of this module: at
 inference only the prefix conditions the actions.
 """
 
@@ -45,10 +46,10 @@ class GaussianDreamPolicyNet(nn.Module):
         super().__init__()
         self.cfg = cfg
         p, e = cfg.prefix_width, cfg.expert_width
-        self.encoder = FrameEncoder(cfg)
+        self.encoder = FrameEncoder(cfg) if cfg.use_images else None
         self.tge = TemporalGaussianEvolution(cfg) if cfg.use_prefix else None
-        self.image_proj = nn.Linear(cfg.temporal_width, p)
-        self.wrist_proj = nn.Linear(cfg.temporal_width, p)
+        self.image_proj = nn.Linear(cfg.temporal_width, p) if cfg.use_images else None
+        self.wrist_proj = nn.Linear(cfg.temporal_width, p) if cfg.use_images else None
         self.text = nn.Embedding(PAD + 1, p)
         self.text_pos = nn.Parameter(torch.zeros(cfg.prompt_tokens, p))
         self.state_proj = nn.Linear(cfg.state_dim, p)
@@ -73,19 +74,22 @@ class GaussianDreamPolicyNet(nn.Module):
         """Prefix tokens (B, L, P), their padding mask (B, L) and Z (B, G*G, P) or None.
 
         ``frames`` (B, T, 3, H, W) the agent-view history oldest first, ``wrist`` (B, 3, H, W),
-        ``state`` (B, state_dim), ``prompt`` (B, prompt_tokens) byte tokens."""
-        patches = self.encoder(frames)  # (B, T, G2, D)
-        wrist_tokens = self.encoder(wrist[:, None])[:, 0]
-        parts = [self.image_proj(patches[:, -1]) + self.kind[0], self.wrist_proj(wrist_tokens) + self.kind[1],
-                 self.text(prompt) + self.text_pos + self.kind[2], self.state_proj(state)[:, None] + self.kind[3]]
-        pad = [torch.zeros(parts[0].shape[:2], dtype=torch.bool, device=frames.device),
-               torch.zeros(parts[1].shape[:2], dtype=torch.bool, device=frames.device), prompt == PAD,
-               torch.zeros(state.shape[0], 1, dtype=torch.bool, device=frames.device)]
+        ``state`` (B, state_dim), ``prompt`` (B, prompt_tokens) byte tokens. Without images (the blind
+        floor) the frames are not read and the prefix is the instruction and the state."""
+        dev = state.device
+        parts = [self.text(prompt) + self.text_pos + self.kind[2], self.state_proj(state)[:, None] + self.kind[3]]
+        pad = [prompt == PAD, torch.zeros(state.shape[0], 1, dtype=torch.bool, device=dev)]
         z = None
-        if self.tge is not None:
-            z = self.tge(patches)
-            parts.append(z + self.kind[4])
-            pad.append(torch.zeros(z.shape[:2], dtype=torch.bool, device=frames.device))
+        if self.encoder is not None and self.image_proj is not None and self.wrist_proj is not None:
+            patches = self.encoder(frames)  # (B, T, G2, D)
+            wrist_tokens = self.encoder(wrist[:, None])[:, 0]
+            images = [self.image_proj(patches[:, -1]) + self.kind[0], self.wrist_proj(wrist_tokens) + self.kind[1]]
+            parts = images + parts
+            pad = [torch.zeros(x.shape[:2], dtype=torch.bool, device=dev) for x in images] + pad
+            if self.tge is not None:
+                z = self.tge(patches)
+                parts.append(z + self.kind[4])
+                pad.append(torch.zeros(z.shape[:2], dtype=torch.bool, device=dev))
         tokens, mask = torch.cat(parts, dim=1), torch.cat(pad, dim=1)
         out = self.prefix(tokens, src_key_padding_mask=mask)
         if z is not None:
