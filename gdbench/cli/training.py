@@ -118,9 +118,37 @@ def _train_variant(ctx: click.Context, param: click.Parameter, value: str) -> st
     from gdbench.models.gaussiandream.train import VARIANTS
 
     if value not in VARIANTS:
-        raise click.BadParameter(f"unknown variant {value!r}; valid: {', '.join(VARIANTS)} (full: the whole "
-                                 f"objective; A-D: the paper's ablation rows; base: the policy without Z)")
+        raise click.BadParameter(f"unknown variant {value!r}; valid: {', '.join(VARIANTS)} ("
+                                 + "; ".join(f"{k}: {v.about}" for k, v in VARIANTS.items()) + ")")
     return value
+
+
+def check_device(device: str) -> str:
+    """``device`` (cpu, cuda, cuda:N, mps) if torch can use it here, else a usage error naming the
+    devices that are available (exit 2)."""
+    import torch
+
+    available = ["cpu"]
+    if torch.cuda.is_available():
+        available += ["cuda", *(f"cuda:{i}" for i in range(torch.cuda.device_count()))]
+    mps = getattr(torch.backends, "mps", None)
+    if mps is not None and mps.is_available():
+        available.append("mps")
+    name = device.strip().lower()
+    if name not in available:
+        known = name in ("cpu", "cuda", "mps") or (name.startswith("cuda:") and name[5:].isdigit())
+        what = "is not available here" if known else "is not a device (cpu, cuda, cuda:N, mps)"
+        raise click.BadParameter(f"{device!r} {what}; available here: {', '.join(available)} (torch "
+                                 f"{torch.__version__}, CUDA {'available' if torch.cuda.is_available() else 'not available'})",
+                                 param_hint="--device")
+    return name
+
+
+def _code_commit() -> str | None:
+    from gdbench.paths import REPO_DIR
+    from gdbench.protocol.store import git_revision
+
+    return git_revision(REPO_DIR)
 
 
 def model_config(scale: str, sets: tuple[str, ...]) -> Any:
@@ -129,7 +157,7 @@ def model_config(scale: str, sets: tuple[str, ...]) -> Any:
     from gdbench.models.gaussiandream.config import GDConfig
     from gdbench.policies.registry import parse_policy_args
 
-    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix"}
+    fields = {f.name for f in dataclasses.fields(GDConfig)} - {"extra", "use_prefix", "use_images"}  # the variant's
     bad = [a for a in sets if "=" not in a]
     if bad:
         raise click.BadParameter(f"{bad[0]!r}: expected FIELD=VALUE", param_hint="--set")
@@ -148,8 +176,10 @@ def model_config(scale: str, sets: tuple[str, ...]) -> Any:
 @click.option("--data", "data_dir", required=True, type=click.Path(exists=True),
               help="Demos folder (gdbench demos, with gdbench sidecars unless --variant base).")
 @click.option("--variant", default="full", show_default=True, callback=_train_variant,
-              help="full | A | B | C | D (the paper's ablation rows) | base (no Z, no Gaussian objective).")
-@click.option("--steps", type=int, default=3000, show_default=True, callback=positive, help="Optimiser steps.")
+              help="full | A | B | C | D (the paper's ablation rows) | base (no Z, no Gaussian objective) | z (Z, "
+                   "action loss only) | blind (state + instruction only).")
+@click.option("--steps", type=int, default=3000, show_default=True, callback=positive,
+              help="Action-loss steps (every variant the same; Stage I's steps come on top).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Checkpoint folder.")
 @click.option("--scale", type=click.Choice(["small", "paper"]), default="small", show_default=True,
               help="Model sizes: small (a CPU) or the paper's.")
@@ -157,19 +187,28 @@ def model_config(scale: str, sets: tuple[str, ...]) -> Any:
 @click.option("--batch", type=int, default=16, show_default=True, callback=positive)
 @click.option("--lr", type=float, default=3e-4, show_default=True, help="Peak learning rate (AdamW).")
 @click.option("--stage1-fraction", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.25, show_default=True,
-              help="Share of the steps in Stage I (Gaussian objective only, horizons growing 1..5).")
+              help="Stage I (Gaussian objective only, horizons growing 1..5) runs int(steps x this) steps before "
+                   "the action steps.")
+@click.option("--warmup", type=int, default=100, show_default=True, callback=positive,
+              help="Linear warmup steps of the learning rate (in each stage).")
+@click.option("--frame-stride", type=int, default=1, show_default=True, callback=positive,
+              help="Train on every K-th step of each demo (history and action chunks from the full-rate demo).")
+@click.option("--pool", type=click.Choice(["avg", "spatial_softmax"]),
+              help="Visual tokens: avg (G x G average pooling, the preset's) or spatial_softmax (G*G keypoints); "
+                   "the token count is --set grid=N squared.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--task", "tasks", multiple=True, help="Only these tasks' demo files (repeatable).")
 @click.option("--max-demos", type=int, callback=positive, help="At most this many demos per task.")
 @click.option("--threads", type=int, default=1, show_default=True, callback=positive, help="torch CPU threads.")
-@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda / cuda:N when torch sees a GPU.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or mps (where torch sees one).")
 @click.option("--checkpoint-every", type=int, default=200, show_default=True, callback=positive)
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
               help="Override a model size of the preset (JSON value), e.g. --set grid=8 --set layers=4.")
 def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume: bool, batch: int, lr: float,
-          stage1_fraction: float, seed: int, tasks: tuple[str, ...], max_demos: int | None, threads: int,
-          device: str, checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
-    """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD)."""
+          stage1_fraction: float, warmup: int, frame_stride: int, pool: str | None, seed: int, tasks: tuple[str, ...],
+          max_demos: int | None, threads: int, device: str, checkpoint_every: int, model_sets: tuple[str, ...]) -> None:
+    """Train the native GaussianDream policy (Stage I: Gaussian objective; Stage II: actions + lambda GD).
+    With --resume the checkpoint's own configuration is used (the options of the run are ignored)."""
     from gdbench.errors import require_extra
 
     require_extra("gdbench train", "torch", "safetensors")
@@ -180,17 +219,17 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
     from gdbench.models.gaussiandream.train import train as run_training
 
     model_cfg = model_config(scale, model_sets)
-    if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
-        raise click.BadParameter(f"{device!r} is not available here (torch {torch.__version__}, CUDA "
-                                 f"{'available' if torch.cuda.is_available() else 'not available'}); use cpu",
-                                 param_hint="--device")
+    if pool:
+        model_cfg = dataclasses.replace(model_cfg, pool=pool)
+    device = check_device(device)
     torch.set_num_threads(threads)
     cfg = TrainConfig(variant=variant, steps=steps, batch=batch, lr=lr, seed=seed, stage1_fraction=stage1_fraction,
-                      render_batch=min(TrainConfig.render_batch, batch))
-    start = int(read_meta(Path(out))["step"]) if resume else 0
+                      render_batch=min(TrainConfig.render_batch, batch), warmup=warmup, frame_stride=frame_stride)
+    start, total = 0, cfg.total_steps
     if resume:
-        steps = int(read_meta(Path(out))["train"]["steps"])
-    bar = tqdm(total=steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
+        meta = read_meta(Path(out))
+        start, total = int(meta["step"]), TrainConfig.from_dict(meta["train"]).total_steps
+    bar = tqdm(total=total, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
     stamps: list[float] = []  # after each step (the data loading before the first is not training)
 
     def progress(logs: dict[str, float]) -> None:
@@ -201,20 +240,33 @@ def train(data_dir: str, variant: str, steps: int, out: str, scale: str, resume:
 
     tr = run_training(Path(data_dir), Path(out), model_cfg, cfg, resume=resume,
                       checkpoint_every=checkpoint_every, tasks=tasks, max_demos=max_demos, progress=progress,
-                      device=device)
+                      device=device, code_commit=_code_commit())
     bar.close()
     rate = ""
     if len(stamps) > 1:
         dt = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
         rate = f"; {dt:.2f} s per step, {tr.cfg.batch / dt:.1f} samples/s"
-    click.echo(f"{out}: variant {tr.cfg.variant}, step {tr.step}, {len(tr.data)} samples from "
-               f"{len(tr.data.demos)} demos{rate}")
+    rec = tr.record()
+    click.echo(f"{out}: variant {tr.cfg.variant}, step {tr.step} ({rec['stage1_steps']} Stage I + "
+               f"{rec['action_steps']} action steps), {len(tr.data)} samples from {len(tr.data.demos)} demos{rate}; "
+               f"data loaded in {tr.data_load_s:.1f} s")
 
 
 def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int,
-                            model_cfg: Any) -> Any:
+                           model_cfg: Any, device: str = "cpu", seed: int | None = None,
+                           train_overrides: dict[str, Any] | None = None) -> Any:
     """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
-    runs that checkpoint through the gaussiandream-native card."""
+    runs that checkpoint through the gaussiandream-native card.
+
+    The training variant is the ablation variant's ``train`` field when it has one (base, z, A-D,
+    full, blind), else the one its ``on`` switches name (none: ``base``, the policy without Z).
+    ``seed`` (default the variant's): passed explicitly, the checkpoint is
+    ``<root>/checkpoints/<spec>/<variant>/seed-<seed>`` (one per training seed), else
+    ``<root>/checkpoints/<spec>/<variant>``. ``steps`` are action-loss steps, equal for every
+    variant. ``device``: checked by :func:`check_device`. ``train_overrides``: other
+    :class:`~gdbench.models.gaussiandream.train.TrainConfig` fields for every variant alike (the
+    recipe: ``frame_stride``, ``batch``, ``lr``, ``warmup``, ...); a checkpoint trained with another
+    configuration is refused rather than resumed or reused."""
     from gdbench.errors import require_extra
 
     require_extra("gdbench ablate --train", "torch", "safetensors")
@@ -222,25 +274,55 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
     from tqdm import tqdm
 
     from gdbench.errors import GdbenchError
-    from gdbench.models.gaussiandream.train import TrainConfig, read_meta, switches_for
+    from gdbench.models.gaussiandream.train import VARIANTS, TrainConfig, read_meta, switches_for, variant_for
     from gdbench.models.gaussiandream.train import train as run_training
 
+    device = check_device(device)
     torch.set_num_threads(threads)
+    run_seed = int(seed if seed is not None else v.seed)
     ckpt = root / "checkpoints" / spec / v.name
-    cfg = TrainConfig(variant="full", steps=steps, seed=v.seed, switches=switches_for(v.on))
+    if seed is not None:
+        ckpt = ckpt / f"seed-{run_seed}"
+    overrides = dict(train_overrides or {})
+    fixed = {"variant", "steps", "seed", "switches"}
+    known = {f.name for f in dataclasses.fields(TrainConfig)} - fixed
+    bad = sorted(set(overrides) - known)
+    if bad:
+        raise GdbenchError(f"train_overrides {bad} are not TrainConfig fields one may set per grid; valid: "
+                           f"{', '.join(sorted(known))}")
+    name = str(getattr(v, "train", "") or "")
+    if name:
+        if name not in VARIANTS:
+            raise GdbenchError(f"ablation {spec!r}, variant {v.name!r}: train = {name!r} is not a training variant; "
+                               f"valid: {', '.join(VARIANTS)}")
+        cfg = TrainConfig(variant=name, steps=steps, seed=run_seed, **overrides)
+    else:
+        name = variant_for(tuple(v.on))
+        cfg = TrainConfig(variant=name, steps=steps, seed=run_seed,
+                          switches=switches_for(v.on) if name == "custom" else None, **overrides)
     done = 0
     if (ckpt / "checkpoint.json").is_file():
         meta = read_meta(ckpt)
         if int(meta["train"]["steps"]) != steps:
             raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
                                f"--steps {meta['train']['steps']} or delete it")
+        if str(meta["train"]["variant"]) != cfg.variant:
+            raise GdbenchError(f"{ckpt} holds variant {meta['train']['variant']!r}, this ablation trains "
+                               f"{cfg.variant!r} for {v.name!r}; delete it or choose another --out")
+        had = TrainConfig.from_dict(meta["train"]).to_dict()
+        differ = {k: (had[k], val) for k, val in cfg.to_dict().items() if had.get(k) != val}
+        if differ:
+            raise GdbenchError(f"{ckpt} was trained with " + ", ".join(f"{k}={a!r}" for k, (a, _) in differ.items())
+                               + ", this ablation asks for " + ", ".join(f"{k}={b!r}" for k, (_, b) in differ.items())
+                               + "; delete it or choose another --out")
         done = int(meta["step"])
-    if done < steps:
-        click.echo(f"== {spec}: training variant {v.name} ({', '.join(v.on) or 'no Gaussian objective'}) "
-                   f"-> {ckpt}")
-        bar = tqdm(total=steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
-        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0,
-                     progress=lambda logs: bar.update(1))
+    if done < cfg.total_steps:
+        what = VARIANTS[name].about if name in VARIANTS else ", ".join(v.on)
+        click.echo(f"== {spec}: training variant {v.name} ({name}: {what}; seed {run_seed}, {steps} action steps"
+                   f"{f' + {cfg.stage1_steps} Stage I' if cfg.stage1_steps else ''}, {device}) -> {ckpt}")
+        bar = tqdm(total=cfg.total_steps, initial=done, unit="step", dynamic_ncols=True, file=sys.stderr)
+        run_training(data_dir, ckpt, model_cfg, cfg, resume=done > 0, progress=lambda logs: bar.update(1),
+                     device=device, code_commit=_code_commit())
         bar.close()
     return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
 

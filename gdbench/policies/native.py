@@ -2,7 +2,8 @@
 checkpoint run in-process.
 
 Only the inference path is built: the frame encoder, the queries and TGE producing Z (absent for
-the base variant), the prefix transformer and the flow-matching action expert. The Gaussian
+the base variant; the blind variant has no encoder and asks for no camera), the prefix
+transformer and the flow-matching action expert. The Gaussian
 decoder, its heads and the renderer are training-only and are never constructed here (their
 weights in the checkpoint are not even read). The policy reads what the model was trained on,
 through the ``gdbench`` convention: the agent view at the model's history offsets and the wrist
@@ -25,7 +26,7 @@ import torch
 
 from gdbench.models.gaussiandream.config import GDConfig
 from gdbench.models.gaussiandream.policy import GaussianDreamPolicyNet, tokenize
-from gdbench.models.gaussiandream.train import read_meta
+from gdbench.models.gaussiandream.provenance import read_meta
 from gdbench.policies.base import Requirements, TaskInfo
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")
@@ -73,8 +74,10 @@ class NativeGaussianDream:
         self.s_std = torch.tensor(norm["state_std"], dtype=torch.float32)
         if not 1 <= replan_every <= self.cfg.chunk:
             raise ValueError(f"replan_every must be in 1..{self.cfg.chunk} (the chunk), got {replan_every}")
-        self.requirements = Requirements(cameras=CAMERAS, image_size=self.cfg.image_size, history=self.cfg.history,
-                                         convention="gdbench", replan_every=int(replan_every))
+        blind = not self.cfg.use_images  # the blind floor asks for no camera (nothing is rendered for it)
+        self.requirements = Requirements(cameras=() if blind else CAMERAS, image_size=self.cfg.image_size,
+                                         history=(0,) if blind else self.cfg.history, convention="gdbench",
+                                         replan_every=int(replan_every))
         self.generator = torch.Generator().manual_seed(seed)
         self.prompt = ""
 
@@ -91,6 +94,12 @@ class NativeGaussianDream:
         def img(a: Any) -> torch.Tensor:
             return torch.from_numpy(np.ascontiguousarray(a)).movedim(-1, -3).float() / 255.0
 
+        state = torch.stack([torch.as_tensor(np.asarray(o["state"], dtype=np.float32)) for o in obs])
+        prompt = tokenize([str(o.get("instruction", self.prompt)) for o in obs], self.cfg.prompt_tokens)
+        state = (state - self.s_mean) / self.s_std
+        if not self.cfg.use_images:
+            none = torch.zeros((len(obs), 0))
+            return none, none, state, prompt
         frames, wrist = [], []
         for o in obs:
             agent, hand = np.asarray(o["agentview_image"]), np.asarray(o["robot0_eye_in_hand_image"])
@@ -100,9 +109,7 @@ class NativeGaussianDream:
                 raise ValueError(f"expected the agent view as {t} frames of {self.cfg.image_size} px, got {agent.shape}")
             frames.append(img(agent))
             wrist.append(img(hand[-1] if hand.ndim == 4 else hand))
-        state = torch.stack([torch.as_tensor(np.asarray(o["state"], dtype=np.float32)) for o in obs])
-        prompt = tokenize([str(o.get("instruction", self.prompt)) for o in obs], self.cfg.prompt_tokens)
-        return torch.stack(frames), torch.stack(wrist), (state - self.s_mean) / self.s_std, prompt
+        return torch.stack(frames), torch.stack(wrist), state, prompt
 
     @torch.no_grad()
     def _act(self, obs: list[dict[str, Any]], generators: list[torch.Generator]) -> list[np.ndarray]:

@@ -134,9 +134,8 @@ def test_objective_terms_follow_the_switches(demos: Path) -> None:
 
 def test_overfits_one_demo(demos: Path) -> None:
     """The action loss on the demo's steps (every 4th, the set it trains on) falls by 10x."""
-    cfg = replace(FAST, variant="base", steps=250, batch=24, warmup=10, lr=3e-3, shift=0, ema=0.0)
+    cfg = replace(FAST, variant="base", steps=250, batch=24, warmup=10, lr=3e-3, shift=0, ema=0.0, frame_stride=4)
     tr = Trainer(TINY, cfg, load_data(demos, TINY, cfg))
-    tr.data.index = tr.data.index[::4]
     rows = np.arange(len(tr.data))
 
     b = tr.tensors(tr.data.batch(rows, TINY.chunk, TINY.history, TINY.horizons, np.random.default_rng(0)), False)
@@ -158,6 +157,24 @@ def test_overfits_one_demo(demos: Path) -> None:
     assert err1 < err0 / 10, (err0, err1)
 
 
+def test_every_variant_trains_on_a_real_demo(demos: Path, tmp_path: Path) -> None:
+    """base (no Z, no decoder), z (Z, no decoder), blind (no encoder), A and full: the same action
+    steps each, Stage I on top for the objectives, finite losses, the recorded budget."""
+    from safetensors import safe_open
+
+    for variant, prefixes in (("base", {"policy.encoder"}), ("z", {"policy.encoder", "policy.tge"}),
+                              ("blind", set()), ("A", {"policy.encoder", "policy.tge", "decoder."}),
+                              ("full", {"policy.encoder", "policy.tge", "decoder."})):
+        tr = train(demos, tmp_path / variant, TINY, replace(FAST, variant=variant, steps=4), checkpoint_every=100)
+        assert all(np.isfinite(h["loss"]) for h in tr.history)
+        with safe_open(str(tmp_path / variant / "model.safetensors"), framework="pt") as sf:
+            keys = list(sf.keys())  # noqa: SIM118
+        for p in ("policy.encoder", "policy.tge", "decoder."):
+            assert any(k.startswith(p) for k in keys) == (p in prefixes), (variant, p)
+        meta = json.loads((tmp_path / variant / "checkpoint.json").read_text())
+        assert meta["action_steps"] == 4 and meta["stage1_steps"] == (1 if "decoder." in prefixes else 0)
+
+
 def test_resume_is_exact_and_the_checkpoint_round_trips(demos: Path, tmp_path: Path) -> None:
     straight = train(demos, tmp_path / "straight", TINY, FAST, checkpoint_every=100)
     # an interrupted run: stop after 3 steps (the checkpoint written then), resume to the end
@@ -167,7 +184,7 @@ def test_resume_is_exact_and_the_checkpoint_round_trips(demos: Path, tmp_path: P
         tr.train_step()
     tr.save(tmp_path / "resumed")
     resumed = train(demos, tmp_path / "resumed", TINY, FAST, resume=True, checkpoint_every=100)
-    assert resumed.step == straight.step == FAST.steps
+    assert resumed.step == straight.step == FAST.total_steps == FAST.steps + 2  # Stage I on top
     for (k, a), b in zip(straight.modules.state_dict().items(), resumed.modules.state_dict().values(), strict=True):
         assert torch.equal(a, b), k
     for k, v in straight.ema.items():
@@ -181,7 +198,7 @@ def test_resume_is_exact_and_the_checkpoint_round_trips(demos: Path, tmp_path: P
     shutil.copytree(tmp_path / "resumed", mixed)
     tr.save(tmp_path / "early")  # step 3
     shutil.copy(tmp_path / "early" / "ema.safetensors", mixed / "ema.safetensors")
-    with pytest.raises(Exception, match="ema.safetensors is from step 3, checkpoint.json from step 8"):
+    with pytest.raises(Exception, match="ema.safetensors is from step 3, checkpoint.json from step 10"):
         train(demos, mixed, TINY, FAST, resume=True)
 
     # golden outputs: the EMA network's actions, computed in memory, equal the loaded policy's
@@ -272,6 +289,11 @@ tasks = ["alphabet_soup"]
 trials = 1
 
 [[variants]]
+name = "base"
+policy = "gaussiandream"
+on = []
+
+[[variants]]
 name = "A"
 policy = "gaussiandream"
 on = ["Current Reconstruction"]
@@ -288,13 +310,15 @@ on = ["Current Reconstruction", "Future Prediction", "Rendering Branch", "Depth 
             "--out", str(out), *tiny)
     p = _cli(*args)
     assert p.returncode == 0, p.stderr
-    for v, on in (("A", {"current"}), ("full", {"current", "future", "render", "depth"})):
+    for v, on in (("base", set()), ("A", {"current"}), ("full", {"current", "future", "render", "depth"})):
         meta = json.loads((out / "checkpoints" / "tiny" / v / "checkpoint.json").read_text())
-        assert meta["step"] == 3 and {k for k, x in meta["train"]["switches"].items() if x} == on
+        assert meta["action_steps"] == 3 and {k for k, x in meta["train"]["switches"].items() if x} == on
+        assert meta["train"]["variant"] == v  # no switches: the true base (no Z), not a full model with all off
+        assert (meta["model"]["use_prefix"], meta["code_commit"] != "unknown") == (v != "base", True)
         run = json.loads((out / "runs" / f"ablate-tiny-{v}-libero_object" / "run.json").read_text())
         assert run["config"]["policy_adapter"] == "gaussiandream_native"
         assert run["config"]["policy_params"]["checkpoint"] == str(out / "checkpoints" / "tiny" / v)
     grid = (out / "ablations" / "tiny" / "grid.md").read_text()
-    assert "|  | A | full |" in grid and "| Future Prediction | ✗ | ✓ |" in grid
+    assert "|  | base | A | full |" in grid and "| Future Prediction | ✗ | ✗ | ✓ |" in grid
     p = _cli(*args[:7], "5", *args[8:])  # other steps than the checkpoints': refused, not retrained
     assert p.returncode == 2 and "trained for 3 steps, not 5" in p.stderr, p.stderr
