@@ -305,9 +305,12 @@ class GdbenchEnv(gym.Env):
             return o
 
         movable, obstacles = [], []
+        worked = {p.subject for p in task.goal if p.is_joint}  # a door or drawer the goal opens or closes
         for o in task.objects:
             if o.fixture:
                 obstacles.append(footprint(o.model(), *o.fixed_pose))
+                if o.name in worked:
+                    obstacles.append(pt.sweep_zone(obstacles[-1]))
             elif o.placement is not None and o.placement.on is None:
                 riders = [r.name for r in task.objects if not r.fixture and r is not o and support(r) is o]
                 movable.append(pt.Placed(o.name, o.model(), scene.free_qpos_adr[o.name], riders))

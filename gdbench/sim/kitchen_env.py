@@ -334,6 +334,9 @@ class KitchenEnv(GdbenchEnv):
             if a in scene.free_qpos_adr:
                 adr = scene.free_qpos_adr[a]
                 paths.append((qpos[adr: adr + 2].copy(), np.array([tx, ty])))
+        # a worked fixture's door or drawer moves over the counter in front of it: kept clear (without it,
+        # three distractors failed the expert on CloseSingleDoor and CloseDoubleDoor: the door met one)
+        targets += [pt.sweep_zone(prints[p.subject]) for p in task.goal if p.is_joint and p.subject in prints]
         table = pt.Table(movable, obstacles + targets, counter, goal, self._checker(), region_of,
                          (lambda n, x, y: mirror_of[n](n, x, y)) if mirror_of else None)
         # the distractors' checks treat the goal's target regions as goal objects (kept clear)

@@ -361,6 +361,15 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
+def sweep_zone(fixture: Footprint) -> Footprint:
+    """The patch in front of a fixture (its -x face, towards the robot) that its door sweeps or its drawer
+    slides over, as deep as the fixture is wide: kept clear of distractors when a goal works that fixture."""
+    reach = 2 * fixture.hy
+    lx = -(fixture.hx + reach / 2)
+    return Footprint(fixture.cx + math.cos(fixture.yaw) * lx, fixture.cy + math.sin(fixture.yaw) * lx, reach / 2,
+                     fixture.hy, fixture.yaw)
+
+
 def place_distractors(table: Table, qpos: np.ndarray, distractors: Sequence[Placed], area: tuple[float, float, float, float],
                       paths: Sequence[tuple[np.ndarray, np.ndarray]], top_z: float, rng: np.random.Generator) -> JSON:
     """Put each distractor at a spot drawn in ``area`` (table x/y box) that is clear of every object

@@ -89,3 +89,31 @@ def test_metaworld_shifts_its_configuration_and_refuses_distractors() -> None:
     finally:
         env.close()
         clean.close()
+
+
+def test_distractors_keep_clear_of_the_door_a_goal_works() -> None:
+    """CloseSingleDoor: the cabinet's door sweeps the counter in front of it, so no distractor stands
+    there (three distractors used to land in that patch and block the door)."""
+    import math
+
+    from gdbench.sim import perturb as pt
+    from gdbench.sim.placement import footprint
+
+    env = task_env("robocasa_h50", "CloseSingleDoor", cameras=(), perturbations=["distractors=three"])
+    try:
+        cab = env.task.object("cab")
+        zone = pt.sweep_zone(footprint(cab.model(), *cab.fixed_pose))
+        c, s = math.cos(zone.yaw), math.sin(zone.yaw)
+        placed = 0
+        for trial in range(4):
+            env.restore_trial({"trial": trial})
+            for d in env.perturbation_detail()["distractors=three"]["objects"].values():
+                if d["position"] is None:
+                    continue
+                placed += 1
+                dx, dy = d["position"][0] - zone.cx, d["position"][1] - zone.cy
+                lx, ly = c * dx + s * dy, -s * dx + c * dy
+                assert abs(lx) > zone.hx or abs(ly) > zone.hy, (trial, d)
+        assert placed >= 10  # the zone leaves room: nearly every distractor still finds a spot
+    finally:
+        env.close()
