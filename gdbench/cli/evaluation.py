@@ -158,6 +158,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
     finally:
         signal.signal(signal.SIGTERM, previous)
         store.release()
+        record_provenance(store.run_dir)  # a native checkpoint's: what was evaluated, even when stopped
     bar.close()
     click.echo(f"done in {time.time() - t0:.1f} s: {_counted(counts)}")
     if prepared.decision is not None:
@@ -319,16 +320,13 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                     if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
                         raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
                                            f"ablation asks for other ones. Delete that run or choose another --out")
-                try:
-                    if resume:
-                        ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb)
-                    else:
-                        ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
-                                   policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
-                                   policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
-                                   run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb)
-                finally:  # also when the run stops on episode errors: its checkpoint is what it evaluated
-                    record_provenance(rdir)
+                if resume:  # (gdbench run records a native checkpoint's provenance in run.json)
+                    ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb)
+                else:
+                    ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
+                               policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
+                               policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
+                               run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb)
                 run_dirs.append(rdir)
     if not run_dirs:
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
