@@ -13,7 +13,6 @@ import json
 import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,15 +37,6 @@ FAST = TrainConfig(steps=4, batch=4, render_batch=2, warmup=2, render_size=8, st
 PROVENANCE_KEYS = {"checkpoint", "checkpoint_sha256", "variant", "seed", "code_commit", "model_config", "train_config",
                    "action_steps", "stage1_steps", "wall_time_s", "device", "eval_weights", "data", "final_losses",
                    "history"}
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread() -> Iterator[None]:
-    """One torch thread (the tests run two modules at once on two cores; more threads only contend)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")

@@ -168,7 +168,7 @@ def test_every_variant_trains_on_a_real_demo(demos: Path, tmp_path: Path) -> Non
         tr = train(demos, tmp_path / variant, TINY, replace(FAST, variant=variant, steps=4), checkpoint_every=100)
         assert all(np.isfinite(h["loss"]) for h in tr.history)
         with safe_open(str(tmp_path / variant / "model.safetensors"), framework="pt") as sf:
-            keys = list(sf.keys())  # noqa: SIM118
+            keys = list(sf.keys())
         for p in ("policy.encoder", "policy.tge", "decoder."):
             assert any(k.startswith(p) for k in keys) == (p in prefixes), (variant, p)
         meta = json.loads((tmp_path / variant / "checkpoint.json").read_text())
