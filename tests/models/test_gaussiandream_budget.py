@@ -265,6 +265,11 @@ def test_ablation_variant_picks_its_training_variant(demos: Path, tmp_path: Path
         assert meta["train"]["variant"] == variant and meta["action_steps"] == 2
         assert meta["train"]["seed"] == (seed if seed is not None else v.seed) and meta["train"]["frame_stride"] == 2
     assert meta["train"]["switches"] == {"current": True, "future": True, "render": False, "depth": False}
+    base = tmp_path / "checkpoints" / "tiny" / "base" / "checkpoint.json"
+    saved = base.read_text()
+    train_ablation_variant("tiny", _Variant("base"), demos, tmp_path, 2, 1, TINY,
+                           train_overrides={**fast, "frame_stride": 2})
+    assert base.read_text() == saved  # finished with the same recipe: reused, not retrained
     with pytest.raises(Exception, match="frame_stride=2, this ablation asks for frame_stride=1"):
         train_ablation_variant("tiny", _Variant("base"), demos, tmp_path, 2, 1, TINY, train_overrides=fast)
     with pytest.raises(Exception, match="train = 'E' is not a training variant"):
