@@ -81,7 +81,8 @@ class GaussianDreamPolicyNet(nn.Module):
         pad = [prompt == PAD, torch.zeros(state.shape[0], 1, dtype=torch.bool, device=dev)]
         z = None
         if self.encoder is not None and self.image_proj is not None and self.wrist_proj is not None:
-            patches = self.encoder(frames)  # (B, T, G2, D)
+            # (B, T, G2, D); without the TGE only the latest frame is read, so only it is encoded
+            patches = self.encoder(frames if self.tge is not None else frames[:, -1:])
             wrist_tokens = self.encoder(wrist[:, None])[:, 0]
             images = [self.image_proj(patches[:, -1]) + self.kind[0], self.wrist_proj(wrist_tokens) + self.kind[1]]
             parts = images + parts
