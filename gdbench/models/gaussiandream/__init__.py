@@ -9,7 +9,9 @@
   velocity), depth unprojection.
 - :mod:`.renderer`: a differentiable Gaussian renderer (RGB, depth, alpha) for the CPU.
 - :mod:`.data`: training samples from demos and sidecars; :mod:`.losses`: the Gaussian objective and
-  its ablation switches; :mod:`.train`: Stage I / II training and checkpoints (``gdbench train``).
+  its ablation switches; :mod:`.train`: the variants, Stage I / II training with equal action
+  budgets, and checkpoints (``gdbench train``); :mod:`.provenance`: what a checkpoint is and what
+  trained it, readable without torch.
 
 The inference adapter is :mod:`gdbench.policies.native` (card ``gaussiandream-native``).
 """

@@ -11,7 +11,8 @@
 
 Switches (the paper's ablation rows): ``current`` (L_cur), ``future`` (L_fut), ``render``
 (through the differentiable renderer; without it the colour is compared per pixel on the
-decoder's appearance map and nothing is rendered), ``depth`` (the depth terms: the depth head's
+decoder's appearance map, computed without the frame skip so that it comes from Z, and nothing
+is rendered: row A's supervision, argued in :mod:`.train`), ``depth`` (the depth terms: the depth head's
 map against the target, plus the rendered depth when rendering). Future depth and colour need
 the renderer; without it the future terms are the flow alone.
 
