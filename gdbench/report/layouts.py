@@ -570,8 +570,8 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
         value = t.get(key)
         if key == "data":
             return data_digest(value)
-        if key == "model_config" and isinstance(value, dict):  # the base has no prefix by definition
-            return repr(sorted((k, v) for k, v in value.items() if k != "use_prefix"))
+        if key == "model_config" and isinstance(value, dict):  # by definition the base has no prefix, the
+            return repr(sorted((k, v) for k, v in value.items() if k not in ("use_prefix", "use_images")))  # blind no images
         return repr(value)
 
     for key, what in (("action_steps", "action-loss steps (unequal budgets)"), ("data", "training demos"),

@@ -65,14 +65,14 @@ def test_the_papers_spec_and_its_reported_averages() -> None:
     assert spec.variants[0].on == () and spec.variants[1].on == ("Current Reconstruction",)
     assert len(spec.variants[5].on) == 4 and spec.base is spec.variants[0]
     g = grid(spec, [], reference_dir())
-    assert g.reported == pytest.approx({"A": 0.970, "B": 0.973, "C": 0.975, "D": 0.972, "full": 0.984})
+    assert g.reported == pytest.approx({"base": 0.967, "A": 0.970, "B": 0.973, "C": 0.975, "D": 0.972, "full": 0.984})
     header, *rows = csv.reader(to_csv(grid_table(g)).splitlines())
     assert header == ["row", "base", "A", "B", "C", "D", "full"]
     by_label = {r[0]: r[1:] for r in rows}
     assert rows[0] == ["Current Reconstruction", "0", "1", "1", "1", "1", "1"]
     assert rows[1] == ["Future Prediction", "0", "0", "0", "1", "1", "1"]
     assert by_label["Trained as"] == ["base", "A", "B", "C", "D", "full"]
-    assert rows[-1] == ["Reported average", "-", "97.0", "97.3", "97.5", "97.2", "98.4"]
+    assert rows[-1] == ["Reported average", "96.7", "97.0", "97.3", "97.5", "97.2", "98.4"]
     assert set(by_label["Average"]) == {"-"}  # nothing measured yet
     assert by_label["vs base: Average"] == ["base", "-", "-", "-", "-", "-"]  # no tests without runs
 
