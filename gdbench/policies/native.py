@@ -66,8 +66,10 @@ class NativeGaussianDream:
         self.cfg: GDConfig = self.net.cfg
         self.variant = str(meta["train"]["variant"])
         self.step = int(meta["step"])
-        # what it runs, as run labels show it (gdbench.protocol.labels): "full-2500", "A-3000-online"
-        self.identity = f"{self.variant}-{self.step}" + ("" if weights == "ema" else f"-{weights}")
+        # what it runs, as run labels show it (gdbench.protocol.labels): "full-2500", "A-3000-online", by its
+        # action-loss steps (the budget every variant shares; Stage I comes on top of it)
+        actions = int(meta.get("action_steps", self.step))
+        self.identity = f"{self.variant}-{actions}" + ("" if weights == "ema" else f"-{weights}")
         norm = meta["norm"]
         self.a_mean, self.a_std = np.asarray(norm["action_mean"]), np.asarray(norm["action_std"])
         self.s_mean = torch.tensor(norm["state_mean"], dtype=torch.float32)
