@@ -19,6 +19,7 @@ import torch
 from gdbench.families import load_suite
 from gdbench.models.gaussiandream.config import GDConfig
 from gdbench.models.gaussiandream.data import Demo, DemoData, chained_scene_flow
+from gdbench.models.gaussiandream.provenance import provenance
 from gdbench.models.gaussiandream.train import TrainConfig, Trainer, load_data, train
 from gdbench.paths import REPO_DIR
 from gdbench.policies.base import Requirements, TaskInfo
@@ -318,6 +319,8 @@ on = ["Current Reconstruction", "Future Prediction", "Rendering Branch", "Depth 
         run = json.loads((out / "runs" / f"ablate-tiny-{v}-libero_object" / "run.json").read_text())
         assert run["config"]["policy_adapter"] == "gaussiandream_native"
         assert run["config"]["policy_params"]["checkpoint"] == str(out / "checkpoints" / "tiny" / v)
+        prov = provenance(out / "checkpoints" / "tiny" / v)  # recorded by gdbench run, history left out
+        assert run["provenance"]["checkpoint_sha256"] == prov["checkpoint_sha256"] and "history" not in run["provenance"]
     grid = (out / "ablations" / "tiny" / "grid.md").read_text()
     assert "|  | base | A | full |" in grid and "| Future Prediction | ✗ | ✗ | ✓ |" in grid
     p = _cli(*args[:7], "5", *args[8:])  # other steps than the checkpoints': refused, not retrained
