@@ -184,8 +184,8 @@ def model_config(scale: str, sets: tuple[str, ...]) -> Any:
 @click.option("--scale", type=click.Choice(["small", "paper"]), default="small", show_default=True,
               help="Model sizes: small (a CPU) or the paper's.")
 @click.option("--resume", is_flag=True, help="Continue the checkpoint in --out exactly where it stopped.")
-@click.option("--batch", type=int, default=16, show_default=True, callback=positive)
-@click.option("--lr", type=float, default=3e-4, show_default=True, help="Peak learning rate (AdamW).")
+@click.option("--batch", type=int, default=32, show_default=True, callback=positive)  # TrainConfig's defaults
+@click.option("--lr", type=float, default=1e-3, show_default=True, help="Peak learning rate (AdamW).")
 @click.option("--stage1-fraction", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.25, show_default=True,
               help="Stage I (Gaussian objective only, horizons growing 1..5) runs int(steps x this) steps before "
                    "the action steps.")

@@ -130,10 +130,12 @@ def variant_for(on: tuple[str, ...] | list[str]) -> str:
 @dataclass(frozen=True)
 class TrainConfig:
     variant: str = "full"
-    steps: int = 2000  # action-loss steps (Stage I's come on top)
-    batch: int = 16
+    steps: int = 3000  # action-loss steps (Stage I's come on top)
+    # the recipe that learns on 2 CPU cores: batch 32 at 1e-3 took the base from 7% (batch 16, 3e-4, half
+    # an epoch of noiseless demos) to about half of libero_object in 17 minutes (3 epochs of DART demos)
+    batch: int = 32
     render_batch: int = 6  # samples of each batch that get the Gaussian objective (its cost is rendering)
-    lr: float = 3e-4
+    lr: float = 1e-3
     weight_decay: float = 0.01
     warmup: int = 100
     stage1_fraction: float = 0.25
