@@ -8,6 +8,8 @@ is fast unless listed here.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import pytest
 
 import gdbench.sim  # noqa: F401
@@ -25,6 +27,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.module is not None and item.module.__name__.rpartition(".")[2] in SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread(request: pytest.FixtureRequest) -> Iterator[None]:
+    """The native model's tests (tests/models) run torch on one thread: ``make test`` runs two test
+    modules at once on two cores, and torch's default of one thread per core then makes small ops
+    contend (a 6 s test took minutes)."""
+    if "models" not in request.path.parts:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 
 def set_joint(env, key: str, value: float) -> None:
