@@ -248,7 +248,7 @@ def merge(runs: tuple[str, ...], out: str | None, run_id: str | None) -> None:
                    "evaluate its checkpoint in-process.")
 @click.option("--data", "data_dir", type=click.Path(exists=True), help="With --train: the demos folder.")
 @click.option("--steps", type=int, default=3000, show_default=True, callback=positive,
-              help="With --train: optimiser steps per variant.")
+              help="With --train: action-loss steps per variant, the same for all (Stage I comes on top).")
 @click.option("--threads", type=int, default=1, show_default=True, callback=positive,
               help="With --train: torch CPU threads.")
 @click.option("--device", help="With --train: where to train (cpu, cuda, cuda:N, mps; default cpu); checked before "
