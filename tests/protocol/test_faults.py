@@ -41,8 +41,16 @@ def gdbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str
 
 def start_run(*args: str) -> subprocess.Popen[str]:
     """`gdbench run ARGS` in its own session (so its whole process group can be inspected and signalled)."""
-    return subprocess.Popen([*CLI, "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env(), cwd=REPO_DIR, start_new_session=True)
+    # Ctrl-C's disposition as a terminal's foreground process has it: an ignored SIGINT in this test
+    # process (something run in it earlier may set SIG_IGN) is inherited through exec, and Python keeps
+    # an inherited SIG_IGN, so the run would never see the Ctrl-C the test sends; a handler is not
+    # inherited (the child starts with the default)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([*CLI, "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=_env(), cwd=REPO_DIR, start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def episodes(run_dir: Path) -> list[dict]:
