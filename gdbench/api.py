@@ -121,23 +121,24 @@ class PreparedRun:
     def _note_completion(self) -> None:
         """A run stopped by ``until_decided`` and resumed without the rule: its run.json entry keeps the
         decision and says the rest of the plan ran after it (no trials saved any more)."""
-        import json
-
-        from gdbench.protocol.store import RUN_FILE, atomic_write_text
-
         rule = self.store.meta.get("until_decided")
         if not rule or not self.jobs:
             return
         done = len(self.store.done_keys(include_errors=True))
         rule.update({"trials_run": done, "trials_saved": max(0, rule["trials_planned"] - done),
                      "resumed_after_decision": True})
+        self._save_meta()
+
+    def _save_meta(self) -> None:
+        """run.json rewritten whole (atomically) with the store's metadata as it is now."""
+        import json
+
+        from gdbench.protocol.store import RUN_FILE, atomic_write_text
+
         atomic_write_text(self.store.run_dir / RUN_FILE, json.dumps(self.store.meta, indent=2) + "\n")
 
     def record_decision(self, block_trials: int = 0) -> Any:
         """The test over the pairs stored now, recorded in run.json (``until_decided``); returns it."""
-        import json
-
-        from gdbench.protocol.store import RUN_FILE, atomic_write_text
         from gdbench.report.sequential import run_outcomes
 
         b = run_outcomes(self.store.run_dir)[4]
@@ -147,7 +148,7 @@ class PreparedRun:
             "run_a": self.until_run, **result.to_json(), "order": "trial-major: trial 0 of every task, then trial 1, ...",
             "block_trials": block_trials, "trials_planned": planned, "trials_run": len(b),
             "trials_saved": planned - len(b)}
-        atomic_write_text(self.store.run_dir / RUN_FILE, json.dumps(self.store.meta, indent=2) + "\n")
+        self._save_meta()
         return result
 
     def _run(self, jobs: list[Any], on_result: Callable[[EpisodeResult], None] | None) -> None:
