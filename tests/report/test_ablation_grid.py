@@ -143,6 +143,10 @@ def test_the_shipped_specs() -> None:
     assert small.suites == ("libero_object",) and small.seeds == (0, 1)
     assert [(v.name, v.train, len(v.on)) for v in small.variants] == [("base", "base", 0), ("full", "full", 4)]
     assert "gdbench ablate --spec native_small --train --data" in (ablations_dir() / "native_small.toml").read_text()
+    floor = load_spec(ablations_dir() / "native_floor.toml")  # the recipe's grid: base, its blind floor, full
+    assert floor.seeds == (0, 1) and floor.base is floor.variants[0]
+    assert [(v.name, v.train) for v in floor.variants] == [("base", "base"), ("blind", "blind"), ("full", "full")]
+    assert "gdbench sidecars" in (ablations_dir() / "native_floor.toml").read_text()  # full needs them
 
 
 # ----------------------------------------------------------------------------- the grid with seeds
