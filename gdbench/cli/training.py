@@ -29,19 +29,25 @@ from gdbench.cli.base import cli, positive
 @click.option("--noise", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
               help="Execute the expert's arm actions with N(0, NOISE) added and store what the expert meant in each "
                    "state as the label (DART: demos that show recoveries; executed_actions keeps what ran).")
+@click.option("--perturb", "perturb", multiple=True, metavar="AXIS=LEVEL",
+              help="Draw every demo's scene perturbed as evaluation perturbs a trial, with draws of its own "
+                   "(repeatable; object_shift=small|medium|swap, robot_init=small|medium|large): demos whose layouts "
+                   "a policy cannot memorise. One folder per set of perturbations.")
 def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: int | None, out: str,
-          fmt: str, noise: float) -> None:
+          fmt: str, noise: float, perturb: tuple[str, ...]) -> None:
     """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
     the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file. On the
     official LIBERO suites the scenes are new init states drawn by the benchmark's own placement and the
     images are stored as openpi's client sees them (rotated 180 degrees)."""
     from tqdm import tqdm
 
-    from gdbench.demos.record import record_task_demos
+    from gdbench.demos.record import check_demo_perturbations, record_task_demos
     from gdbench.families import family_of, load_suite
 
     suite = load_suite(suite_name)
     specs = [suite.task(t) for t in dict.fromkeys(tasks)] if tasks else list(suite.tasks)
+    for t in specs:
+        check_demo_perturbations(t, perturb)  # before any env is built
     size = image_size or family_of(suite).robot.image_size or 96
     dataset = Path(out) / "lerobot" / suite.name
     if fmt == "lerobot":
@@ -52,7 +58,8 @@ def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: in
     bar = tqdm(total=episodes * len(specs), unit="demo", dynamic_ncols=True, file=sys.stderr)
     paths = []
     for t in specs:
-        paths.append(record_task_demos(t, episodes, Path(out), size=size, progress=bar.update, noise=noise))
+        paths.append(record_task_demos(t, episodes, Path(out), size=size, progress=bar.update, noise=noise,
+                                       perturb=perturb))
         bar.write(f"{t.name}: {paths[-1]}")
     bar.close()
     if fmt == "lerobot":

@@ -5,13 +5,18 @@ apart from the frozen evaluation trials (and a demo whose scene hashes like a fr
 skipped), run by the scripted expert through the ordinary episode runner, and kept only if it
 succeeds. On gdbench's own suites the scene is the env's procedural placement; on the official
 LIBERO suites it is a new init state drawn by the benchmark's own placement (its BDDL regions and
-samplers), restored as the benchmark restores the init states it ships. One file per task,
+samplers), restored as the benchmark restores the init states it ships. With ``perturb``
+(``gdbench demos --perturb object_shift=swap``) each drawn scene is perturbed as evaluation perturbs a
+trial, with draws of its own (``demo:<task>:<attempt>``), and ``init_state`` is the perturbed scene:
+demos whose layouts a policy cannot memorise. One file per task,
 ``<out>/<suite>/<task>.hdf5``::
 
     data/                     attrs: suite, suite_version, task, instruction, family, image_size,
-                                     image_orientation, total (steps), env_args
+                                     image_orientation, total (steps), env_args, perturbations
       demo_0/                 attrs: num_samples, seed, attempt, init_state_hash, instruction, task
-        init_state            (S0,) float64    the scene the episode started from (before the settle steps)
+                                     (with perturbations: perturbation_detail)
+        init_state            (S0,) float64    the scene the episode started from (before the settle steps;
+                                               with perturbations, the perturbed scene)
         actions               (T, 7) float64   the expert's actions (after the settle steps): the executed
                                                ones, or with --noise what the expert meant in each state
         executed_actions      (T, 7) float64   with --noise only: what the env ran (replayed from
@@ -51,6 +56,9 @@ ORIENTATION_NOTE = {
 }
 
 
+DEMO_AXES = ("object_shift", "robot_init")  # what a demo's scene may be drawn under (see check_demo_perturbations)
+
+
 def demo_seed(suite: str, task: str, attempt: int) -> int:
     """The scene seed of a demo attempt: a namespace apart from the evaluation trials'."""
     return trial_seed(suite, f"demo:{task}", attempt)
@@ -68,9 +76,12 @@ class DemoRecorder:
         self.executed: list[np.ndarray] = []  # what the env was stepped with
         self.fovy: dict[str, float] = {}
         self.result: Any = None
+        self.start_state: np.ndarray | None = None
 
     def start(self, env: Any, task: Any, trial: int) -> None:
         self.frames, self.actions, self.executed, self.result = {}, [], [], None
+        scene = getattr(env, "scene", None)  # the restored (and perturbed) scene, before the settle steps
+        self.start_state = scene.get_state() if scene is not None and hasattr(scene, "get_state") else None
 
     def _frame(self, env: Any) -> None:
         f = env.demo_frame(tuple(CAMERAS), self.size)
@@ -127,14 +138,38 @@ def _write_demo(group: Any, rec: DemoRecorder, orientation: str, init_state: np.
     return t
 
 
+def check_demo_perturbations(task: Any, perturb: Any) -> tuple[Any, ...]:
+    """The perturbations a demo of ``task`` may be drawn under, canonical: :data:`DEMO_AXES` only, on a
+    family that defines them (a clear error otherwise). Distractors change the scene's state size and
+    the visual axes its model arrays, so ``init_state`` alone would not rebuild such a demo; the
+    observation and language axes act on what a policy receives, which a demo does not store."""
+    from gdbench.errors import SettingError
+    from gdbench.suites.perturbations import check_family, perturbation_set
+
+    perts = perturbation_set(perturb or ())
+    bad = [p.key for p in perts if p.axis not in DEMO_AXES]
+    if bad:
+        raise SettingError("perturb", f"demos are drawn under the physical axes {', '.join(DEMO_AXES)} only, not "
+                                      f"{', '.join(bad)} (distractors and the visual axes change the scene beyond "
+                                      f"its state, the others what a policy receives, which a demo does not store)")
+    from gdbench.families import family_of
+
+    check_family(perts, family_of(task).name, task.suite)
+    return perts
+
+
 def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, max_attempts: int | None = None,
-                      progress: Callable[[int], None] | None = None, noise: float = 0.0) -> Path:
+                      progress: Callable[[int], None] | None = None, noise: float = 0.0,
+                      perturb: Any = ()) -> Path:
     """Record ``episodes`` successful expert demos of ``task`` (resuming an existing file).
 
     ``noise`` > 0: the expert's arm actions are executed with N(0, noise) added (its ``noise``
     argument), so the demos visit the states a policy's errors lead to, while ``actions`` holds what
     the expert meant in each of them (DART, Laskey et al. 2017: noisy execution, clean labels);
-    ``executed_actions`` holds what was executed, and replaying those reproduces the demo."""
+    ``executed_actions`` holds what was executed, and replaying those reproduces the demo.
+
+    ``perturb`` (``["object_shift=swap"]``, :data:`DEMO_AXES` only): each scene perturbed as evaluation
+    perturbs a trial, with the demo's own draws; one file holds one set of perturbations."""
     import h5py
 
     from gdbench.errors import GdbenchError
@@ -143,12 +178,15 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.scene import state_hash
+    from gdbench.suites.perturbations import keys
 
     family = family_of(task)
     if not family.scripted_demos:
         served = ", ".join(f.name for f in FAMILIES.values() if f.scripted_demos)
         raise GdbenchError(f"demos are recorded with gdbench's scripted expert, which records them on the "
                            f"{served} suites; {task.suite} is a {family.name} suite")
+    perts = check_demo_perturbations(task, perturb)
+    perturbed = keys(perts)
     path = Path(out_dir) / task.suite / f"{task.name}.hdf5"
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists():  # a complete file needs no env (building one takes seconds)
@@ -158,7 +196,8 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                     and len([k for k in data if k.startswith("demo_")]) >= episodes):
                 return path
     frozen = {str(h) for h in load_task_hashes(task)}
-    env = family.build_env(task, cameras=(), image_size=size, privileged=True)
+    env = family.build_env(task, cameras=(), image_size=size, privileged=True,
+                           **({"perturbations": perts} if perts else {}))
     policy = ScriptedExpert(noise=noise)
     rec = DemoRecorder(size, labels=policy if noise > 0 else None)
     orientation = env.demo_orientation
@@ -172,12 +211,18 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
             if float(data.attrs.get("action_noise", noise)) != noise:
                 raise GdbenchError(f"{path} holds demos recorded with --noise {data.attrs['action_noise']}; record "
                                    f"more with that noise or into another folder")
+            started = any(k.startswith("demo_") for k in data)  # a file from before --perturb: clean demos
+            had = json.loads(str(data.attrs.get("perturbations", "[]" if started else json.dumps(perturbed))))
+            if had != perturbed:
+                flags = " ".join(f"--perturb {k}" for k in had) or "no --perturb"
+                raise GdbenchError(f"{path} holds demos recorded with {flags}; record more with that or into "
+                                   f"another folder")
             data.attrs.update({"suite": task.suite, "suite_version": task.suite_version, "task": task.name,
                                "instruction": task.instruction, "family": family.name, "image_size": size,
                                "image_orientation": orientation,
                                "action_noise": noise, "actions_are": "clean expert labels (executed_actions: "
                                "what ran)" if noise > 0 else "the executed actions",
-                               "recorded_by": recorded_by(),
+                               "recorded_by": recorded_by(), "perturbations": json.dumps(perturbed),
                                "env_args": json.dumps({"env_name": task.env_id, "type": family.name, "env_kwargs": {
                                    "cameras": list(CAMERAS), "image_size": size, "control_freq": 20,
                                    "controller": "OSC_POSE", "settle_steps": task.settle_steps,
@@ -194,11 +239,16 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                 if state_hash(state) in frozen:
                     continue  # never train on an evaluation scene
                 env.init_states = state[None]
-                result = run_episode(env, policy, task, 0, "scripted", scene_seed=seed, recorder=rec)
+                if perts:
+                    env.draw_perturbations_as(f"demo:{task.name}:{attempt - 1}")
+                result = run_episode(env, policy, task, 0, "scripted", scene_seed=seed, recorder=rec,
+                                     perturbations=perts)
+                extra = {"perturbation_detail": json.dumps(result.perturbation_detail)} if perts else {}
                 if result.success and result.error is None:
-                    steps = _write_demo(data.create_group(f"demo_{done}"), rec, orientation, state, {
+                    start = rec.start_state if perts and rec.start_state is not None else state
+                    steps = _write_demo(data.create_group(f"demo_{done}"), rec, orientation, start, {
                         "seed": seed, "attempt": attempt - 1, "init_state_hash": result.init_state_hash,
-                        "instruction": task.instruction, "task": task.name, "episode": done})
+                        "instruction": task.instruction, "task": task.name, "episode": done, **extra})
                     data.attrs["total"] = int(data.attrs.get("total", 0)) + steps
                     done += 1
                     if progress is not None:

@@ -210,6 +210,12 @@ class GdbenchEnv(gym.Env):
         e = self._embedding()
         return self.scene.state_size() if e is None else e.base_size
 
+    def draw_perturbations_as(self, task_key: str) -> None:
+        """Draw the scene perturbations of the trials restored from now on under ``task_key`` in place
+        of the task's name (``gdbench demos --perturb`` uses ``demo:<task>:<attempt>``, so a demo's
+        draws are its own, never an evaluation trial's)."""
+        self._perturb_key = (self.task.suite, str(task_key))
+
     def perturbation_detail(self) -> dict[str, dict[str, Any]]:
         """What the scene perturbations did on the current trial, keyed by ``axis=level`` (JSON-safe):
         camera offsets, light scales, colours, distractor spots, object offsets, joint offsets; the

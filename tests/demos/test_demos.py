@@ -3,6 +3,7 @@ trials, resuming, the demo replaying to success, and the sidecars of a real epis
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 
 from gdbench.demos.record import record_task_demos
 from gdbench.demos.sidecars import pending_sidecars
-from gdbench.errors import GdbenchError
+from gdbench.errors import GdbenchError, SettingError
 from gdbench.families import load_suite
 from gdbench.families.init_states import load_task_states
 from gdbench.paths import REPO_DIR
@@ -80,6 +81,43 @@ def test_noisy_demos_store_the_experts_clean_labels_and_replay_from_what_ran(tmp
         env.close()
     with pytest.raises(GdbenchError, match="--noise 0.2"):
         record_task_demos(TASK, 2, tmp_path, size=64)  # one file, one noise level
+
+
+def test_perturbed_demos_start_from_their_own_perturbed_scene_and_replay(tmp_path: Path) -> None:
+    """--perturb object_shift=swap: the drawn scene's objects trade places before the expert starts;
+    init_state is that perturbed scene, so it (and not the drawn one) replays the demo."""
+    task = load_suite("libero_object").task("butter")
+    path = record_task_demos(task, 1, tmp_path, size=64, perturb=["object_shift=swap"])
+    with h5py.File(path) as f:
+        data = f["data"]
+        assert json.loads(data.attrs["perturbations"]) == ["object_shift=swap"]
+        d = data["demo_0"]
+        detail = json.loads(d.attrs["perturbation_detail"])["object_shift=swap"]
+        init, state0, actions, seed = d["init_state"][()], d["states"][0], d["actions"][()], int(d.attrs["seed"])
+    assert detail["changed"] and len(detail["swapped"]) == 2  # two objects traded places
+    env = GdbenchEnv(task, cameras=())
+    try:
+        drawn = env.sample_state(np.random.default_rng(seed))
+        assert not np.allclose(init, drawn)  # what was stored is not the scene as drawn ...
+        assert detail["perturbed_state_hash"] == state_hash(init)  # ... but the scene the episode started from
+        env.restore_trial({"state": init})
+        for _ in range(task.settle_steps):
+            env.advance(env.noop_action)
+        np.testing.assert_array_equal(env.demo_frame((), 64)["states"], state0)
+        for a in actions:
+            *_, info = env.advance(a)
+        assert info["success"]
+    finally:
+        env.close()
+    with pytest.raises(GdbenchError, match="--perturb object_shift=swap"):
+        record_task_demos(task, 2, tmp_path, size=64)  # one file, one set of perturbations
+    with pytest.raises(SettingError, match="distractors=one"):
+        record_task_demos(task, 1, tmp_path / "x", size=64, perturb=["distractors=one"])
+    p = subprocess.run([sys.executable, "-m", "gdbench.cli", "demos", "--suite", "libero_object", "--task", "butter",
+                        "--episodes", "1", "--out", str(tmp_path / "y"), "--perturb", "camera=small"],
+                       capture_output=True, text=True, cwd=REPO_DIR, timeout=120, check=False)
+    assert p.returncode == 2 and "object_shift, robot_init" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "y").exists()  # refused before any env was built
 
 
 def test_sidecars_command(tmp_path: Path) -> None:

@@ -70,17 +70,19 @@ def sidecars_of(demo_file: Path) -> Path:
 
 def demo_file_record(demo_file: Path, demos: int, with_sidecars: bool) -> dict[str, Any]:
     """What training records of one demo file it reads: its hash, the demos it uses, its sidecars'
-    hash (None when none are read), who recorded it and with what action noise."""
+    hash (None when none are read), who recorded it, with what action noise and under which
+    perturbations (``gdbench demos --perturb``)."""
     import h5py
 
     with h5py.File(demo_file, "r") as f:
         attrs = f["data"].attrs if "data" in f else {}
         recorded_by = str(attrs["recorded_by"]) if "recorded_by" in attrs else UNRECORDED_BY
         noise = float(attrs["action_noise"]) if "action_noise" in attrs else 0.0
+        perturbed = json.loads(str(attrs["perturbations"])) if "perturbations" in attrs else []
     side = sidecars_of(demo_file)
     return {"file": str(demo_file), "sha256": sha256_files([demo_file]), "demos": int(demos),
             "sidecars_sha256": sha256_files([side]) if with_sidecars else None,
-            "recorded_by": recorded_by, "action_noise": noise}
+            "recorded_by": recorded_by, "action_noise": noise, "perturbations": perturbed}
 
 
 _OLD_SOURCE = re.compile(r"^(?P<file>.*) \((?P<n>\d+) demos\)$")
