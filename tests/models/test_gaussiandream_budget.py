@@ -180,7 +180,7 @@ def test_provenance_follows_the_files(demos: Path, tmp_path: Path) -> None:
     [rec] = p["data"]
     assert rec == {"file": str(f), "sha256": hashlib.sha256(f.read_bytes()).hexdigest(), "demos": 2,
                    "sidecars_sha256": hashlib.sha256(f.with_suffix(".sidecars.hdf5").read_bytes()).hexdigest(),
-                   "recorded_by": "gdbench test", "action_noise": 0.1}
+                   "recorded_by": "gdbench test", "action_noise": 0.1, "perturbations": []}
     assert provenance(tmp_path / "base")["data"][0]["sidecars_sha256"] is None  # no sidecars read
     assert [h["step"] for h in p["history"]] == [1.0, 2.0, 3.0] and {"loss", "lr", "gd"} <= set(p["history"][0])
     assert p["final_losses"]["action"] == pytest.approx(np.mean([h["action"] for h in p["history"][1:]]))
