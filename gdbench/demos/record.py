@@ -144,6 +144,7 @@ def check_demo_perturbations(task: Any, perturb: Any) -> tuple[Any, ...]:
     the visual axes its model arrays, so ``init_state`` alone would not rebuild such a demo; the
     observation and language axes act on what a policy receives, which a demo does not store."""
     from gdbench.errors import SettingError
+    from gdbench.families import family_of
     from gdbench.suites.perturbations import check_family, perturbation_set
 
     perts = perturbation_set(perturb or ())
@@ -152,8 +153,6 @@ def check_demo_perturbations(task: Any, perturb: Any) -> tuple[Any, ...]:
         raise SettingError("perturb", f"demos are drawn under the physical axes {', '.join(DEMO_AXES)} only, not "
                                       f"{', '.join(bad)} (distractors and the visual axes change the scene beyond "
                                       f"its state, the others what a policy receives, which a demo does not store)")
-    from gdbench.families import family_of
-
     check_family(perts, family_of(task).name, task.suite)
     return perts
 
@@ -208,15 +207,14 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
             if data.attrs.get("image_size", size) != size:
                 raise GdbenchError(f"{path} holds demos at {data.attrs['image_size']} px; record more at that "
                                    f"size (--image-size {data.attrs['image_size']}) or into another folder")
-            if float(data.attrs.get("action_noise", noise)) != noise:
-                raise GdbenchError(f"{path} holds demos recorded with --noise {data.attrs['action_noise']}; record "
-                                   f"more with that noise or into another folder")
             started = any(k.startswith("demo_") for k in data)  # a file from before --perturb: clean demos
             had = json.loads(str(data.attrs.get("perturbations", "[]" if started else json.dumps(perturbed))))
-            if had != perturbed:
-                flags = " ".join(f"--perturb {k}" for k in had) or "no --perturb"
-                raise GdbenchError(f"{path} holds demos recorded with {flags}; record more with that or into "
-                                   f"another folder")
+            for same, flags in ((float(data.attrs.get("action_noise", noise)) == noise,
+                                 f"--noise {data.attrs.get('action_noise')}"),
+                                (had == perturbed, " ".join(f"--perturb {k}" for k in had) or "no --perturb")):
+                if not same:  # one file, one way of recording
+                    raise GdbenchError(f"{path} holds demos recorded with {flags}; record more with that or into "
+                                       f"another folder")
             data.attrs.update({"suite": task.suite, "suite_version": task.suite_version, "task": task.name,
                                "instruction": task.instruction, "family": family.name, "image_size": size,
                                "image_orientation": orientation,
