@@ -33,7 +33,7 @@ FAMILY = Family(
                 "package's configuration vector",
     robot=Robot("Sawyer", mw.ACTION_DIM, "dx dy dz, gripper", mw.STATE_DIM, tuple(mw.NOOP), mw.CAMERAS,
                 mw.VIEW_CAMERAS),
-    conventions=("gdbench",),
+    conventions=("gdbench", "lerobot_metaworld"),
     parse=_parse,
     env_class=mw.MetaWorldTaskEnv,
     sample_state=_sample,

@@ -58,7 +58,7 @@ FAMILY = Family(
                 "states) in its own interpreter, run as openpi's LIBERO client runs it",
     robot=Robot("Panda (official LIBERO, robosuite 1.4)", off.ACTION_DIM, "dx dy dz, droll dpitch dyaw, gripper",
                 off.STATE_DIM, off.NOOP, off.CAMERAS, off.CAMERAS, image_size=off.IMAGE_SIZE),
-    conventions=("libero", "gdbench"),
+    conventions=("libero", "gdbench", "lerobot_libero"),
     parse=parse_official_suite,
     env_class=off.OfficialLiberoEnv,
     sample_state=_sample,

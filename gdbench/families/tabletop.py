@@ -21,7 +21,7 @@ FAMILY = Family(
     description="LIBERO-style table-top scenes (procedural objects and fixtures) with a fixed-base Panda",
     robot=Robot("Panda", GdbenchEnv.action_dim, GdbenchEnv.action_layout, GdbenchEnv.state_dim,
                 tuple(GdbenchEnv.noop_action), CAMERAS, GdbenchEnv.view_cameras),
-    conventions=("gdbench", "libero"),
+    conventions=("gdbench", "libero", "lerobot_libero"),
     parse=parse_tabletop_suite,
     env_class=GdbenchEnv,
     sample_state=_sample,

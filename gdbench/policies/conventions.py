@@ -66,6 +66,7 @@ ORIENTATIONS = {
     "raw": "robosuite's raw render (bottom row first, upside down)",
     "rot180": "rotated 180 degrees (img[::-1, ::-1]), as LIBERO clients send",
     "flipud": "flipped vertically (img[::-1]), as RoboCasa datasets store",
+    "fliplr": "mirrored left to right (img[:, ::-1]), as LeRobot's Meta-World env gives corner2",
 }
 
 
@@ -77,6 +78,8 @@ def orient(image: np.ndarray, orientation: str) -> np.ndarray:
         return np.ascontiguousarray(image[..., ::-1, ::-1, :])
     if orientation == "flipud":
         return np.ascontiguousarray(image[..., ::-1, :, :])
+    if orientation == "fliplr":
+        return np.ascontiguousarray(image[..., :, ::-1, :])
     raise ConventionError(f"unknown orientation {orientation!r}; valid: {', '.join(ORIENTATIONS)}")
 
 
@@ -94,6 +97,9 @@ class Convention:
     state_dim: int | None = None
     allows_depth: bool = True
     allows_privileged: bool = True
+    state_key: str = "observation/state"
+    prompt_key: str = "prompt"
+    state_slice: int | None = None  # send only the state's first N values (LeRobot's Meta-World: 4 of 39)
 
     @property
     def passthrough(self) -> bool:
@@ -120,9 +126,13 @@ class Convention:
             if absent:
                 raise ConventionError(f"{where}: this suite's robot has no camera(s) {absent}; it renders "
                                       f"{', '.join(available_cameras)}")
-        if state_dim is not None and self.state_dim is not None and state_dim != self.state_dim:
-            raise ConventionError(f"{where} sends a {self.state_dim}-D state; this suite's robot has a "
-                                  f"{state_dim}-D state")
+        if state_dim is not None and self.state_dim is not None:
+            if self.state_slice is not None and state_dim < self.state_slice:
+                raise ConventionError(f"{where} sends the first {self.state_slice} values of the state; this "
+                                      f"suite's robot has a {state_dim}-D state")
+            if self.state_slice is None and state_dim != self.state_dim:
+                raise ConventionError(f"{where} sends a {self.state_dim}-D state; this suite's robot has a "
+                                      f"{state_dim}-D state")
 
     def encode(self, obs: dict[str, Any]) -> dict[str, Any]:
         """The policy's view of a gdbench observation (``obs`` as the episode runner builds it)."""
@@ -141,17 +151,22 @@ class Convention:
                 img = resize_with_pad(img, self.size, self.size)
             out[key] = img
         state = np.asarray(obs["state"], dtype=np.float64)
+        if self.state_slice is not None:
+            state = state[: self.state_slice]
         if self.state_dim is not None and state.shape != (self.state_dim,):
             raise ConventionError(f"observation convention {self.name!r} expects a {self.state_dim}-D state, "
                                   f"the environment gave shape {state.shape}")
-        out["observation/state"] = state
-        out["prompt"] = str(obs["instruction"])
+        out[self.state_key] = state
+        out[self.prompt_key] = str(obs["instruction"])
         return out
 
     def record(self) -> dict[str, Any]:
         """What ``run.json`` stores about the convention."""
-        return {"name": self.name, "orientation": f"{self.orientation}: {ORIENTATIONS[self.orientation]}",
-                "size": self.size, "state_dim": self.state_dim, "keys": dict(self.camera_keys)}
+        out = {"name": self.name, "orientation": f"{self.orientation}: {ORIENTATIONS[self.orientation]}",
+               "size": self.size, "state_dim": self.state_dim, "keys": dict(self.camera_keys)}
+        if self.state_key != "observation/state" or self.prompt_key != "prompt" or self.state_slice is not None:
+            out.update(state_key=self.state_key, prompt_key=self.prompt_key, state_slice=self.state_slice)
+        return out
 
 
 CONVENTIONS: dict[str, Convention] = {
@@ -168,6 +183,20 @@ CONVENTIONS: dict[str, Convention] = {
                      "robot0_agentview_right": "observation/image_right"},
         required=("robot0_agentview_left",), history_cameras=("robot0_agentview_left",), orientation="flipud",
         size=None, state_dim=16, allows_depth=False, allows_privileged=False),
+    # LeRobot's own envs (lerobot.envs.libero / lerobot.envs.metaworld, 0.6.1) as its rollout hands them to a
+    # policy: the keys of its features_map, images at the render size, state as its env processor builds it
+    "lerobot_libero": Convention(
+        "lerobot_libero", "LeRobot's LIBERO env: agent + wrist view rotated 180 deg (LiberoProcessorStep) at the "
+        "render size, 8-D state (eef pos, axis-angle, gripper qpos)",
+        camera_keys={"agentview": "observation.images.image", "robot0_eye_in_hand": "observation.images.image2"},
+        orientation="rot180", size=None, state_dim=8, allows_depth=False, allows_privileged=False,
+        state_key="observation.state", prompt_key="task"),
+    "lerobot_metaworld": Convention(
+        "lerobot_metaworld", "LeRobot's Meta-World env: corner2 moved to (0.75, 0.075, 0.7) as its env moves it, "
+        "mirrored as its env returns it, 4-D state (hand xyz, gripper)",
+        camera_keys={"corner2_lerobot": "observation.image"}, orientation="fliplr", size=None, state_dim=4,
+        allows_depth=False, allows_privileged=False, state_key="observation.state", prompt_key="task",
+        state_slice=4),
 }
 
 

@@ -13,14 +13,17 @@ reset. The vectors are frozen in ``suites/init_states/<suite>/<task>.npz`` with 
 like the other suites, so ``gdbench plan --verify`` regenerates and compares them.
 
 Cameras (``corner``, ``corner2``, ``corner3``, ``corner4``, ``topview``, ``behindGripper``,
-``gripperPOV``) are rendered only when a policy asks for them, in the same raw (bottom row
-first) orientation as the LIBERO-style suites.
+``gripperPOV``, and ``corner2_lerobot``: corner2 where LeRobot's Meta-World env puts it) are
+rendered only when a policy asks for them, in the same raw (bottom row first) orientation as the
+LIBERO-style suites.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import pickle
+from collections.abc import Iterator
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -34,7 +37,12 @@ from gdbench.sim.env import checked_action, reset_options
 from gdbench.sim.scene import state_hash
 from gdbench.suites.perturbations import Perturbation, check_family, perturbation_rng, perturbation_set
 
-CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
+CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV",
+           "corner2_lerobot")
+# LeRobot's Meta-World env (lerobot.envs.metaworld, 0.6.1) moves corner2 to this position before it renders
+# (its orientation kept) and renders with the package's quality; "corner2_lerobot" is that view, rendered
+# without changing the model for anything else
+LEROBOT_CORNER2_POS = (0.75, 0.075, 0.7)
 VIEW_CAMERAS = ("behindGripper", "topview")  # what videos and recordings show (upright as the package defines them)
 STATE_DIM = 39
 ACTION_DIM = 4
@@ -142,6 +150,8 @@ class MetaWorldTaskEnv(gym.Env):
         self.mw = self._cls()
         self._originals = pt.ModelOriginals(self.mw.model) if self.perturbations else None
         self._hand_init = np.array(self.mw.hand_init_pos, dtype=np.float64)
+        self._corner2_pos = self.mw.model.cam_pos[
+            mujoco.mj_name2id(self.mw.model, mujoco.mjtObj.mjOBJ_CAMERA, "corner2")].copy()
         if self.max_episode_steps > self.mw.max_path_length:
             raise ValueError(f"{task.suite}/{task.name}: a budget of {self.max_episode_steps} steps exceeds "
                              f"Meta-World's max_path_length {self.mw.max_path_length}")
@@ -161,6 +171,8 @@ class MetaWorldTaskEnv(gym.Env):
                 obs[f"{cam}_depth"] = spaces.Box(0.0, np.inf, (*self.image_hw, 1), dtype=np.float32)
         self.observation_space = spaces.Dict(obs)
         self._renderers: dict[tuple[int, int], Any] = {}
+        self._package_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._offsamples = int(self.mw.model.vis.quality.offsamples)  # before a fast renderer zeroes it
         self._obs = np.zeros(STATE_DIM)
         self._success = False
         self._steps = 0
@@ -217,6 +229,9 @@ class MetaWorldTaskEnv(gym.Env):
         for r in self._renderers.values():
             r.close()
         self._renderers.clear()
+        for pr in self._package_renderers.values():
+            pr.close()
+        self._package_renderers.clear()
         mw = getattr(self, "mw", None)
         if mw is not None:
             mw.close()
@@ -252,10 +267,50 @@ class MetaWorldTaskEnv(gym.Env):
         r = self._renderer(self.image_hw if image_size is None else (int(image_size), int(image_size)))
         out: dict[str, np.ndarray] = {}
         for cam in cameras:
+            if cam == "corner2_lerobot":
+                if depth:
+                    raise ValueError("corner2_lerobot has no depth (LeRobot's Meta-World env renders none)")
+                out[f"{cam}_image"] = self._lerobot_view(image_size)
+                continue
             out[f"{cam}_image"] = r.rgb(self.mw.data, cam)
             if depth:
                 out[f"{cam}_depth"] = r.depth(self.mw.data, cam)
         return out
+
+    def _lerobot_view(self, image_size: int | None) -> np.ndarray:
+        """corner2 as LeRobot's Meta-World env renders it: at its position, with the package's own render
+        quality (MuJoCo's default scene options: sites, shadows, skybox and multisampling, which gdbench's
+        fast renders switch off), in gdbench's raw orientation (bottom row first)."""
+        hw = self.image_hw if image_size is None else (int(image_size), int(image_size))
+        r = self._package_renderers.get(hw)
+        m = self.mw.model
+        if r is None:
+            m.vis.global_.offwidth = max(m.vis.global_.offwidth, hw[1])
+            m.vis.global_.offheight = max(m.vis.global_.offheight, hw[0])
+            fast = m.vis.quality.offsamples
+            m.vis.quality.offsamples = self._offsamples  # the package's, read when the context is made
+            try:
+                r = self._package_renderers[hw] = mujoco.Renderer(m, *hw)
+            finally:
+                m.vis.quality.offsamples = fast
+        with self._lerobot_corner2():
+            r.update_scene(self.mw.data, camera="corner2")
+            return np.ascontiguousarray(r.render()[::-1])
+
+    @contextlib.contextmanager
+    def _lerobot_corner2(self) -> Iterator[None]:
+        """corner2 at LeRobot's position (moved by as much as a camera perturbation moved corner2), for one
+        render: the camera's pose is recomputed (``mj_camlight``, no physics) and restored after it."""
+        m, d = self.mw.model, self.mw.data
+        cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "corner2")
+        saved = m.cam_pos[cid].copy()
+        m.cam_pos[cid] = np.asarray(LEROBOT_CORNER2_POS) + (saved - self._corner2_pos)
+        mujoco.mj_camlight(m, d)
+        try:
+            yield
+        finally:
+            m.cam_pos[cid] = saved
+            mujoco.mj_camlight(m, d)
 
     def eef_position(self) -> np.ndarray:
         return np.asarray(self.mw.tcp_center, dtype=np.float64)
