@@ -23,7 +23,7 @@ from typing import Any
 from gdbench.errors import GdbenchError, PolicySetupError, SettingError, StoreError, UnknownNameError
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
-from gdbench.protocol.labels import default_label, policy_identity, server_record
+from gdbench.protocol.labels import checkpoint_record, default_label, policy_identity, server_record
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.sources import changed_sources, keep_sources, run_sources
 from gdbench.protocol.store import RunStore, collect_versions, new_run_id
@@ -335,7 +335,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     family = family_of(spec)
     perturbations = asked or ()
     _check_perturbations(perturbations, family, spec.name, task_specs)
-    req, batch, identity, server = _check_policy(card, family.name, batch or 1)
+    req, batch, identity, server, checkpoint = _check_policy(card, family.name, batch or 1)
     n_workers = workers or os.cpu_count() or 1
     most = max_workers()
     if n_workers > most:
@@ -352,7 +352,8 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
                                    {t.name: t.group for t in spec.tasks if t.group}),
             recording=recording, save_actions=save_actions is not False, sources=sources, shard=shard,
-            policy_identity=identity, policy_server=server, perturbations=tuple(p.key for p in perturbations))
+            policy_identity=identity, policy_server=server, policy_checkpoint=checkpoint,
+            perturbations=tuple(p.key for p in perturbations))
         versions: dict[str, Any] = dict(collect_versions())
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
@@ -361,6 +362,12 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                                 versions=versions, lock=True)
         keep_sources(store.run_dir, sources)
     else:
+        was, now = cfg.policy_checkpoint.get("weights_sha256"), checkpoint.get("weights_sha256")
+        if was and now != was:
+            store.release()
+            raise StoreError(f"cannot resume {store.run_dir}: its episodes so far ran the checkpoint whose weights "
+                             f"hash to {was[:16]}, and {checkpoint.get('folder', 'the folder')} now holds "
+                             f"{(now or 'none')[:16]}; restore those weights to finish the run, or start a new run")
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()
     retried = len(store.done_keys(include_errors=True)) - len(done)
@@ -416,10 +423,10 @@ def _suites_root(suite: str, name: str) -> str | None:
     return str(path.resolve().parent)
 
 
-def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int, str, dict[str, Any]]:
+def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int, str, dict[str, Any], dict[str, Any]]:
     """Build the policy once to validate it (a remote one is reached), refuse one the family's robot
-    cannot serve or that cannot batch; returns its requirements, the batch size, and what it says it runs
-    and its server (see :mod:`gdbench.protocol.labels`)."""
+    cannot serve or that cannot batch; returns its requirements, the batch size, what it says it runs,
+    its server and its checkpoint (see :mod:`gdbench.protocol.labels`)."""
     from gdbench.policies.base import Requirements
     from gdbench.policies.registry import make_policy
     from gdbench.policies.remote import DEFAULT_CAMERAS
@@ -442,10 +449,10 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int, str, di
         if batch > 1 and not supports_batching(probe):
             raise SettingError("batch", f"batch {batch}: policy {card.name!r} ({card.adapter}) has no act_batch, so "
                                         f"its queries cannot be batched; run without batching")
-        identity, server = policy_identity(probe), server_record(probe)
+        identity, server, checkpoint = policy_identity(probe), server_record(probe), checkpoint_record(probe)
     finally:
         probe.close()
-    return req, batch, identity, server
+    return req, batch, identity, server, checkpoint
 
 
 def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),

@@ -37,6 +37,7 @@ ADAPTERS: dict[str, str] = {
     "remote": "gdbench.policies.remote:RemotePolicy",
     "metaworld_expert": "gdbench.policies.metaworld_expert:MetaWorldExpert",
     "gaussiandream_native": "gdbench.policies.native:NativeGaussianDream",
+    "lerobot": "gdbench.policies.lerobot:LeRobotPolicy",
     "python": "",  # params["factory"] = "module:callable"
 }
 _FACTORY = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

@@ -95,6 +95,9 @@ class RunConfig:
     # policy the server's {"url", "metadata"}
     policy_identity: str = ""
     policy_server: dict[str, Any] = field(default_factory=dict)
+    # what the policy said of the weights it loaded ({} for none, and in runs written before it was recorded):
+    # a LeRobot checkpoint's {"kind", "type", "weights_sha256", "folder", "versions", ...}
+    policy_checkpoint: dict[str, Any] = field(default_factory=dict)
     # the perturbations of every episode ("axis=level" in canonical order, see gdbench.suites.perturbations);
     # () a clean run (and runs written before they existed); a resume keeps them
     perturbations: tuple[str, ...] = ()
@@ -154,6 +157,7 @@ class RunConfig:
                 shard=tuple(int(x) for x in d["shard"]) if d.get("shard") else None,  # type: ignore[arg-type]
                 policy_identity=str(d.get("policy_identity") or ""),
                 policy_server=dict(d.get("policy_server") or {}),
+                policy_checkpoint=dict(d.get("policy_checkpoint") or {}),
                 perturbations=tuple(str(k) for k in d.get("perturbations") or ()),
             )
         except (KeyError, TypeError, ValueError) as e:

@@ -40,6 +40,13 @@ def policy_identity(policy: Any) -> str:
     return identity if isinstance(identity, str) else ""
 
 
+def checkpoint_record(policy: Any) -> dict[str, Any]:
+    """What a built policy says of the weights it loaded (its optional ``checkpoint`` dict: a LeRobot
+    checkpoint's type, weights sha256, folder and versions), JSON-safe; ``{}`` for none."""
+    record = getattr(policy, "checkpoint", None)
+    return _plain(record) if isinstance(record, dict) else {}
+
+
 def server_record(policy: Any) -> dict[str, Any]:
     """For a policy served over the network (one with a ``url`` and the server's ``metadata``, as the
     remote adapter keeps them): ``{"url", "metadata"}`` as JSON-safe values; ``{}`` for any other."""
