@@ -29,8 +29,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "lerobot"))
 
-import gdbench  # noqa: E402
-from gdbench.policies.lerobot import child_env, lerobot_python  # noqa: E402
+import gdbench
+from gdbench.policies.lerobot import child_env, lerobot_python
 
 
 def checkpoint(given: str, out: Path, layout: str, size: int) -> Path:
