@@ -181,6 +181,10 @@ class LeRobotPolicy:
         if not folder.is_dir():
             raise PolicySetupError(f"path {path!r} is not a folder; give a LeRobot checkpoint folder (for "
                                    f"lerobot-train's output: outputs/train/RUN/checkpoints/last/pretrained_model)")
+        if features is not None and not (isinstance(features, dict)
+                                         and all(isinstance(v, str) for v in features.values())):
+            raise ValueError(f"features must map cameras (or 'state') to the checkpoint's feature names, e.g. "
+                             f"{{agentview = \"observation.images.front\"}}; got {features!r}")
         renames = {str(k): str(v) for k, v in (features or {}).items()}
         self.worker = LeRobotWorker(folder.resolve(), device, int(threads))
         try:
