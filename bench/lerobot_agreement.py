@@ -72,6 +72,8 @@ def main() -> None:
     ap.add_argument("--policy", choices=list(POLICIES), default="diffusion")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--save-freq", type=int, default=0, help="lerobot-train checkpoints every N steps (0: at the end)")
+    ap.add_argument("--checkpoint", default="", help="score this checkpoint folder instead of training one")
     args = ap.parse_args()
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -82,25 +84,26 @@ def main() -> None:
     from gdbench.policies.lerobot import child_env
 
     lenv = {**child_env(), **gl, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "2")}
+    ckpt_given = Path(args.checkpoint).resolve() if args.checkpoint else None
     timings: dict[str, float] = {}
 
     demos = work / "demos" / SUITE / f"{args.task}.hdf5"
-    if not (work / "demos.done").exists():
+    if not (work / "demos.done").exists() and ckpt_given is None:
         timings["demos"] = sh([str(bin_ / "gdbench"), "demos", "--suite", SUITE, "--task", args.task, "--episodes",
                                str(args.demos), "--out", str(work / "demos")], {**os.environ, **gl}, work / "demos.log")
         (work / "demos.done").touch()
     dataset = work / "dataset"
-    if not dataset.exists():
+    if not dataset.exists() and ckpt_given is None:
         timings["export"] = sh([str(bin_ / "gdbench"), "export-lerobot", str(demos), "--out", str(dataset)],
                                {**os.environ, **gl})
     train = work / "train"
-    ckpt = train / "checkpoints" / "last" / "pretrained_model"
+    ckpt = ckpt_given or train / "checkpoints" / "last" / "pretrained_model"
     if not ckpt.exists():
         timings["train"] = sh([str(lerobot_bin / "lerobot-train"), f"--dataset.repo_id=gdbench/{SUITE}",
                                f"--dataset.root={dataset}", "--dataset.video_backend=pyav", *POLICIES[args.policy],
                                "--policy.device=cpu", "--policy.push_to_hub=false",
                                "--policy.pretrained_backbone_weights=null", f"--steps={args.steps}",
-                               f"--batch_size={args.batch}", f"--save_freq={args.steps}", "--eval_freq=0",
+                               f"--batch_size={args.batch}", f"--save_freq={args.save_freq or args.steps}",
                                "--log_freq=100", "--num_workers=2", "--wandb.enable=false", f"--seed={args.seed}",
                                f"--output_dir={train}"], lenv, work / "train.log")
 
@@ -109,25 +112,33 @@ def main() -> None:
     from gdbench.report.stats import mcnemar_exact, wilson_interval
 
     task_id = load_suite(SUITE).task_names.index(args.task)
+    le_dir = work / "lerobot_eval"
+    le_proc = None
+    if not (le_dir / "eval_info.json").exists():  # LeRobot's side runs beside gdbench's, on the other core
+        cfg = REPO / ".lerobot-libero"
+        if not (cfg / ".gdbench-ready").exists():
+            raise SystemExit("LeRobot's LIBERO env is not installed: run `make lerobot-libero`")
+        env = {**lenv, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(cfg / "site"), "LIBERO_CONFIG_PATH": str(cfg / "config")}
+        cmd = [str(lerobot_bin / "lerobot-eval"), "--env.type=libero", f"--env.task={LEROBOT_SUITE}",
+               f"--env.task_ids=[{task_id}]", "--env.observation_height=256", "--env.observation_width=256",
+               f"--policy.path={ckpt}", "--policy.device=cpu", f"--eval.n_episodes={args.trials}",
+               "--eval.batch_size=1", f"--output_dir={le_dir}"]
+        print("+", " ".join(cmd), flush=True)
+        le_log = open(work / "lerobot_eval.log", "w")  # noqa: SIM115 - closed after the process
+        le_proc = (subprocess.Popen(cmd, env=env, stdout=le_log, stderr=subprocess.STDOUT), time.perf_counter())
     gd_file = work / "gdbench.json"
     if not gd_file.exists():
         t0 = time.perf_counter()
-        run = gdbench.evaluate(SUITE, "lerobot", policy_args={"path": str(ckpt), "threads": 2}, tasks=[args.task],
+        run = gdbench.evaluate(SUITE, "lerobot", policy_args={"path": str(ckpt)}, tasks=[args.task],
                                trials=args.trials, workers=1, out=work / "results")
         timings["gdbench"] = time.perf_counter() - t0
         gd_file.write_text(json.dumps({str(r.trial): r.success for r in run.records}))
     ours = {int(k): v for k, v in json.loads(gd_file.read_text()).items()}
-    le_dir = work / "lerobot_eval"
-    if not (le_dir / "eval_info.json").exists():
-        cfg = REPO / ".lerobot-libero"
-        if not (cfg / ".gdbench-ready").exists():
-            raise SystemExit("LeRobot's LIBERO env is not installed: run `make lerobot-libero`")
-        env = {**lenv, "PYTHONPATH": str(cfg / "site"), "LIBERO_CONFIG_PATH": str(cfg / "config")}
-        timings["lerobot-eval"] = sh([str(lerobot_bin / "lerobot-eval"), "--env.type=libero",
-                                      f"--env.task={LEROBOT_SUITE}", f"--env.task_ids=[{task_id}]",
-                                      "--env.observation_height=256", "--env.observation_width=256",
-                                      f"--policy.path={ckpt}", "--policy.device=cpu", f"--eval.n_episodes={args.trials}",
-                                      "--eval.batch_size=1", f"--output_dir={le_dir}"], env, work / "lerobot_eval.log")
+    if le_proc is not None:
+        code = le_proc[0].wait()
+        timings["lerobot-eval"] = time.perf_counter() - le_proc[1]
+        if code != 0:
+            raise SystemExit(f"lerobot-eval failed ({code}); see {work / 'lerobot_eval.log'}")
     info = json.loads((le_dir / "eval_info.json").read_text())
     theirs = dict(enumerate(bool(s) for s in info["per_task"][0]["metrics"]["successes"]))
     trials = sorted(set(ours) & set(theirs))
