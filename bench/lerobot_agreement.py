@@ -151,8 +151,10 @@ def main() -> None:
         lo, hi = wilson_interval(k, n)
         return f"{name:34} {100 * k / n:5.1f}%  ({k}/{n})  95% CI [{100 * lo:.1f}, {100 * hi:.1f}]"
 
-    print(f"\n{args.policy} ({args.steps} steps x batch {args.batch} on {args.demos} expert demos) on {SUITE}/{args.task}, "
-          f"init states 0..{n - 1}")
+    kind = json.loads((ckpt / "config.json").read_text()).get("type", "?")
+    trained = (f"{args.steps} steps x batch {args.batch} on {args.demos} expert demos" if ckpt_given is None
+               else f"the given checkpoint {ckpt}")
+    print(f"\n{kind} ({trained}) on {SUITE}/{args.task}, init states 0..{n - 1}")
     print(row("gdbench (openpi's protocol)", k_ours))
     print(row("lerobot-eval (LeRobot's LIBERO env)", k_theirs))
     print(f"per-trial agreement {n - b - c}/{n}; discordant: {b} gdbench only, {c} lerobot-eval only; "
