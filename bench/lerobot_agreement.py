@@ -39,15 +39,17 @@ SUITE = "official_libero_object"
 LEROBOT_SUITE = "libero_object"
 
 
-# lerobot-train's policy options. ACT at LeRobot's defaults took 20 s a batch-8 step here (ResNet-18 on two
-# 256 px views); Diffusion Policy resizes inside the model (96 px) and runs as a queue policy (one observation
-# step, 8 of 16 actions executed), so gdbench renders once per chunk
+# lerobot-train's policy options. ACT at LeRobot's defaults took 20 s a batch-8 step here under load (ResNet-18 on
+# two 256 px views); this Diffusion Policy resizes inside the model (96 px): 0.93 s a batch-16 step on an idle
+# machine. It runs as a queue policy (one observation step, 8 of 16 actions executed): gdbench renders per chunk
 POLICIES = {
     "act": ["--policy.type=act"],
     "diffusion": ["--policy.type=diffusion", "--policy.use_group_norm=true", "--policy.resize_shape=[96,96]",
                   "--policy.n_obs_steps=1", "--policy.horizon=16", "--policy.n_action_steps=8",
                   "--policy.drop_n_last_frames=8", "--policy.down_dims=[64,128,256]",
-                  "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"],
+                  "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
+                  # a CPU budget of a few thousand steps: a shorter warm-up and a larger rate than the defaults
+                  "--policy.optimizer_lr=3e-4", "--policy.scheduler_warmup_steps=100"],
 }
 
 
