@@ -7,9 +7,10 @@ use); this env only carries actions in and observations out, in the gym layout L
 ``task_description``, ``_max_episode_steps``).
 
 Trials: a reset that starts a rollout (``lerobot-eval``'s ``reset(options={NEW_ROLLOUT_OPTION: True})``)
-plays trial ``episode_index``, then ``episode_index + stride``, ...; a reset without it (gymnasium's
-autoreset of a finished sub-env) starts nothing and returns the episode's last observation, so no
-trial is skipped or played twice.
+plays trial ``episode_index``, then ``episode_index + stride``, ...; a reset without it once an
+episode is over (gymnasium's autoreset of a finished sub-env) starts nothing and returns the
+episode's last observation, so no trial is skipped or played twice. Any other reset starts the next
+trial.
 """
 
 from __future__ import annotations
@@ -144,8 +145,8 @@ class GdbenchEnv(gym.Env):
         super().reset(seed=seed)
         self._open()
         assert self.server is not None
-        if self.last and not (options or {}).get(NEW_ROLLOUT):
-            return self._gym_obs(self.last), {"is_success": False, "trial": self.trial}  # an autoreset
+        if self.done and not (options or {}).get(NEW_ROLLOUT):  # gymnasium's autoreset of a finished episode
+            return self._gym_obs(self.last), {"is_success": self.success, "trial": self.trial}
         self.trial, self.next_trial = self.next_trial, self.next_trial + self.stride
         self.last = self.server.call("reset", trial=self.trial)
         self.done = False
