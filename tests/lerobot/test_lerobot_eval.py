@@ -81,6 +81,7 @@ def _lerobot_eval(ckpt, out, task, n, log, batch=1):
     return subprocess.run(cmd, check=False, capture_output=True, text=True, env=env, timeout=1800)
 
 
+@pytest.mark.timeout(1800)  # two lerobot-eval episodes and two gdbench ones: minutes idle, more on a loaded machine
 def test_lerobot_eval_plays_gdbenchs_trials_as_gdbench_does(tmp_path) -> None:
     ckpt = make_checkpoint(tmp_path / "act", "libero", image_size=128)
     log = tmp_path / "episodes.jsonl"
