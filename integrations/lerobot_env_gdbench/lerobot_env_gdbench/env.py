@@ -149,7 +149,7 @@ class GdbenchEnv(gym.Env):
             return self._gym_obs(self.last), {"is_success": self.success, "trial": self.trial}
         self.trial, self.next_trial = self.next_trial, self.next_trial + self.stride
         self.last = self.server.call("reset", trial=self.trial)
-        self.done = False
+        self.done = self.success = False
         return self._gym_obs(self.last), {"is_success": False, "trial": self.trial}
 
     def step(self, action: np.ndarray):
@@ -157,8 +157,9 @@ class GdbenchEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.ndim != 1:
             raise ValueError(f"expected a 1-D action, got shape {a.shape}")
-        if self.done:
-            return self._gym_obs(self.last), 0.0, True, False, {"is_success": self.success, "trial": self.trial}
+        if self.done:  # the episode is over: its last transition again, as it ended
+            return self._gym_obs(self.last), 0.0, self.success, not self.success, \
+                {"is_success": self.success, "trial": self.trial}
         out = self.server.call("step", action=a)
         if out["error"]:
             raise RuntimeError(f"gdbench: {self.suite}/{self.task} trial {self.trial}: {out['error']}")
