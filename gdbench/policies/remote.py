@@ -1,6 +1,6 @@
 """The remote adapter: a client of the openpi / GaussianDream websocket policy-server protocol.
 
-It speaks the protocol of PROTOCOLS.md section 4 exactly: connect (no compression, no size
+It speaks the protocol of docs/protocols.md section 1 exactly: connect (no compression, no size
 limit, optional ``Authorization: Api-Key <key>`` header), read the server's metadata frame,
 then one msgpack-numpy request per query and one reply with ``actions``; a text frame in reply
 is a server error. Observations arrive already encoded by the card's convention (``libero``:

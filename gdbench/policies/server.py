@@ -1,7 +1,7 @@
 """``gdbench serve``: any gdbench policy behind the openpi / GaussianDream websocket protocol.
 
 One GPU machine serves, many CPU machines evaluate with the ``remote`` adapter (or any openpi
-client). The protocol is PROTOCOLS.md section 4: the first frame is the metadata map, then one
+client). The protocol is docs/protocols.md section 1: the first frame is the metadata map, then one
 msgpack-numpy request per query and one reply ``{"actions": chunk x action_dim, "server_timing":
 {"infer_ms": ...}}``; a failed request gets a text frame with the error and the connection stays
 open. ``GET /healthz`` answers 200 ``OK``. With an API key every connection must send

@@ -2,7 +2,7 @@
 
 numpy arrays travel as msgpack maps ``{b"__ndarray__": True, b"data": bytes, b"dtype": str,
 b"shape": shape}`` and numpy scalars as ``{b"__npgeneric__": True, b"data": item, b"dtype": str}``
-(PROTOCOLS.md section 4, byte-compatible with ``openpi_client.msgpack_numpy``). Object, void and
+(docs/protocols.md section 1, byte-compatible with ``openpi_client.msgpack_numpy``). Object, void and
 complex dtypes are refused in both directions: nothing is ever unpickled.
 """
 

@@ -24,7 +24,7 @@ from gdbench.policies.conventions import get_convention
 
 SUITE = "robocasa_h50"
 CAMS = ("robot0_agentview_left", "robot0_agentview_right", "robot0_eye_in_hand")
-# PROTOCOLS.md section 3: RoboCasa's 24 atomic tasks of the Human-50 setting, groups and step budgets
+# docs/protocols.md section 3: RoboCasa's 24 atomic tasks of the Human-50 setting, groups and step budgets
 PROTOCOL = {
     "Pick&Place": {"PnPCounterToCab": 500, "PnPCabToCounter": 500, "PnPCounterToSink": 700, "PnPSinkToCounter": 500,
                    "PnPCounterToMicrowave": 600, "PnPMicrowaveToCounter": 500, "PnPCounterToStove": 500,
