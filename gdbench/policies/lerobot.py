@@ -36,14 +36,12 @@ versions) in ``run.json`` (``config.policy_checkpoint``); the row label shows ty
 from __future__ import annotations
 
 import os
-import subprocess
-import threading
-from collections import deque
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gdbench.childproc import ChildProcess
 from gdbench.errors import PolicyError, PolicySetupError
 from gdbench.paths import REPO_DIR
 from gdbench.policies import pipe
@@ -75,66 +73,20 @@ def child_env() -> dict[str, str]:
     return env
 
 
-class LeRobotWorker:
+class LeRobotWorker(ChildProcess):
     """The checkpoint's process in LeRobot's interpreter and its request/reply pipe."""
 
     def __init__(self, checkpoint: Path, device: str, threads: int) -> None:
-        self.python = lerobot_python()
-        cmd = [str(self.python), "-u", "-m", "lerobot_env_gdbench.policy_worker", str(checkpoint),
+        python = lerobot_python()
+        cmd = [str(python), "-u", "-m", "lerobot_env_gdbench.policy_worker", str(checkpoint),
                "--device", device, "--threads", str(threads)]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     env=child_env())
-        self.stderr: deque[str] = deque(maxlen=40)
-        self._drain = threading.Thread(target=self._read_stderr, daemon=True)
-        self._drain.start()
+        super().__init__(cmd, child_env(), name="the LeRobot worker", read_frame=pipe.read_frame,
+                         write_frame=pipe.write_frame, error=PolicyError, hint=_setup_hint)
 
-    def _read_stderr(self) -> None:
-        assert self.proc.stderr is not None
-        for line in iter(self.proc.stderr.readline, b""):
-            self.stderr.append(line.decode(errors="replace").rstrip())
 
-    def call(self, method: str, error: type[PolicyError] = PolicyError, **kwargs: Any) -> Any:
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        try:
-            pipe.write_frame(self.proc.stdin, (method, kwargs))
-            reply = pipe.read_frame(self.proc.stdout)
-        except (EOFError, BrokenPipeError, OSError) as e:
-            try:
-                code = self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                code = self.proc.wait()
-            self._drain.join(timeout=2)
-            tail = "\n".join(list(self.stderr)[-10:])
-            missing = "No module named 'lerobot_env_gdbench'" in tail or "No module named 'lerobot'" in tail
-            raise error(f"the LeRobot worker ({self.python}) died during {method} (exit code {code}, "
-                        f"{type(e).__name__}){'; ' + SETUP_HINT if missing else ''}; its last output:\n{tail}") from None
-        if reply[0] == "ok":
-            return reply[1]
-        _, kind, message, trace = reply
-        last = " | ".join(line.strip() for line in trace.strip().splitlines()[-3:])
-        raise error(f"{kind} in the LeRobot worker during {method}: {message} [{last}]")
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            try:
-                self.call("close")
-            except PolicyError:
-                pass
-            try:
-                self.proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for stream in (self.proc.stdin, self.proc.stdout):
-            if stream is not None:
-                try:
-                    stream.close()
-                except OSError:
-                    pass
-        self._drain.join(timeout=2)
-        if self.proc.stderr is not None:
-            self.proc.stderr.close()
+def _setup_hint(output: str) -> str:
+    missing = "No module named 'lerobot_env_gdbench'" in output or "No module named 'lerobot'" in output
+    return SETUP_HINT if missing else ""
 
 
 def layout_keys(layout: str, features: dict[str, str]) -> dict[str, str]:

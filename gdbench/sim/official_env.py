@@ -17,9 +17,6 @@ and traceback; the runner records it on the episode, which names the task and tr
 from __future__ import annotations
 
 import os
-import subprocess
-import threading
-from collections import deque
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -27,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from gdbench.childproc import ChildProcess
 from gdbench.errors import BenchmarkWorkerError, FamilyError, InitStateError
 from gdbench.paths import REPO_DIR
 from gdbench.sim import libero_worker as wire
@@ -55,66 +53,20 @@ def libero_python() -> Path:
     return path
 
 
-class LiberoProcess:
-    """A worker process of the benchmark's interpreter and its request/reply pipe."""
+class LiberoProcess(ChildProcess):
+    """A worker process of the benchmark's interpreter and its request/reply pipe (its errors, or its death,
+    raise :class:`BenchmarkWorkerError`)."""
 
     def __init__(self, python: Path | None = None) -> None:
-        self.python = python or libero_python()
+        python = python or libero_python()
         env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
         # no user config: the benchmark's packaged BDDL files, assets and init states, on every machine
         env.update(PYTHONNOUSERSITE="1", PYTHONDONTWRITEBYTECODE="1", LIBERO_CONFIG_PATH=str(NO_CONFIG),
                    MUJOCO_GL=os.environ.get("MUJOCO_GL", "osmesa"),
                    PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "osmesa"))
-        self.proc = subprocess.Popen([str(self.python), "-u", str(WORKER)], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=str(WORKER.parent))
-        self.stderr: deque[str] = deque(maxlen=30)
-        self._drain = threading.Thread(target=self._read_stderr, daemon=True)
-        self._drain.start()
-
-    def _read_stderr(self) -> None:
-        assert self.proc.stderr is not None
-        for line in iter(self.proc.stderr.readline, b""):
-            self.stderr.append(line.decode(errors="replace").rstrip())
-
-    def call(self, method: str, **kwargs: Any) -> Any:
-        """One request and its reply; an error inside the worker, or its death, raises
-        :class:`BenchmarkWorkerError`."""
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        try:
-            wire.write_frame(self.proc.stdin, (method, kwargs))
-            reply = wire.read_frame(self.proc.stdout)
-        except (EOFError, BrokenPipeError, OSError) as e:
-            code = self.proc.wait(timeout=10)
-            self._drain.join(timeout=2)
-            tail = "\n".join(list(self.stderr)[-8:])
-            raise BenchmarkWorkerError(f"the official benchmark's worker ({self.python}) died during {method} "
-                                       f"(exit code {code}, {type(e).__name__}); its last output:\n{tail}") from None
-        if reply[0] == "ok":
-            return reply[1]
-        _, kind, message, trace = reply
-        last = " | ".join(line.strip() for line in trace.strip().splitlines()[-3:])
-        raise BenchmarkWorkerError(f"{kind} in the official benchmark during {method}: {message} [{last}]")
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            try:
-                self.call("close")
-            except BenchmarkWorkerError:
-                pass
-            try:
-                self.proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for stream in (self.proc.stdin, self.proc.stdout):
-            if stream is not None:
-                try:
-                    stream.close()
-                except OSError:  # a worker that died leaves unflushed bytes in its pipe
-                    pass
-        self._drain.join(timeout=2)
-        if self.proc.stderr is not None:
-            self.proc.stderr.close()
+        super().__init__([str(python), "-u", str(WORKER)], env, name="the official benchmark's worker",
+                         where="the official benchmark", read_frame=wire.read_frame, write_frame=wire.write_frame,
+                         error=BenchmarkWorkerError, cwd=WORKER.parent, tail=8)
 
 
 def describe_benchmark(benchmark: str) -> dict[str, Any]:
