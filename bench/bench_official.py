@@ -1,5 +1,5 @@
 """Episode throughput on the official LIBERO benchmark: gdbench's runner against openpi's LIBERO
-client loop, measured side by side in one run (printed, never asserted; the goal is >= 3.5x).
+client loop, measured side by side in one run (printed, never asserted; the goal is >= 5x).
 
 Both run the same task of ``official_libero_spatial`` in the benchmark's interpreter
 (``.venv-libero``), the same ``episodes`` init states, with the same seeded random policy (a chunk
@@ -15,7 +15,10 @@ prompt) and every final simulator state are compared by hash, and a difference i
 such (exit code 1). Episodes/hour counts the episodes' own time (reset to the end); the start-up
 of each (interpreter, env construction) is printed beside it.
 
-Usage: python bench/bench_official.py [--episodes 3] [--task NAME] [--rounds 1]
+``--workers N`` adds gdbench with N workers (processes, each with its own benchmark interpreter)
+beside: its rate is the run's wall time over its episodes, and its final states are compared.
+
+Usage: python bench/bench_official.py [--episodes 5] [--task NAME] [--rounds 1] [--workers 2]
 """
 
 from __future__ import annotations
@@ -99,8 +102,10 @@ class Measured:
         return 1000.0 * sum(self.episode_s) / sum(self.steps)
 
 
-def run_gdbench(task: str, episodes: int) -> Measured:
-    """The episodes through ``gdbench.evaluate`` (one worker: the policy in this process)."""
+def run_gdbench(task: str, episodes: int, workers: int = 1) -> Measured:
+    """The episodes through ``gdbench.evaluate``: one worker runs the policy in this process (its
+    observations are compared with openpi's); more workers run in processes of their own, each with
+    its benchmark interpreter, and are timed by the run's wall clock (only final states compared)."""
     import bench_official  # the module evaluate imports the policy from (this file may be __main__)
 
     from gdbench import evaluate
@@ -108,15 +113,19 @@ def run_gdbench(task: str, episodes: int) -> Measured:
     bench_official.DIGESTS.clear()
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        run = evaluate(SUITE, "bench_official:make_policy", tasks=[task], trials=episodes, workers=1, out=out)
+        run = evaluate(SUITE, "bench_official:make_policy", tasks=[task], trials=episodes, workers=workers, out=out)
         total = time.perf_counter() - t0
     records = sorted(run.latest().values(), key=lambda r: r.trial)
     bad = [r for r in records if r.error is not None]
     if bad:
         raise SystemExit(f"gdbench episode error: {bad[0].error}")
     episode_s = [r.wall_time_s for r in records]
-    return Measured("gdbench", episode_s, [r.steps for r in records], total - sum(episode_s),
-                    {t: list(d) for t, d in bench_official.DIGESTS.items()},
+    if workers > 1:  # episodes overlap: the run's wall time per episode, start-up included
+        episode_s, startup = [total / len(records)] * len(records), 0.0
+    else:
+        startup = total - sum(episode_s)
+    return Measured(f"gdbench x{workers}" if workers > 1 else "gdbench", episode_s, [r.steps for r in records],
+                    startup, {t: list(d) for t, d in bench_official.DIGESTS.items()},
                     {r.trial: r.final_state_hash for r in records})
 
 
@@ -143,12 +152,13 @@ def run_openpi(task_index: int, episodes: int, max_steps: int) -> Measured:
 
 
 # ----------------------------------------------------------------------------- report
-def same_episodes(a: Measured, b: Measured) -> list[str]:
-    """What differs between the two sides' episodes (empty: the same observations and end states)."""
+def same_episodes(a: Measured, b: Measured, observations: bool = True) -> list[str]:
+    """What differs between the two sides' episodes (empty: the same observations and end states;
+    ``observations=False``: end states only, for a side whose policy ran in other processes)."""
     problems = []
     for trial in sorted(set(a.final_hashes) | set(b.final_hashes)):
         da, db = a.digests.get(trial, []), b.digests.get(trial, [])
-        if da != db:
+        if observations and da != db:
             first = next((i for i, (x, y) in enumerate(zip(da, db, strict=False)) if x != y), min(len(da), len(db)))
             problems.append(f"trial {trial}: observations differ from query {first} ({len(da)} vs {len(db)} queries)")
         if a.final_hashes.get(trial) != b.final_hashes.get(trial):
@@ -159,32 +169,43 @@ def same_episodes(a: Measured, b: Measured) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--task", default="pick_up_the_black_bowl_on_the_ramekin_and_place_it_on_the_plate")
     ap.add_argument("--rounds", type=int, default=1, help="repeat both sides, alternating which goes first")
+    ap.add_argument("--workers", type=int, default=0,
+                    help="also run gdbench with this many workers (processes) and print its ratio beside")
     a = ap.parse_args()
     from gdbench.families import load_suite
 
     task = load_suite(SUITE).task(a.task)
-    sides: dict[str, list[Measured]] = {"gdbench": [], "openpi": []}
+    names = ["openpi", "gdbench"] + ([f"gdbench x{a.workers}"] if a.workers > 1 else [])
+    sides: dict[str, list[Measured]] = {name: [] for name in names}
     for rnd in range(a.rounds):
-        order = ("openpi", "gdbench") if rnd % 2 == 0 else ("gdbench", "openpi")
-        for name in order:
-            m = run_openpi(task.index, a.episodes, task.max_steps) if name == "openpi" else \
-                run_gdbench(task.name, a.episodes)
+        for name in (names if rnd % 2 == 0 else names[::-1]):
+            if name == "openpi":
+                m = run_openpi(task.index, a.episodes, task.max_steps)
+            else:
+                m = run_gdbench(task.name, a.episodes, a.workers if name != "gdbench" else 1)
             sides[name].append(m)
     print(f"{SUITE}/{task.name}: {a.episodes} episode(s) x {a.rounds} round(s), seeded random policy "
           f"(libero convention, both cameras, 5 of each 10-action chunk)")
-    print(f"{'loop':10s} {'episodes/hour':>14s} {'per step':>10s} {'per episode':>12s} {'start-up':>9s} {'steps':>6s}")
+    print(f"{'loop':12s} {'episodes/hour':>14s} {'per step':>10s} {'per episode':>12s} {'start-up':>9s} {'steps':>6s}")
     rate = {}
     for name, runs in sides.items():
         eps = [s for m in runs for s in m.episode_s]
         steps = [s for m in runs for s in m.steps]
         rate[name] = 3600.0 * len(eps) / sum(eps)
-        print(f"{name:10s} {rate[name]:14.1f} {1000 * sum(eps) / sum(steps):8.1f}ms {sum(eps) / len(eps):10.2f}s "
+        print(f"{name:12s} {rate[name]:14.1f} {1000 * sum(eps) / sum(steps):8.1f}ms {sum(eps) / len(eps):10.2f}s "
               f"{np.mean([m.startup_s for m in runs]):8.1f}s {int(np.mean(steps)):6d}")
-    print(f"ratio: gdbench {rate['gdbench'] / rate['openpi']:.2f}x openpi's episodes/hour (goal >= 3.5x)")
+    print(f"ratio: gdbench {rate['gdbench'] / rate['openpi']:.2f}x openpi's episodes/hour, one worker (goal >= 5x)")
+    if a.workers > 1:
+        name = f"gdbench x{a.workers}"
+        print(f"ratio: {name} {rate[name] / rate['openpi']:.2f}x openpi's episodes/hour ({a.workers} workers on "
+              f"{os.cpu_count()} cores; its episode time is the run's wall time over its episodes, start-up included)")
     problems = [p for g, o in zip(sides["gdbench"], sides["openpi"], strict=True) for p in same_episodes(g, o)]
+    if a.workers > 1:
+        problems += [p for g, o in zip(sides[f"gdbench x{a.workers}"], sides["openpi"], strict=True)
+                     for p in same_episodes(g, o, observations=False)]
     if problems:
         print("NOT the same episodes:\n  " + "\n  ".join(problems))
         sys.exit(1)

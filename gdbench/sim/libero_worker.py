@@ -16,11 +16,14 @@ built with ``OffScreenRenderEnv``, ``env.seed(seed)`` once, then per episode ``e
 ``env.set_init_state(init_states[trial])``. Camera observables keep robosuite's sampling schedule,
 but each camera's sensor renders only during the steps whose frame will be read (``arm``) and
 returns a placeholder otherwise, so the frames a policy reads are the pixels an always-rendering
-env would give, at a fraction of the cost (rendering the textured scenes dominates a step).
+env would give, at a fraction of the cost (rendering the textured scenes dominates a step). Each
+reset is robosuite's hard reset, but from a copy of the task's model compiled once per worker
+(``_compile_once``) instead of a new compile of the same XML.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import os
@@ -163,7 +166,7 @@ class OfficialTask:
 
     def __init__(self, suite: str, index: int, image_size: int = 256, seed: int = 7,
                  prompt_source: str = "registry", cameras: tuple[str, ...] = ("agentview", "robot0_eye_in_hand"),
-                 always_render: bool = False) -> None:
+                 always_render: bool = False, reuse_model: bool = True) -> None:
         from libero.libero.envs import OffScreenRenderEnv
 
         if prompt_source not in PROMPT_SOURCES:
@@ -189,8 +192,13 @@ class OfficialTask:
         self.scene: Any = None  # the scene's facts, measured once (libero_scene.SceneFacts)
         self.built: tuple[np.ndarray, np.ndarray] | None = None  # the model's fixture placement as built
         self.samplers_per_build: list[Any] | None = None  # LIBERO's joint-state samplers of one model build
+        self.models: dict[str, Any] = {}  # sha256 of a processed XML text -> its compiled model (_compiled)
+        self.reuse_model = bool(reuse_model)  # False: every hard reset compiles, as robosuite's own does
+        self.builds = {"compiled": 0, "copied": 0}  # the hard resets' models (since open)
         self._gate_new_sensors()
         self._keep_render_context()
+        if self.reuse_model:
+            self._compile_once()
 
     # -- episode
     def _gate_new_sensors(self) -> None:
@@ -204,7 +212,7 @@ class OfficialTask:
         setup = inner._setup_observables
 
         def gated_setup() -> Any:
-            observables = setup()
+            observables = self._without_renders(setup)
             self.gates = {}
             for cam in self.cameras:
                 obs = observables[f"{cam}_image"]
@@ -215,6 +223,72 @@ class OfficialTask:
             return observables
 
         inner._setup_observables = gated_setup
+
+    def _without_renders(self, setup: Any) -> Any:
+        """``setup()`` with the simulation's renders answered by black frames of the asked size.
+
+        Making an observable calls its sensor once to check it (robosuite's
+        ``_check_sensor_validity``): each hard reset rendered both cameras for a shape nothing reads
+        (a quarter of a second here). A render reads the simulation and changes nothing in it, so
+        answering it with a placeholder of the same shape changes no later frame or state.
+        """
+        sim = self.env.env.sim
+
+        def placeholder(camera_name: Any = None, width: int = 0, height: int = 0, depth: bool = False,
+                        **_: Any) -> Any:
+            rgb = np.zeros((int(height), int(width), 3), dtype=np.uint8)
+            return (rgb, np.zeros((int(height), int(width)), dtype=np.float32)) if depth else rgb
+
+        sim.render = placeholder  # an instance attribute shadowing MjSim.render
+        try:
+            return setup()
+        finally:
+            del sim.render
+
+    def _compile_once(self) -> None:
+        """Compile the task's model once; each hard reset gets a copy of it instead of compiling again.
+
+        A hard reset rebuilds the task's XML (the same text each time: building it draws nothing)
+        and compiled it into a new model: 2.7 of a reset's 3.2 s here, meshes and 190 MB of textures
+        loaded from disk. ``mj_copyModel`` of the model compiled from the same text is that model,
+        array for array, so the reset is otherwise robosuite's own: new simulation, new robot,
+        gripper, controllers and observables. A different text (another task) is compiled anew.
+        """
+        from robosuite.utils import binding_utils
+
+        inner = self.env.env
+        initialize = inner._initialize_sim
+        sim_class = binding_utils.MjSim
+        compiled, builds = self._compiled, self.builds
+
+        class CopyingSim(sim_class):  # type: ignore[misc, valid-type]
+            @classmethod
+            def from_xml_string(cls, xml: str) -> Any:
+                model = copy.copy(compiled(xml))
+                builds["copied"] += 1
+                return sim_class(model)
+
+        def initialize_from_copy(*args: Any, **kwargs: Any) -> None:
+            from robosuite.environments import base
+
+            base.MjSim = CopyingSim  # the name robosuite's _initialize_sim builds its simulation with
+            try:
+                initialize(*args, **kwargs)
+            finally:
+                base.MjSim = sim_class
+
+        inner._initialize_sim = initialize_from_copy
+
+    def _compiled(self, xml: str) -> Any:
+        """The model compiled from ``xml`` (the processed XML text), compiled on first use; never stepped."""
+        import mujoco
+
+        key = hashlib.sha256(xml.encode()).hexdigest()
+        if key not in self.models:
+            self.models.clear()  # one task's model at a time
+            self.models[key] = mujoco.MjModel.from_xml_string(xml)
+            self.builds["compiled"] += 1
+        return self.models[key]
 
     def restore(self, trial: int, read: tuple[str, ...] = (), state: np.ndarray | None = None) -> dict[str, Any]:
         """Trial ``trial`` as openpi's loop starts it; with ``state``, that init state instead of the
@@ -343,7 +417,7 @@ class OfficialTask:
         if self.built is None:
             xml = self.env.env.model.get_xml()
             processor = getattr(self.env.env, "_xml_processor", None)
-            fresh = mujoco.MjModel.from_xml_string(processor(xml) if processor is not None else xml)
+            fresh = self._compiled(processor(xml) if processor is not None else xml)
             self.built = (fresh.body_pos.copy(), fresh.body_quat.copy())
         model.body_pos[:], model.body_quat[:] = self.built
         mujoco.mj_resetData(model, data)
@@ -471,6 +545,11 @@ class OfficialTask:
     def eef_position(self) -> np.ndarray:
         return np.asarray(self.last_obs["robot0_eef_pos"], dtype=np.float64)
 
+    def model_builds(self) -> dict[str, int]:
+        """How the hard resets since ``open`` got their model: compiled from the XML, or copied from
+        the one compiled before (``_compile_once``; the replay of skipped resets counts too)."""
+        return dict(self.builds)
+
     def render_counts(self) -> dict[str, int]:
         return {cam: g.renders for cam, g in self.gates.items()}
 
@@ -504,7 +583,7 @@ class Session:
         if self.task is None:
             raise RuntimeError(f"{method} before open")
         if method in ("restore", "step", "observe", "render_views", "sim_state", "eef_position", "render_counts",
-                      "facts", "sample_init_state", "demo_frame"):
+                      "facts", "sample_init_state", "demo_frame", "model_builds"):
             return getattr(self.task, method)(**kwargs)
         raise KeyError(f"unknown method {method!r}")
 
