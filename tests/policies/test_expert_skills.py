@@ -81,6 +81,25 @@ def test_push_sets_up_behind_the_object_on_the_line_to_the_target() -> None:
     assert goal_pos[2] > 0.9 + plate["top"]  # above the plate while setting up
 
 
+def test_push_sets_up_inside_the_rim_when_something_stands_behind_the_object() -> None:
+    plate = _box(None, top=0.01)
+    target = _box(None) | {"fixture": True}
+    cabinet = _box(None, top=0.1) | {"fixture": True, "half_size": [0.1, 0.1, 0.1]}
+    priv = {"plate": [0.0, 0.0, 0.9, *IDENTITY], "mat": [0.3, 0.0, 0.87, *IDENTITY]}
+    goal = Goal("On", "plate", "mat", "top", 0, ())
+    free = Push().step(Scene({"plate": plate, "mat": target}, priv), _hand(), Phase(), goal, np.array([0.0, 0.0, 1.2]))
+    # a cabinet 12 cm behind the plate (the gap is narrower than the hand): the fingers set up inside
+    # the rim on the target's side, just below its top, and press it outwards
+    scene = Scene({"plate": plate, "mat": target, "cab": cabinet}, {**priv, "cab": [-0.18, 0.0, 0.9, *IDENTITY]})
+    hand, ph = _hand(), Phase()
+    Push().step(scene, hand, ph, goal, np.array([0.0, 0.0, 1.2]))
+    ph.enter("push_down")
+    inside, _, grip = Push().step(scene, hand, ph, goal, np.array([0.0, 0.0, 1.2]))
+    assert np.isclose(free[0][0], -(plate["radius"] + 0.03))
+    assert grip == CLOSE and np.isclose(inside[0], plate["radius"] - 0.03) and np.isclose(inside[1], 0.0)
+    assert np.isclose(inside[2], 0.9 + plate["top"] - 0.008)
+
+
 def test_door_leaf_turns_about_its_hinge() -> None:
     spec = {"joint": "hinge", "axis": [0, 0, 1], "handle": [0.0, -0.3, 0.0], "closed": 0.0, "opened": 1.5}
     assert is_door(spec) and not is_door(spec | {"handle": [0.0, 0.02, 0.0]})
