@@ -70,3 +70,18 @@ def test_the_expert_solves_official_trials_through_gdbench_run(tmp_path: Path) -
     assert "no recording" not in r.stderr, r.stderr[-2000:]
     videos = sorted((run_dir / "videos").rglob("*.mp4"))
     assert [v.name for v in videos] == ["trial_000_success.mp4"]  # videos record on the official scenes too
+
+
+def test_the_expert_pushes_the_goal_plate_from_inside_its_rim() -> None:
+    """The Goal suite's plate stands before the cabinet, nearer than the hand is wide: the push sets
+    up inside the plate's rim (it found no way down behind it before: 0/50)."""
+    from gdbench.policies.expert import ScriptedExpert
+    from gdbench.protocol.episode import run_episode
+
+    task, hashes = open_task(GOAL, "push_the_plate_to_the_front_of_the_stove")
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        result = run_episode(env, ScriptedExpert(), task, 0, "scripted")
+    finally:
+        env.close()
+    assert result.error is None and result.success, (result.error, result.steps)
