@@ -89,16 +89,31 @@ def body_points(sim: Any, body: int) -> np.ndarray:
 
 
 def _hollow(sim: Any, center: np.ndarray, top: float, bottom: float, body: int) -> bool:
-    """A downward ray through the middle of the object hits its own floor well below its top (a bowl)."""
+    """A downward ray through the middle of the object hits its own floor well below its top (a bowl).
+
+    Only the object's own geoms are cast against: the facts are measured in whatever scene the
+    worker holds (before any trial is restored, the constructor's placement, where another object
+    or a fixture may stand over this one), and must not depend on it."""
     import mujoco
 
     model, data = _raw(sim)
-    geomid = np.zeros(1, dtype=np.int32)
     start = np.array([center[0], center[1], top + 0.05])
-    dist = mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
-    if dist < 0 or int(model.geom_bodyid[geomid[0]]) not in set(_subtree(model, body)):
+    down = np.array([0.0, 0.0, -1.0])
+    bodies = set(_subtree(model, body))
+    hits = []
+    for g in range(model.ngeom):
+        if int(model.geom_bodyid[g]) not in bodies:
+            continue
+        if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
+            dist = mujoco.mj_rayMesh(model, data, g, start, down)
+        else:
+            dist = mujoco.mju_rayGeom(data.geom_xpos[g], data.geom_xmat[g], model.geom_size[g], start, down,
+                                      int(model.geom_type[g]))
+        if dist >= 0:
+            hits.append(dist)
+    if not hits:
         return False
-    hit = start[2] - dist
+    hit = start[2] - min(hits)
     return hit < top - 0.35 * (top - bottom)
 
 

@@ -85,3 +85,17 @@ def test_the_expert_pushes_the_goal_plate_from_inside_its_rim() -> None:
     finally:
         env.close()
     assert result.error is None and result.success, (result.error, result.steps)
+
+
+def test_an_objects_facts_do_not_depend_on_the_scene_it_is_measured_in() -> None:
+    """Before any trial is restored the worker holds the constructor's placement, where something
+    stands over the Goal suite's bowl: the bowl is still found hollow (its own floor under the ray),
+    so it is pinched by the rim, not pushed."""
+    task, hashes = open_task(GOAL, DRAWER_TASK)
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        _, objects = env.task_facts()
+    finally:
+        env.close()
+    assert objects["akita_black_bowl_1"]["grasp"]["kind"] == "rim"
+    assert objects["plate_1"]["grasp"] is None  # a plate is still pushed
