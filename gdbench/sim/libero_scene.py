@@ -79,11 +79,16 @@ def _geom_points(model: Any, g: int, root: int) -> np.ndarray:
     return gpos + local @ grot.T
 
 
+def _subtree_geoms(model: Any, body: int) -> list[int]:
+    """The geoms of a body and of every body below it."""
+    bodies = set(_subtree(model, body))
+    return [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies]
+
+
 def body_points(sim: Any, body: int) -> np.ndarray:
     """Points of the collision geoms of a body's subtree (every geom if none collides), in its frame."""
     model, _ = _raw(sim)
-    bodies = set(_subtree(model, body))
-    geoms = [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies]
+    geoms = _subtree_geoms(model, body)
     colliding = [g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]]
     return np.concatenate([_geom_points(model, g, body) for g in (colliding or geoms)])
 
@@ -99,11 +104,8 @@ def _hollow(sim: Any, center: np.ndarray, top: float, bottom: float, body: int) 
     model, data = _raw(sim)
     start = np.array([center[0], center[1], top + 0.05])
     down = np.array([0.0, 0.0, -1.0])
-    bodies = set(_subtree(model, body))
     hits = []
-    for g in range(model.ngeom):
-        if int(model.geom_bodyid[g]) not in bodies:
-            continue
+    for g in _subtree_geoms(model, body):
         if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
             dist = mujoco.mj_rayMesh(model, data, g, start, down)
         else:

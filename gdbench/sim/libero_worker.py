@@ -546,8 +546,8 @@ class OfficialTask:
         return np.asarray(self.last_obs["robot0_eef_pos"], dtype=np.float64)
 
     def model_builds(self) -> dict[str, int]:
-        """How the hard resets since ``open`` got their model: compiled from the XML, or copied from
-        the one compiled before (``_compile_once``; the replay of skipped resets counts too)."""
+        """How many models were compiled from a task's XML and how many hard resets since ``open``
+        got a copy of one instead (``_compile_once``); a replayed reset builds none."""
         return dict(self.builds)
 
     def render_counts(self) -> dict[str, int]:

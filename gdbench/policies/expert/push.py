@@ -21,6 +21,8 @@ def obstructed(scene: Scene, subject: str, point: np.ndarray, floor: float) -> s
         if name == subject or name not in scene.priv or not info.get("fixture"):
             continue
         pos, rot = scene.pose(name)
+        # the official scenes' facts give the footprint's centre in the object's frame; gdbench's own
+        # models are built about their frame, so without one it is the frame's axis at mid-height
         local_centre = info.get("center", (0.0, 0.0, 0.5 * (info["bottom"] + info["top"])))
         centre = pos + rot @ np.asarray(local_centre, dtype=np.float64)
         half = np.asarray(info["half_size"], dtype=np.float64)
