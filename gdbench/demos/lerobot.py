@@ -19,7 +19,12 @@ Features follow LeRobot's own LIBERO datasets (HuggingFaceVLA/libero) and its LI
 ``action`` (7 float32, OSC_POSE deltas and the gripper); the task is the instruction. Frame ``t``
 pairs the observation before action ``t`` with that action, as the HDF5 demos do.
 
-Images are stored **rotated 180 degrees** from robosuite's raw render, as LeRobot's LIBERO data and
+Meta-World demos (``layout = "metaworld"``) follow LeRobot's Meta-World env instead: ``observation.image`` (corner2
+where that env puts it, mirrored as it returns it), ``observation.state`` (4 float32: hand xyz, gripper),
+``action`` (4 float32: dx dy dz, gripper), robot ``sawyer``, 80 frames a second (the package's control rate).
+One dataset holds one layout.
+
+LIBERO images are stored **rotated 180 degrees** from robosuite's raw render, as LeRobot's LIBERO data and
 openpi's client hold them (what a LIBERO policy sees): a file's ``image_orientation`` is undone
 with :func:`gdbench.geometry.raw_view` and the raw view rotated. Videos are H.264 (libx264, yuv420p,
 a keyframe every 2 frames as LeRobot encodes them, so a random frame decodes fast): LeRobot's own
@@ -59,6 +64,34 @@ STATE_NAMES = ("eef_pos_x", "eef_pos_y", "eef_pos_z", "eef_axis_angle_x", "eef_a
 ACTION_NAMES = ("delta_x", "delta_y", "delta_z", "delta_axis_angle_x", "delta_axis_angle_y", "delta_axis_angle_z",
                 "gripper")
 INDEX_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What a dataset of one kind holds: its cameras (an episode's camera -> feature key), state and action
+    names, robot, and how its frames are stored from the raw render (a convention's orientation)."""
+
+    name: str
+    cameras: dict[str, str]
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    robot_type: str
+    orientation: str
+
+
+LAYOUTS = {
+    "libero": Layout("libero", CAMERA_KEYS, STATE_NAMES, ACTION_NAMES, "panda", ORIENTATION),
+    # as lerobot.envs.metaworld hands them to a policy (gdbench's lerobot_metaworld convention)
+    "metaworld": Layout("metaworld", {"corner2_lerobot": "observation.image"},
+                        ("hand_x", "hand_y", "hand_z", "gripper"), ("delta_x", "delta_y", "delta_z", "gripper"),
+                        "sawyer", "fliplr"),
+}
+
+
+def get_layout(name: str) -> Layout:
+    if name not in LAYOUTS:
+        raise DataError(f"unknown dataset layout {name!r}; valid: {', '.join(LAYOUTS)}")
+    return LAYOUTS[name]
 CODECS = {"h264": "libx264", "av1": "libsvtav1"}  # --codec -> PyAV encoder
 GOP = 2  # a keyframe every 2 frames, as LeRobot encodes
 CRF = {"h264": 23, "av1": 30}
@@ -69,9 +102,9 @@ INSTALL_HINT = "pip install 'gdbench[record]' (or pip install av pyarrow)"
 
 @dataclass(frozen=True)
 class Episode:
-    """One demonstration in memory: ``T`` frames of the two cameras (``images[camera]``, ``(T, H, W, 3)``
-    uint8 in ``orientation``; cameras named as in :data:`CAMERA_KEYS`), the policy state ``(T, 8)``,
-    the executed actions ``(T, 7)`` and the instruction. ``source`` is kept as provenance."""
+    """One demonstration in memory: ``T`` frames of the layout's cameras (``images[camera]``, ``(T, H, W, 3)``
+    uint8 in ``orientation``; LIBERO: the two cameras of :data:`CAMERA_KEYS`), the policy state (LIBERO
+    ``(T, 8)``), the executed actions (LIBERO ``(T, 7)``) and the instruction. ``source`` is kept as provenance."""
 
     task: str
     actions: np.ndarray
@@ -79,6 +112,7 @@ class Episode:
     images: dict[str, np.ndarray]
     orientation: str = "raw"
     source: dict[str, Any] = field(default_factory=dict)
+    layout: str = "libero"
 
     def __post_init__(self) -> None:
         from gdbench.geometry import DEMO_ORIENTATIONS
@@ -91,23 +125,25 @@ class Episode:
             raise DataError(f"an episode's task must be a non-empty instruction, got {self.task!r}{where}")
         if self.orientation not in DEMO_ORIENTATIONS:
             raise DataError(f"image orientation {self.orientation!r}{where}; valid: {', '.join(DEMO_ORIENTATIONS)}")
-        expected = {"actions": (t, len(ACTION_NAMES)), "state": (t, len(STATE_NAMES))}
+        layout = get_layout(self.layout)
+        expected = {"actions": (t, len(layout.action_names)), "state": (t, len(layout.state_names))}
         for name, shape in expected.items():
             got = np.shape(getattr(self, name))
             if got != shape:
                 raise DataError(f"episode {name} has shape {got}, expected {shape}{where}")
-        if set(self.images) != set(CAMERA_KEYS):
-            raise DataError(f"episode cameras {sorted(self.images)}, expected {sorted(CAMERA_KEYS)}{where}")
+        if set(self.images) != set(layout.cameras):
+            raise DataError(f"episode cameras {sorted(self.images)}, expected {sorted(layout.cameras)}{where}")
         for cam, img in self.images.items():
             if img.dtype != np.uint8 or img.ndim != 4 or img.shape[0] != t or img.shape[-1] != 3:
                 raise DataError(f"camera {cam}: frames of shape {img.shape} and dtype {img.dtype}, expected "
                                 f"({t}, H, W, 3) uint8{where}")
 
     def frames(self, camera: str) -> np.ndarray:
-        """The camera's frames as the dataset stores them (rotated 180 degrees from the raw render)."""
+        """The camera's frames as the dataset stores them (LIBERO: rotated 180 degrees from the raw render)."""
         from gdbench.geometry import raw_view
+        from gdbench.policies.conventions import orient
 
-        return np.ascontiguousarray(raw_view(self.images[camera], self.orientation)[:, ::-1, ::-1])
+        return orient(raw_view(self.images[camera], self.orientation), get_layout(self.layout).orientation)
 
 
 def check_export_deps(codec: str = "h264") -> None:
@@ -248,8 +284,9 @@ class LeRobotWriter:
 
     ``image_size`` is the frames' (H, W); ``fps`` the control rate (gdbench's suites: 20 Hz)."""
 
-    def __init__(self, root: Path, fps: int, image_size: tuple[int, int], robot_type: str = "panda",
-                 codec: str = "h264", crf: int | None = None, provenance: dict[str, Any] | None = None) -> None:
+    def __init__(self, root: Path, fps: int, image_size: tuple[int, int], robot_type: str | None = None,
+                 codec: str = "h264", crf: int | None = None, provenance: dict[str, Any] | None = None,
+                 layout: str = "libero") -> None:
         check_export_deps(codec)
         check_new_dataset(root)
         if fps <= 0:
@@ -259,19 +296,21 @@ class LeRobotWriter:
         if self.tmp.exists():
             shutil.rmtree(self.tmp)  # an export that was interrupted: never a dataset
         self.tmp.mkdir(parents=True)
-        self.fps, self.image_size, self.robot_type, self.codec = int(fps), tuple(image_size), robot_type, codec
+        self.layout = get_layout(layout)
+        self.fps, self.image_size, self.codec = int(fps), tuple(image_size), codec
+        self.robot_type = robot_type or self.layout.robot_type
         crf = CRF[codec] if crf is None else crf
         self.videos = {cam: _VideoStream(self.tmp, key, self.fps, self.image_size, codec, crf)
-                       for cam, key in CAMERA_KEYS.items()}
+                       for cam, key in self.layout.cameras.items()}
         self.tasks: dict[str, int] = {}
         self.episodes: list[dict[str, Any]] = []
         self.columns: dict[str, list[np.ndarray]] = {k: [] for k in (ACTION_KEY, STATE_KEY, *INDEX_KEYS)}
         self.data_file = (0, 0)
         self.data_rows: list[tuple[int, int, int]] = []  # (chunk, file, rows) of each episode
         self.data_bytes = 0
-        self.image_stats: dict[str, list[dict[str, np.ndarray]]] = {cam: [] for cam in CAMERA_KEYS}
-        self.provenance = {"orientation": ORIENTATION, "cameras": dict(CAMERA_KEYS), **(provenance or {}),
-                           "episodes": []}
+        self.image_stats: dict[str, list[dict[str, np.ndarray]]] = {cam: [] for cam in self.layout.cameras}
+        self.provenance = {"layout": self.layout.name, "orientation": self.layout.orientation,
+                           "cameras": dict(self.layout.cameras), **(provenance or {}), "episodes": []}
 
     @property
     def total_frames(self) -> int:
@@ -280,7 +319,9 @@ class LeRobotWriter:
     def add(self, ep: Episode) -> int:
         """Append one episode; its episode index."""
         index, start, t = len(self.episodes), self.total_frames, len(ep.actions)
-        for cam in CAMERA_KEYS:
+        if ep.layout != self.layout.name:
+            raise DataError(f"a {ep.layout} episode in a {self.layout.name} dataset; one dataset holds one layout")
+        for cam in self.layout.cameras:
             if ep.images[cam].shape[1:3] != self.image_size:
                 raise DataError(f"camera {cam}: frames of {ep.images[cam].shape[1:3]} px in a dataset of "
                                 f"{self.image_size} px")
@@ -299,8 +340,8 @@ class LeRobotWriter:
         for cam, video in self.videos.items():
             frames = ep.frames(cam)
             row.update(video.add(frames))
-            stats[CAMERA_KEYS[cam]] = _image_stats(frames)
-            self.image_stats[cam].append(stats[CAMERA_KEYS[cam]])
+            stats[self.layout.cameras[cam]] = _image_stats(frames)
+            self.image_stats[cam].append(stats[self.layout.cameras[cam]])
         for k, v in cols.items():
             self.columns[k].append(v)
             stats[k] = feature_stats(v if v.ndim > 1 else v[:, None])
@@ -314,9 +355,10 @@ class LeRobotWriter:
         h, w = self.image_size
         out: dict[str, Any] = {
             key: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
-                  "info": self.videos[cam].info()} for cam, key in CAMERA_KEYS.items()}
-        out[STATE_KEY] = {"dtype": "float32", "shape": [len(STATE_NAMES)], "names": list(STATE_NAMES)}
-        out[ACTION_KEY] = {"dtype": "float32", "shape": [len(ACTION_NAMES)], "names": list(ACTION_NAMES)}
+                  "info": self.videos[cam].info()} for cam, key in self.layout.cameras.items()}
+        states, actions = self.layout.state_names, self.layout.action_names
+        out[STATE_KEY] = {"dtype": "float32", "shape": [len(states)], "names": list(states)}
+        out[ACTION_KEY] = {"dtype": "float32", "shape": [len(actions)], "names": list(actions)}
         out["timestamp"] = {"dtype": "float32", "shape": [1], "names": None}
         for k in INDEX_KEYS[1:]:
             out[k] = {"dtype": "int64", "shape": [1], "names": None}
@@ -361,7 +403,7 @@ class LeRobotWriter:
         table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "__index_level_0__": pa.array(tasks)})
         pq.write_table(table.replace_schema_metadata({"pandas": json.dumps(pandas_meta)}), self.tmp / TASKS_PATH)
         pq.write_table(pa.Table.from_pylist(self.episodes), self.tmp / EPISODES_PATH.format(chunk_index=0, file_index=0))
-        stats = {CAMERA_KEYS[cam]: _pooled(s) for cam, s in self.image_stats.items()}
+        stats = {self.layout.cameras[cam]: _pooled(s) for cam, s in self.image_stats.items()}
         for k, v in self.columns.items():
             whole = np.concatenate(v)
             stats[k] = feature_stats(whole if whole.ndim > 1 else whole[:, None])
@@ -426,6 +468,7 @@ def demo_file_info(path: Path) -> dict[str, Any]:
             env = json.loads(data.attrs.get("env_args", "{}"))
             return {"suite": str(data.attrs.get("suite", "")), "task": str(data.attrs.get("task", "")),
                     "image_size": int(data.attrs.get("image_size", 0)),
+                    "layout": str(data.attrs.get("layout", "libero")),
                     "fps": int(env.get("env_kwargs", {}).get("control_freq", 20)),
                     "orientation": str(data.attrs.get("image_orientation", "raw")), "demos": len(_demo_names(data))}
     except OSError as e:
@@ -439,14 +482,18 @@ def read_demo_episodes(path: Path) -> Iterator[Episode]:
     with h5py.File(path, "r") as f:
         data = f["data"]
         orientation = str(data.attrs.get("image_orientation", "raw"))
+        layout = get_layout(str(data.attrs.get("layout", "libero")))
         for name in _demo_names(data):
             d = data[name]
             t = int(d.attrs.get("num_samples", len(d["actions"])))
             obs = d["obs"]
-            state = np.concatenate([obs["ee_pos"][:t], obs["ee_ori"][:t], obs["gripper_states"][:t]], axis=1)
+            if layout.name == "libero":
+                state = np.concatenate([obs["ee_pos"][:t], obs["ee_ori"][:t], obs["gripper_states"][:t]], axis=1)
+            else:  # the package's state observation, of which LeRobot's env hands a policy the first values
+                state = obs["state"][:t, : len(layout.state_names)]
             yield Episode(task=str(d.attrs.get("instruction", data.attrs.get("instruction", ""))),
-                          actions=d["actions"][:t], state=state,
-                          images={cam: obs[f"{cam}_rgb"][:t] for cam in CAMERA_KEYS}, orientation=orientation,
+                          actions=d["actions"][:t], state=state, layout=layout.name,
+                          images={cam: obs[f"{cam}_rgb"][:t] for cam in layout.cameras}, orientation=orientation,
                           source={"file": Path(path).name, "suite": str(data.attrs.get("suite", "")),
                                   "task": str(data.attrs.get("task", "")), "demo": name,
                                   "seed": int(d.attrs["seed"]) if "seed" in d.attrs else None})
@@ -478,7 +525,7 @@ def export_lerobot(paths: Sequence[Path], root: Path, codec: str = "h264",
     empty = [str(f) for f, i in infos.items() if i["demos"] == 0]
     if empty:
         raise DataError(f"no demos in {', '.join(empty)}")
-    for key in ("image_size", "fps"):
+    for key in ("layout", "image_size", "fps"):
         values = {i[key] for i in infos.values()}
         if len(values) > 1:
             raise DataError(f"one dataset has one {key.replace('_', ' ')}; these files differ: " + ", ".join(
@@ -486,7 +533,8 @@ def export_lerobot(paths: Sequence[Path], root: Path, codec: str = "h264",
     first = next(iter(infos.values()))
     size = first["image_size"]
     provenance = {"source": "gdbench demos", "suites": sorted({i["suite"] for i in infos.values()})}
-    with LeRobotWriter(root, first["fps"], (size, size), codec=codec, provenance=provenance) as w:
+    with LeRobotWriter(root, first["fps"], (size, size), codec=codec, provenance=provenance,
+                       layout=first["layout"]) as w:
         for f in files:
             for ep in read_demo_episodes(f):
                 w.add(ep)

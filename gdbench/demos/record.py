@@ -35,6 +35,17 @@ demos whose layouts a policy cannot memorise. One file per task,
 
 :func:`gdbench.geometry.raw_view` turns either orientation into the raw one. The file is written demo by demo and
 flushed, so an interrupted run resumes where it stopped (``attrs["next_attempt"]``).
+
+On the Meta-World suites (``data.attrs["layout"] = "metaworld"``) the demonstrator is the package's own
+scripted policy for the task (``metaworld-expert``), the scene is a configuration vector drawn by the package's
+task sampling, and a demo stores what LeRobot's Meta-World env would have given a policy, nothing more::
+
+      demo_0/
+        init_state            (R,) float64     the package's configuration vector (rand_vec) of the scene
+        actions               (T, 4) float64   the executed actions (dx dy dz, gripper)
+        rewards, dones        (T,)             1 at the last (successful) step
+        obs/state             (T, 39) float64  the package's state observation (its first 4: hand xyz, gripper)
+        obs/corner2_lerobot_rgb (T, H, W, 3) uint8   corner2 where LeRobot's env puts it, raw orientation
 """
 
 from __future__ import annotations
@@ -109,6 +120,61 @@ class DemoRecorder:
         self.result = result
 
 
+VIEW_CAMERAS = {"metaworld": ("corner2_lerobot",)}  # layout -> the cameras its demos keep
+
+
+class ViewRecorder:
+    """An episode recorder keeping every step's state observation and raw renders of ``cameras`` (at
+    ``size``), and the executed actions: the demos of a family whose policies see a LeRobot env's view."""
+
+    labels = None
+
+    def __init__(self, cameras: tuple[str, ...], size: int) -> None:
+        self.cameras, self.size = tuple(cameras), int(size)
+        self.frames: dict[str, list[np.ndarray]] = {}
+        self.actions: list[np.ndarray] = []
+        self.result: Any = None
+        self.start_state: np.ndarray | None = None
+
+    def start(self, env: Any, task: Any, trial: int) -> None:
+        self.frames, self.actions, self.result = {}, [], None
+
+    def _frame(self, env: Any) -> None:
+        views = env.render_views(self.cameras, self.size)
+        self.frames.setdefault("state", []).append(np.asarray(env.observe(())["state"], dtype=np.float64))
+        for cam in self.cameras:
+            self.frames.setdefault(f"{cam}_rgb", []).append(np.asarray(views[f"{cam}_image"]))
+
+    def on_query(self, env: Any, step: int, obs: dict[str, Any], actions: np.ndarray) -> None:
+        if not self.frames:
+            self._frame(env)
+
+    def on_step(self, env: Any, step: int, action: np.ndarray, info: dict[str, Any]) -> None:
+        self.actions.append(np.asarray(action, dtype=np.float64))
+        self._frame(env)
+
+    def finish(self, env: Any, result: Any) -> None:
+        self.result = result
+
+
+def _write_view_demo(group: Any, rec: ViewRecorder, orientation: str, init_state: np.ndarray,
+                     attrs: dict[str, Any]) -> int:
+    t = len(rec.actions)
+    group.create_dataset("init_state", data=np.asarray(init_state, dtype=np.float64))
+    group.create_dataset("actions", data=np.stack(rec.actions))
+    rewards = np.zeros(t)
+    rewards[-1] = 1.0
+    group.create_dataset("rewards", data=rewards)
+    group.create_dataset("dones", data=rewards.astype(np.int64))
+    obs = group.create_group("obs")
+    obs.create_dataset("state", data=np.stack(rec.frames["state"][:t]))
+    for cam in rec.cameras:
+        obs.create_dataset(f"{cam}_rgb", data=np.stack(rec.frames[f"{cam}_rgb"][:t]), compression="gzip",
+                           compression_opts=4, chunks=(1, rec.size, rec.size, 3))
+    group.attrs.update({"num_samples": t, **attrs})
+    return t
+
+
 def _write_demo(group: Any, rec: DemoRecorder, orientation: str, init_state: np.ndarray, attrs: dict[str, Any]) -> int:
     from gdbench.geometry import intrinsics
 
@@ -171,10 +237,9 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     perturbs a trial, with the demo's own draws; one file holds one set of perturbations."""
     import h5py
 
-    from gdbench.errors import GdbenchError
+    from gdbench.errors import GdbenchError, SettingError
     from gdbench.families import FAMILIES, family_of
     from gdbench.families.init_states import load_task_hashes
-    from gdbench.policies.expert import ScriptedExpert
     from gdbench.protocol.episode import run_episode
     from gdbench.sim.scene import state_hash
     from gdbench.suites.perturbations import keys
@@ -185,6 +250,11 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
         raise GdbenchError(f"demos are recorded with gdbench's scripted expert, which records them on the "
                            f"{served} suites; {task.suite} is a {family.name} suite")
     perts = check_demo_perturbations(task, perturb)
+    layout = family.demo_layout
+    if layout != "libero" and noise > 0:
+        raise SettingError("noise", f"demos with execution noise are recorded with gdbench's own expert (LIBERO "
+                                    f"layout); {task.suite} is a {family.name} suite, demonstrated by its package's "
+                                    f"scripted policies")
     perturbed = keys(perts)
     path = Path(out_dir) / task.suite / f"{task.name}.hdf5"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -197,9 +267,8 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     frozen = {str(h) for h in load_task_hashes(task)}
     env = family.build_env(task, cameras=(), image_size=size, privileged=True,
                            **({"perturbations": perts} if perts else {}))
-    policy = ScriptedExpert(noise=noise)
-    rec = DemoRecorder(size, labels=policy if noise > 0 else None)
-    orientation = env.demo_orientation
+    policy, rec, write, env_kwargs = _demonstrator(layout, task, size, noise)
+    orientation = getattr(env, "demo_orientation", "raw")
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     try:
         with h5py.File(path, "a") as f:
@@ -221,10 +290,9 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                                "action_noise": noise, "actions_are": "clean expert labels (executed_actions: "
                                "what ran)" if noise > 0 else "the executed actions",
                                "recorded_by": recorded_by(), "perturbations": json.dumps(perturbed),
+                               "layout": layout,
                                "env_args": json.dumps({"env_name": task.env_id, "type": family.name, "env_kwargs": {
-                                   "cameras": list(CAMERAS), "image_size": size, "control_freq": 20,
-                                   "controller": "OSC_POSE", "settle_steps": task.settle_steps,
-                                   **demo_env_kwargs(task)}})})
+                                   "image_size": size, "settle_steps": task.settle_steps, **env_kwargs}})})
             done = len([k for k in data if k.startswith("demo_")])
             attempt = int(data.attrs.get("next_attempt", 0))
             while done < episodes:
@@ -244,7 +312,7 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
                 extra = {"perturbation_detail": json.dumps(result.perturbation_detail)} if perts else {}
                 if result.success and result.error is None:
                     start = rec.start_state if perts and rec.start_state is not None else state
-                    steps = _write_demo(data.create_group(f"demo_{done}"), rec, orientation, start, {
+                    steps = write(data.create_group(f"demo_{done}"), rec, orientation, start, {
                         "seed": seed, "attempt": attempt - 1, "init_state_hash": result.init_state_hash,
                         "instruction": task.instruction, "task": task.name, "episode": done, **extra})
                     data.attrs["total"] = int(data.attrs.get("total", 0)) + steps
@@ -256,6 +324,22 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     finally:
         env.close()
     return path
+
+
+def _demonstrator(layout: str, task: Any, size: int, noise: float) -> tuple[Any, Any, Callable[..., int], dict[str, Any]]:
+    """The demonstrating policy, its recorder, the demo writer and what the file's ``env_args`` say of the env,
+    for the family's demo layout."""
+    if layout == "libero":
+        from gdbench.policies.expert import ScriptedExpert
+
+        policy = ScriptedExpert(noise=noise)
+        return (policy, DemoRecorder(size, labels=policy if noise > 0 else None), _write_demo,
+                {"cameras": list(CAMERAS), "control_freq": 20, "controller": "OSC_POSE", **demo_env_kwargs(task)})
+    from gdbench.policies.metaworld_expert import MetaWorldExpert
+
+    cameras = VIEW_CAMERAS[layout]
+    return (MetaWorldExpert(), ViewRecorder(cameras, size), _write_view_demo,
+            {"cameras": list(cameras), "control_freq": 80, "env": task.env, "demonstrator": "metaworld-expert"})
 
 
 def recorded_by() -> str:

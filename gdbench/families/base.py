@@ -57,7 +57,11 @@ class Family:
     # trial ``trial``'s frozen state drawn from ``seed``: (sampling env, task, trial, seed) -> state
     sample_state: Callable[[Any, TaskSpec, int, int], np.ndarray]
     task_type: type[TaskSpec] = TaskSpec
-    scripted_demos: bool = False  # the scripted expert can record demonstrations on its scenes
+    scripted_demos: bool = False  # a scripted expert can record demonstrations on its scenes
+    # how its demos are recorded and exported (gdbench.demos): "libero" (gdbench's expert, robomimic/LIBERO
+    # HDF5, LeRobot's LIBERO features) or "metaworld" (the package's scripted policies, LeRobot's Meta-World
+    # features)
+    demo_layout: str = "libero"
     # a task's env for sampling frozen trials (no cameras); ``None``: ``env_class(task, cameras=())``
     sampling_env: Callable[[TaskSpec], Any] | None = None
     # whether the frozen states are stored (``<suite>/<task>.npz``); False: an external benchmark ships

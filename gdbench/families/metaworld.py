@@ -39,4 +39,6 @@ FAMILY = Family(
     sample_state=_sample,
     task_type=MetaWorldTask,
     sampling_env=_sampling_env,
+    scripted_demos=True,  # by the package's own scripted policies, as LeRobot's Meta-World env shows them
+    demo_layout="metaworld",
 )

@@ -56,6 +56,26 @@ def mcnemar_exact(b: int, c: int) -> float:
     return min(1.0, 2.0 * tail / 2.0**n)
 
 
+def fisher_exact(k_a: int, n_a: int, k_b: int, n_b: int) -> float:
+    """Two-sided Fisher exact p-value for two success rates measured on different trials (``k_a`` of ``n_a``
+    against ``k_b`` of ``n_b``): the probability, with the margins fixed, of every table no more likely than
+    the one observed (relative tolerance 1e-7, as SciPy's ``fisher_exact``). For unpaired runs; paired runs
+    use :func:`mcnemar_exact`."""
+    if not (0 <= k_a <= n_a and 0 <= k_b <= n_b):
+        raise ValueError(f"success counts must lie in 0..trials, got {k_a}/{n_a} and {k_b}/{n_b}")
+    successes, total = k_a + k_b, n_a + n_b
+    if total == 0:
+        return 1.0
+    denom = math.comb(total, successes)
+
+    def prob(x: int) -> float:
+        return math.comb(n_a, x) * math.comb(n_b, successes - x) / denom
+
+    observed = prob(k_a)
+    lo, hi = max(0, successes - n_b), min(n_a, successes)
+    return min(1.0, sum(q for q in map(prob, range(lo, hi + 1)) if q <= observed * (1 + 1e-7)))
+
+
 @dataclass(frozen=True)
 class Paired:
     """Paired outcomes of runs A and B on the same ``n`` trials."""

@@ -178,6 +178,7 @@ class MetaWorldTaskEnv(gym.Env):
         self._steps = 0
         self._trial: int | None = None
         self._init_hash = ""
+        self._sampler: Any = None  # the env sample_state draws with
 
     # ------------------------------------------------------------------ set-up
     @property
@@ -191,6 +192,13 @@ class MetaWorldTaskEnv(gym.Env):
                 "partially_observable": False}
         # the package's own task format (a pickle it reads back); built here from plain numbers
         self.mw.set_task(Task(env_name=self.task.env, data=pickle.dumps(data)))
+
+    def sample_state(self, rng: np.random.Generator) -> np.ndarray:
+        """A new scene (the configuration the package's task sampling draws for a seed from ``rng``), as trials
+        are drawn; by an env of its own, so the trial this env holds is untouched (demos draw their scenes so)."""
+        if self._sampler is None:
+            self._sampler = self._cls()
+        return sample_rand_vec(self.task.env, int(rng.integers(2**31)), self._sampler)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -232,9 +240,9 @@ class MetaWorldTaskEnv(gym.Env):
         for pr in self._package_renderers.values():
             pr.close()
         self._package_renderers.clear()
-        mw = getattr(self, "mw", None)
-        if mw is not None:
-            mw.close()
+        for mw in (getattr(self, "mw", None), getattr(self, "_sampler", None)):
+            if mw is not None:
+                mw.close()
 
     # ------------------------------------------------------------------ fast path
     def task_facts(self) -> None:

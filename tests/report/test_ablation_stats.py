@@ -11,6 +11,7 @@ import math
 import pytest
 
 from gdbench.report.stats import (
+    fisher_exact,
     hierarchical_bootstrap_mean,
     mcnemar_exact,
     minimum_detectable_effect,
@@ -127,3 +128,16 @@ def test_mde_near_the_ceiling_and_with_few_trials() -> None:
     assert minimum_detectable_effect(10, 10, 0.95) is None  # not even 100% would be detected
     with pytest.raises(ValueError, match="base_rate"):
         minimum_detectable_effect(10, 10, 1.5)
+
+
+def test_fisher_exact_matches_known_tables():
+    # SciPy's fisher_exact on [[8, 2], [1, 5]], [[3, 1], [1, 3]] and [[5, 0], [0, 5]]
+    assert fisher_exact(8, 10, 1, 6) == pytest.approx(0.0349650349650)
+    assert fisher_exact(3, 4, 1, 4) == pytest.approx(0.4857142857142)
+    assert fisher_exact(5, 5, 0, 5) == pytest.approx(1 / 126)
+    assert fisher_exact(0, 5, 0, 5) == 1.0
+    # symmetric in the two runs, and the p-value of equal rates is 1
+    assert fisher_exact(1, 6, 8, 10) == pytest.approx(fisher_exact(8, 10, 1, 6))
+    assert fisher_exact(7, 20, 7, 20) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="0..trials"):
+        fisher_exact(6, 5, 0, 5)
