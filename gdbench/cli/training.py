@@ -38,7 +38,9 @@ def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: in
     """Record scripted-expert demonstrations (successes only, scenes apart from the frozen trials) in
     the robomimic/LIBERO HDF5 layout with depth and camera poses; resumes an interrupted file. On the
     official LIBERO suites the scenes are new init states drawn by the benchmark's own placement and the
-    images are stored as openpi's client sees them (rotated 180 degrees)."""
+    images are stored as openpi's client sees them (rotated 180 degrees). On the Meta-World suites the
+    package's own scripted policies demonstrate, and a demo keeps the state and the corner2 view that
+    LeRobot's Meta-World env gives a policy (use --image-size 480, that env's size, to train for it)."""
     from tqdm import tqdm
 
     from gdbench.demos.record import check_demo_perturbations, record_task_demos
@@ -86,9 +88,10 @@ def _export_lerobot(paths: list[Path], dataset: Path, codec: str) -> None:
               help="Video codec: H.264 decodes everywhere; AV1 (libsvtav1) is LeRobot's default and needs an "
                    "AV1 decoder where the dataset is read.")
 def export_lerobot_cmd(demo_paths: tuple[str, ...], out: str, codec: str) -> None:
-    """Convert `gdbench demos` HDF5 files (or folders of them) into one LeRobot v3.0 dataset: the two
-    cameras as mp4 videos (rotated 180 degrees, as LeRobot's LIBERO datasets hold them), state,
-    actions and the instruction as the task."""
+    """Convert `gdbench demos` HDF5 files (or folders of them) into one LeRobot v3.0 dataset with the
+    features of LeRobot's own env for them: LIBERO demos as its LIBERO datasets hold them (the two cameras
+    as mp4 videos rotated 180 degrees, 8-D state, 7-D actions), Meta-World demos as its Meta-World env
+    gives them (corner2 mirrored, 4-D state and actions); the instruction is the task."""
     from gdbench.demos.lerobot import check_export_deps, check_new_dataset
 
     check_export_deps(codec)
