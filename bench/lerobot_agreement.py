@@ -66,6 +66,18 @@ POLICIES = {
 }
 
 
+# lerobot-eval as its console script runs it, except that it writes no videos: it renders up to 10 episodes a task
+# at 640 x 480 for them, every step (about half of a Meta-World step's time here); those renders read the scene
+# and never change it, so the rollouts and their successes are lerobot-eval's own
+NO_VIDEOS = """
+import functools, sys
+import lerobot.scripts.lerobot_eval as le
+le.eval_policy_all = functools.partial(le.eval_policy_all, max_episodes_rendered=0)
+sys.argv[0] = "lerobot-eval"
+le.main()
+"""
+
+
 def sh(cmd: list[str], env: dict[str, str] | None = None, log: Path | None = None) -> float:
     print("+", " ".join(cmd), flush=True)
     t0 = time.perf_counter()
@@ -89,6 +101,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=50, help="trials per task through gdbench")
     ap.add_argument("--lerobot-trials", type=int, default=0,
                     help="episodes per task through lerobot-eval (default: --trials; paired LIBERO needs the same)")
+    ap.add_argument("--lerobot-videos", action="store_true",
+                    help="let lerobot-eval render its videos (its default; slower, the same successes)")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--save-freq", type=int, default=0, help="lerobot-train checkpoints every N steps (0: at the end)")
     ap.add_argument("--checkpoint", default="", help="score this checkpoint folder instead of training one")
@@ -151,7 +165,9 @@ def main() -> None:
                         "--env.observation_height=256", "--env.observation_width=256"]
         else:  # LeRobot's Meta-World env names tasks by their v3 env (reach-v3, ...)
             env_args = ["--env.type=metaworld", "--env.task=" + ",".join(suite.task(t).env for t in tasks)]
-        cmd = [str(lerobot_bin / "lerobot-eval"), *env_args, f"--policy.path={ckpt}", "--policy.device=cpu",
+        runner = [str(lerobot_bin / "lerobot-eval")] if args.lerobot_videos else [str(lerobot_bin / "python"), "-c",
+                                                                                  NO_VIDEOS]
+        cmd = [*runner, *env_args, f"--policy.path={ckpt}", "--policy.device=cpu",
                f"--eval.n_episodes={le_trials}", "--eval.batch_size=1", f"--output_dir={le_dir}"]
         print("+", " ".join(cmd), flush=True)
         le_log = open(work / "lerobot_eval.log", "w")  # noqa: SIM115 - closed after the process
