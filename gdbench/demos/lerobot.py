@@ -187,9 +187,13 @@ def feature_stats(values: np.ndarray, axes: int | tuple[int, ...] = 0) -> dict[s
 
 def _image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
     """Per-channel stats of an episode's frames in [0, 1], shaped (3, 1, 1) as LeRobot's are, from up
-    to :data:`IMAGE_STAT_FRAMES` evenly spaced frames."""
+    to :data:`IMAGE_STAT_FRAMES` evenly spaced frames; frames of 300 px or more are subsampled by
+    ``size // 150`` in each axis first, as LeRobot's own stats downsample them (480 px Meta-World frames
+    then cost a ninth)."""
     pick = np.unique(np.round(np.linspace(0, len(frames) - 1, min(len(frames), IMAGE_STAT_FRAMES))).astype(int))
-    s = feature_stats(frames[pick].astype(np.float64) / 255.0, axes=(0, 1, 2))
+    size = max(frames.shape[1:3])
+    step = size // 150 if size >= 300 else 1
+    s = feature_stats(frames[pick, ::step, ::step].astype(np.float64) / 255.0, axes=(0, 1, 2))
     return {k: v if k == "count" else v.reshape(3, 1, 1) for k, v in s.items()}
 
 
