@@ -293,6 +293,41 @@ def test_doctor() -> None:
     assert last["backend"] in p.stdout.splitlines()[0]
 
 
+def test_a_store_damaged_in_the_middle_is_repaired_and_resumed_to_the_same_numbers(run_w1: Path,
+                                                                                    tmp_path: Path) -> None:
+    """A line in the middle of episodes.jsonl damaged (bytes overwritten, as a bad disk or a copy does): a
+    resume refuses with the line and the fix; `gdbench repair` keeps every valid episode byte for byte and
+    sets the damaged line aside; the resume then re-runs that trial only, to the uninterrupted run's numbers."""
+    run_dir = tmp_path / run_w1.name
+    shutil.copytree(run_w1, run_dir)
+    episodes = run_dir / "episodes.jsonl"
+    lines = episodes.read_bytes().split(b"\n")
+    assert len(lines) == 5 and lines[-1] == b""  # 4 episodes
+    damaged = lines[1][:40] + b"\x00" * 25 + lines[1][65:]  # same length, garbage inside
+    episodes.write_bytes(b"\n".join([lines[0], damaged, *lines[2:]]))
+    lost = json.loads(lines[1])
+
+    p = gdbench("run", "--resume", str(run_dir))
+    assert p.returncode != 0 and "Traceback" not in p.stderr, p.stdout + p.stderr
+    assert "line 2 is not a valid episode record" in p.stderr and "gdbench repair" in p.stderr, p.stderr
+    assert episodes.read_bytes().split(b"\n")[1] == damaged  # nothing changed by the refusal
+
+    fixed = gdbench("repair", str(run_dir))
+    assert fixed.returncode == 0, fixed.stdout + fixed.stderr
+    assert "kept 3 valid episodes" in fixed.stdout and "line 2" in fixed.stdout, fixed.stdout
+    assert episodes.read_bytes() == b"\n".join([lines[0], *lines[2:]])  # the valid lines, byte for byte
+    (aside,) = run_dir.glob("episodes.jsonl.corrupt-*")
+    assert aside.read_bytes() == b"line 2: " + damaged + b"\n"
+
+    done = gdbench("run", "--resume", str(run_dir))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "(3 episodes already done)" in done.stdout
+    assert _outcomes(run_dir) == _outcomes(run_w1)  # the lost trial ran again, to the same result
+    assert _episodes(run_dir)[-1]["trial"] == lost["trial"] and _episodes(run_dir)[-1]["task"] == lost["task"]
+    again = gdbench("repair", str(run_dir))
+    assert again.returncode == 0 and "nothing to repair (4 valid episodes)" in again.stdout, again.stdout
+
+
 def test_resume_unknown_run_exits_2(tmp_path: Path) -> None:
     p = gdbench("run", "--resume", str(tmp_path / "no_such_run"), "--out", str(tmp_path))
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)

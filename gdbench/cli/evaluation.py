@@ -231,6 +231,31 @@ def merge(runs: tuple[str, ...], out: str | None, run_id: str | None) -> None:
                    f"gdbench run --resume {m.store.run_dir}")
 
 
+@cli.command()
+@click.argument("run_ref", metavar="RUN")
+@click.option("--out", type=click.Path(file_okay=False), help="Results root a run id is looked up in (default: results/).")
+def repair(run_ref: str, out: str | None) -> None:
+    """Keep every valid episode of a run whose episodes.jsonl is damaged anywhere (not only a torn last
+    line, which a resume repairs by itself): the damaged lines are set aside in
+    episodes.jsonl.corrupt-<time> with their line numbers, and `gdbench run --resume RUN` re-runs their
+    trials. RUN is a run folder or a run id under --out/runs/."""
+    from gdbench.api import resolve_run_dir
+    from gdbench.protocol.store import RunStore
+
+    rdir = resolve_run_dir(run_ref, out)
+    store = RunStore.open(rdir, repair=False, lock=True)
+    try:
+        kept, bad, aside = store.repair_damage()
+    finally:
+        store.release()
+    if not bad:
+        click.echo(f"{rdir}: nothing to repair ({count(kept, 'valid episode')})")
+        return
+    lines = ", ".join(map(str, bad[:10])) + (" ..." if len(bad) > 10 else "")
+    click.echo(f"{rdir}: kept {count(kept, 'valid episode')}; set aside {count(len(bad), 'damaged line')} "
+               f"(line {lines}) in {aside}. Re-run their trials with: gdbench run --resume {rdir}")
+
+
 # ---------------------------------------------------------------------------- ablate
 
 

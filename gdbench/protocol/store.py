@@ -180,8 +180,9 @@ def _scan(path: Path) -> _Scan:
                 results.append(_parse_line(line))
             except ValueError as exc:
                 raise StoreError(
-                    f"{path}: line {lineno} is not a valid episode record ({exc}); only a partial "
-                    "last line is repaired automatically, fix or remove this line by hand"
+                    f"{path}: line {lineno} is not a valid episode record ({exc}); only a partial last line is "
+                    f"repaired automatically: `gdbench repair {path.parent}` keeps every valid episode (the damaged "
+                    f"lines are set aside), then `gdbench run --resume {path.parent}` re-runs the rest"
                 ) from exc
         offset += len(line) + 1
     if not last.strip():  # complete file (a blank unterminated tail is harmless JSONL whitespace)
@@ -411,6 +412,57 @@ class RunStore:
                 path.touch()
         except OSError as exc:
             raise StoreError(f"cannot repair {path}: {exc.strerror or exc}") from exc
+
+    def repair_damage(self) -> tuple[int, list[int], Path | None]:
+        """Set aside every line of ``episodes.jsonl`` that is not a valid episode record, wherever it is
+        (a disk or a copy that damaged the middle of the file, not only a torn last line), keeping every
+        valid one in order: the damaged lines go to ``episodes.jsonl.corrupt-<timestamp>`` (each with its
+        line number), then the valid lines replace the file atomically (a crash leaves the old or the new
+        file, never a mix). Take the writer's lock first (``open(..., lock=True)``).
+
+        Returns (episodes kept, the damaged line numbers, the file they were set aside in or None).
+        A later ``--resume`` re-runs the trials whose lines were damaged."""
+        path = self.episodes_path
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return 0, [], None
+        except OSError as exc:
+            raise StoreError(f"cannot read {path}: {exc.strerror or exc}") from exc
+        kept: list[bytes] = []
+        bad: list[tuple[int, bytes]] = []
+        for lineno, line in enumerate(data.split(b"\n"), start=1):
+            if not line.strip():
+                continue
+            try:
+                _parse_line(line)
+            except ValueError:
+                bad.append((lineno, line))
+                continue
+            kept.append(line)
+        if not bad:
+            if data and not data.endswith(b"\n"):
+                self._repair()  # a missing final newline only
+            return len(kept), [], None
+        aside = path.with_name(f"{EPISODES_FILE}.corrupt-{_utc_stamp()}")
+        tmp = path.with_name(f".{EPISODES_FILE}.{os.getpid()}.repair")
+        try:
+            with open(aside, "xb") as f:
+                for lineno, line in bad:
+                    f.write(b"line %d: " % lineno + line + b"\n")
+                f.flush()
+                os.fsync(f.fileno())
+            with open(tmp, "wb") as f:
+                f.write(b"".join(line + b"\n" for line in kept))
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+            _fsync_dir(path.parent)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise StoreError(f"cannot repair {path}: {exc.strerror or exc} (the file is unchanged)") from exc
+        self._keys = None  # read again on the next load
+        return len(kept), [n for n, _ in bad], aside
 
     def load(self) -> list[EpisodeResult]:
         """Return the run's episodes, each key once: its first result without an error, else its

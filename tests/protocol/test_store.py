@@ -224,6 +224,28 @@ def test_corrupt_middle_line_is_an_error(tmp_path: Path) -> None:
         RunStore.open(s.run_dir)
 
 
+def test_repair_damage_keeps_every_valid_line_and_sets_the_rest_aside(tmp_path: Path) -> None:
+    s = make(tmp_path)
+    for i in range(4):
+        s.append(ep("t0", i))
+    good = s.episodes_path.read_bytes().split(b"\n")
+    with open(s.episodes_path, "wb") as f:  # line 2 damaged, a garbage line 4, a torn tail
+        f.write(b"\n".join([good[0], b'{"suite": broken', good[2], b"\xff\xfe", good[3], b'{"half'])) 
+    with pytest.raises(StoreError, match=r"line 2 .*gdbench repair"):
+        RunStore.open(s.run_dir)
+    store = RunStore.open(s.run_dir, repair=False, lock=True)
+    kept, bad, aside = store.repair_damage()
+    store.release()
+    assert (kept, bad) == (3, [2, 4, 6])
+    assert s.episodes_path.read_bytes() == b"\n".join([good[0], good[2], good[3]]) + b"\n"
+    assert aside is not None and aside.read_bytes() == b'line 2: {"suite": broken\nline 4: \xff\xfe\nline 6: {"half\n'
+    assert [e.trial for e in RunStore.open(s.run_dir).load()] == [0, 2, 3]
+    again = RunStore.open(s.run_dir, lock=True)
+    assert again.repair_damage() == (3, [], None)
+    again.append(ep("t0", 1))  # the store takes appends after a repair
+    assert sorted(e.trial for e in RunStore.open(s.run_dir).load()) == [0, 1, 2, 3]
+
+
 def test_duplicate_keys_keep_first_and_warn(tmp_path: Path) -> None:
     s = make(tmp_path)
     s.append(ep("t0", 0, success=True))
