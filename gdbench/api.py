@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from gdbench.errors import GdbenchError, PolicySetupError, SettingError, StoreError, UnknownNameError
+from gdbench.fingerprint import fingerprint_text, served_fingerprint
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.labels import checkpoint_record, default_label, policy_identity, server_record
@@ -223,6 +225,25 @@ def resolve_run_dir(run: str | os.PathLike[str], out: str | os.PathLike[str] | N
     return rdir
 
 
+def _check_served_policy(store: RunStore, was: Mapping[str, Any], now: Mapping[str, Any]) -> None:
+    """A resumed run of a served policy continues only with the policy its episodes ran: refused when the
+    server now says it serves another; warned about (``RuntimeWarning``) when it gives no identity."""
+    if not was.get("url"):
+        return
+    before = served_fingerprint(was.get("metadata") or {})
+    after = served_fingerprint(now.get("metadata") or {})
+    if not before:
+        warnings.warn(f"{store.run_dir}: policy server {now.get('url', was['url'])} gives no identity (no policy, "
+                      f"checkpoint or weights hash in its metadata), so gdbench cannot check that it still serves the "
+                      f"policy this run's episodes ran; its numbers are unverifiable", RuntimeWarning, stacklevel=3)
+        return
+    if before != after:
+        store.release()
+        raise StoreError(f"cannot resume {store.run_dir}: its episodes so far ran the policy served as "
+                         f"{fingerprint_text(before)}, and {now.get('url')} now serves {fingerprint_text(after)}; "
+                         f"serve that policy again to finish the run, or start a new run")
+
+
 def check_rerun() -> None:
     """Fail early, with the fix, when rerun recordings are asked for and rerun-sdk is missing."""
     try:
@@ -368,6 +389,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             raise StoreError(f"cannot resume {store.run_dir}: its episodes so far ran the checkpoint whose weights "
                              f"hash to {was[:16]}, and {checkpoint.get('folder', 'the folder')} now holds "
                              f"{(now or 'none')[:16]}; restore those weights to finish the run, or start a new run")
+        _check_served_policy(store, cfg.policy_server, server)
         config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
     done = store.done_keys()
     retried = len(store.done_keys(include_errors=True)) - len(done)

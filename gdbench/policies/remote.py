@@ -44,6 +44,7 @@ from urllib.parse import urlparse
 import numpy as np
 
 from gdbench.errors import PolicySetupError
+from gdbench.fingerprint import fingerprint_text, served_fingerprint
 from gdbench.policies.base import PolicyError, Requirements, TaskInfo
 from gdbench.policies.conventions import CONVENTIONS, ConventionError, get_convention
 from gdbench.policies.wire import MAX_FRAME, WireError, packb, unpackb
@@ -60,6 +61,10 @@ DEFAULT_CAMERAS = {"libero": ("agentview", "robot0_eye_in_hand"),
 
 class ServerUnavailableError(PolicySetupError):
     """The policy server cannot be reached (refused, timed out, wrong API key, not a websocket server)."""
+
+
+class ServedPolicyChangedError(PolicySetupError):
+    """The server behind the address now serves another policy than the one this run's episodes ran."""
 
 
 class RemotePolicyError(PolicyError):
@@ -114,6 +119,7 @@ class RemotePolicy:
         self._gdbench = False
         self._controls: bool | None = None  # does the server take control frames (None: not known yet)
         self.metadata: dict[str, Any] = {}
+        self.fingerprint: dict[str, str] | None = None  # what the first connection's server said it serves
         self.last_timing: dict[str, Any] = {}
         self.last_infer_ms: float | None = None  # the server's time for the last query, as it reported it
         self._connect()
@@ -172,6 +178,14 @@ class RemotePolicy:
                 ws.close()
                 raise ServerUnavailableError(f"policy server {self.url} sent {type(first).__name__} instead of its "
                                              f"metadata map; is it an openpi-protocol server?")
+            now = served_fingerprint(meta)
+            if self.fingerprint is not None and now != self.fingerprint:
+                ws.close()  # a restart with another checkpoint behind the same address: never pooled
+                raise ServedPolicyChangedError(
+                    f"policy server {self.url} now serves another policy ({fingerprint_text(now)}) than the one "
+                    f"this run connected to ({fingerprint_text(self.fingerprint)}); its episodes would mix two "
+                    f"policies: restore that server, or start a new run")
+            self.fingerprint = now
             self._ws, self.metadata, self._down = ws, meta, False
             served = meta.get("gdbench")
             self._gdbench = isinstance(served, dict)

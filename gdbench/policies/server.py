@@ -174,6 +174,9 @@ class PolicyServer:
         self.requirements = probe.requirements
         identity = getattr(probe, "identity", "")  # what it runs (a checkpoint's variant-step), for run labels
         self.identity = identity if isinstance(identity, str) else ""
+        record = getattr(probe, "checkpoint", None)  # the weights' hash, where the policy knows it (LeRobot)
+        sha = record.get("weights_sha256") if isinstance(record, dict) else None
+        self.weights_sha256 = sha if isinstance(sha, str) else ""
         self.batcher: Batcher | None = None
         if max_batch > 1:
             if not (callable(getattr(probe, "act_batch", None)) and callable(getattr(probe, "batch_state", None))):
@@ -200,6 +203,7 @@ class PolicyServer:
         req = self.requirements
         return {
             "gdbench": {"version": served_by, "policy": self.name, "identity": self.identity,
+                        "weights_sha256": self.weights_sha256,
                         "adapter": self.adapter, "convention": req.convention, "action_dim": self.action_dim,
                         "controls": list(CONTROLS),
                         "requirements": {"cameras": list(req.cameras), "image_size": req.image_size,

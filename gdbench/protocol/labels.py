@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from pathlib import PurePath
 from typing import Any
 
+from gdbench.fingerprint import served_fingerprint
 from gdbench.protocol.config import RunConfig
 
 # Card parameters that change how a policy runs, never what it does: not a difference between runs.
@@ -53,7 +54,7 @@ def server_record(policy: Any) -> dict[str, Any]:
     url, metadata = getattr(policy, "url", None), getattr(policy, "metadata", None)
     if not isinstance(url, str) or not isinstance(metadata, dict):
         return {}
-    return {"url": url, "metadata": _plain(metadata)}
+    return {"url": url, "metadata": _plain(metadata), "verifiable": bool(served_fingerprint(metadata))}
 
 
 def _served(server: Mapping[str, Any], key: str) -> str:

@@ -24,10 +24,16 @@ from policy_module import SOURCE
 
 from gdbench.families import load_suite
 from gdbench.families.init_states import load_task_states
+from gdbench.fingerprint import served_fingerprint
 from gdbench.paths import REPO_DIR
 from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import ConventionError, get_convention
-from gdbench.policies.remote import RemotePolicy, RemotePolicyError, ServerUnavailableError
+from gdbench.policies.remote import (
+    RemotePolicy,
+    RemotePolicyError,
+    ServedPolicyChangedError,
+    ServerUnavailableError,
+)
 from gdbench.policies.wire import packb
 from gdbench.sim.env import GdbenchEnv
 
@@ -230,6 +236,59 @@ def test_killed_server_mid_run_records_errors_then_resume_finishes(tmp_path: Pat
     assert final == _outcomes(local_out)
 
 
+def test_a_resume_against_another_served_policy_is_refused(tmp_path: Path) -> None:
+    """A run of a served policy, interrupted, resumed against a server that now serves another policy: refused
+    (the recorded episodes ran the first one); resumed against the first again: completed, to the numbers of
+    an uninterrupted in-process run."""
+    a, port_a = start_server("--policy", "scripted", "--port", "0")
+    b, port_b = start_server("--policy", "noop", "--port", "0")
+    out = tmp_path / "out"
+    try:
+        run = subprocess.Popen([*CLI, "run", "--suite", "libero_spatial", "--task", "on_stove", "--trials", "4",
+                                "--workers", "1", "--policy", "remote", "--policy-arg", f"port={port_a}",
+                                "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               env=_env(), cwd=REPO_DIR)
+        deadline = time.time() + 300  # a safety net against a hung child, not an assertion
+        lines: list[str] = []
+        while time.time() < deadline and len(lines) < 1 and run.poll() is None:
+            time.sleep(0.05)
+            eps = list((out / "runs").glob("*/episodes.jsonl"))
+            lines = eps[0].read_text().splitlines() if eps else []
+        assert run.poll() is None, "the run ended before it could be interrupted"
+        run.kill()
+        run.wait()
+        (run_dir,) = [p for p in (out / "runs").iterdir() if p.is_dir()]
+        meta = json.loads((run_dir / "run.json").read_text())["config"]["policy_server"]
+        assert meta["verifiable"] is True and meta["metadata"]["gdbench"]["policy"] == "scripted"
+        refused = gdbench("run", "--resume", str(run_dir), "--policy-arg", f"port={port_b}")
+        assert refused.returncode != 0 and "Traceback" not in refused.stderr, refused.stderr
+        assert "now serves policy noop" in refused.stderr and "policy scripted" in refused.stderr, refused.stderr
+        done = gdbench("run", "--resume", str(run_dir), "--policy-arg", f"port={port_a}")
+        assert done.returncode == 0, done.stderr
+    finally:
+        stop(a)
+        stop(b)
+    local = tmp_path / "local"
+    q = gdbench("run", "--suite", "libero_spatial", "--task", "on_stove", "--trials", "4", "--workers", "1",
+                "--out", str(local))
+    assert q.returncode == 0
+    assert {k: v[:4] for k, v in _outcomes(out).items()} == {k: v[:4] for k, v in _outcomes(local).items()}
+
+
+def test_a_resume_against_a_server_without_identity_is_flagged(tmp_path: Path) -> None:
+    from gdbench.api import _check_served_policy
+
+    class Store:
+        run_dir = tmp_path
+
+        def release(self) -> None:
+            raise AssertionError("an unverifiable server is warned about, not refused")
+
+    silent = {"url": "ws://127.0.0.1:1", "metadata": {"reset_pose": [0]}}
+    with pytest.warns(RuntimeWarning, match="gives no identity.*unverifiable"):
+        _check_served_policy(Store(), silent, silent)  # type: ignore[arg-type]
+
+
 def test_server_down_is_a_clear_error(tmp_path: Path) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -254,10 +313,12 @@ def test_card_convention_must_match_the_served_policy(scripted_server: int) -> N
 class FakeServer:
     """An openpi-protocol server on 127.0.0.1 that answers each request as ``mode`` says."""
 
-    def __init__(self, mode: str, api_key: str = "") -> None:
+    def __init__(self, mode: str, api_key: str = "", metadata: dict | None = None) -> None:
         from websockets.sync.server import serve
 
         self.mode = mode
+        self.metadata = {"server": "fake"} if metadata is None else metadata  # what a new connection is told
+        self.live: list = []
 
         def auth(conn, request):
             if api_key and request.headers.get("Authorization") != f"Api-Key {api_key}":
@@ -269,7 +330,8 @@ class FakeServer:
         threading.Thread(target=self.server.serve_forever, daemon=True).start()
 
     def handle(self, ws) -> None:
-        ws.send(packb({"server": "fake"}))
+        self.live.append(ws)
+        ws.send(packb(self.metadata))
         for _ in ws:
             m = self.mode
             if m == "text":
@@ -332,6 +394,36 @@ def test_a_good_foreign_server_and_api_keys(linear_obs: list[dict], monkeypatch:
             RemotePolicy(convention="libero", port=server.port, api_key_env="NOT_SET")
     finally:
         server.close()
+
+
+def test_a_policy_that_changes_behind_its_address_is_refused_not_pooled(linear_obs: list[dict]) -> None:
+    """A server restarted with another checkpoint behind the same address: the client's reconnect sees the
+    new identity in the metadata and refuses to go on, so no episode of the run mixes two policies."""
+    server = FakeServer("ok", metadata={"checkpoint": "ckpt-A", "weights_sha256": "a" * 64})
+    try:
+        policy = RemotePolicy(convention="libero", port=server.port, retries=0)
+        assert policy.fingerprint == {"checkpoint": "ckpt-A", "weights_sha256": "a" * 64}
+        assert policy.act(linear_obs[0]).shape == (10, 7)
+        for ws in server.live:  # the same server restarted: the connection drops, the metadata says B
+            ws.close()
+        server.metadata = {"checkpoint": "ckpt-B", "weights_sha256": "b" * 64}
+        with pytest.raises(ServedPolicyChangedError, match="now serves another policy.*ckpt-B.*ckpt-A"):
+            policy.act(linear_obs[1])
+        server.metadata = {"checkpoint": "ckpt-A", "weights_sha256": "a" * 64}  # restored: the run goes on
+        assert policy.act(linear_obs[1]).shape == (10, 7)
+        policy.close()
+    finally:
+        server.close()
+
+
+def test_served_fingerprints() -> None:
+    gd = {"gdbench": {"policy": "lerobot", "identity": "act-0123", "weights_sha256": "f" * 64, "version": "0.1"}}
+    assert served_fingerprint(gd) == {"policy": "lerobot", "identity": "act-0123", "weights_sha256": "f" * 64}
+    assert served_fingerprint({"gdbench": {"policy": "scripted", "identity": "", "weights_sha256": ""}}) == {
+        "policy": "scripted"}
+    assert served_fingerprint({"checkpoint": "gs://x/pi05_libero/30000", "reset_pose": [0, 1]}) == {
+        "checkpoint": "gs://x/pi05_libero/30000"}
+    assert served_fingerprint({"reset_pose": [0, 1]}) == {}  # an openpi server that says nothing: unverifiable
 
 
 def test_not_a_protocol_server() -> None:

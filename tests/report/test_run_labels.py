@@ -70,7 +70,7 @@ def test_the_server_record_is_json_safe() -> None:
     rec = server_record(probe)
     assert json.loads(json.dumps(rec, allow_nan=False)) == {
         "url": "ws://h:1", "metadata": {"gdbench": {"policy": "p", "history": [0, 5]}, "norm": "nan",
-                                        "blob": "<bytes>", "big": "<list>"}}
+                                        "blob": "<bytes>", "big": "<list>"}, "verifiable": True}
     assert server_record(object()) == {}
 
 
