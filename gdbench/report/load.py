@@ -27,6 +27,7 @@ from datetime import datetime
 from pathlib import Path
 
 from gdbench.errors import ReportError, StoreError
+from gdbench.fingerprint import served_fingerprint
 from gdbench.protocol.config import SuiteProtocol as Protocol
 from gdbench.protocol.labels import MISSING, differing, policy_distinctions
 from gdbench.protocol.results import EpisodeResult
@@ -47,6 +48,8 @@ class RunInfo:
     distinctions: dict[str, str] = field(default_factory=dict)
     # the run's perturbations as recorded (run.json config.perturbations: "axis=level" strings; () = clean)
     perturbations: tuple[str, ...] = ()
+    # a served policy whose server named nothing it serves: its numbers cannot be tied to a checkpoint
+    unverifiable: bool = False
 
 
 @dataclass(frozen=True)
@@ -135,8 +138,10 @@ def run_info(store: RunStore) -> RunInfo:
         cfg = store.run_config
     except StoreError as exc:  # a gdbench run whose configuration is damaged: say so, never guess
         raise ReportError(str(exc)) from exc
+    server = cfg.policy_server
+    unverifiable = bool(server.get("url")) and not served_fingerprint(server.get("metadata") or {})
     return RunInfo(store.run_id, store.run_dir, _run_time(store), cfg.policy or None, cfg.suite, cfg.protocol,
-                   policy_distinctions(cfg), perturbations)
+                   policy_distinctions(cfg), perturbations, unverifiable)
 
 
 def _perturbations(store: RunStore) -> tuple[str, ...]:

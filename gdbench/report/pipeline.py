@@ -101,7 +101,18 @@ def tables_report(paths: list[Path], out_dir: Path, formats: tuple[str, ...], ci
         text += "\n" + to_text(timing)
     text += "".join(f"note: {p} is from an earlier report, not these runs (not rewritten; delete it)\n"
                     for p in stale_files(out_dir, written))
-    return Report(text + left_out, written)
+    return Report(text + left_out + unverifiable_note(runs), written)
+
+
+def unverifiable_note(runs: list[Run]) -> str:
+    """A note naming the runs of served policies whose server said nothing of what it serves: a restart
+    with another checkpoint behind the address could not have been noticed, so their rows are unverifiable."""
+    odd = [r.info.run_id for r in runs if r.info.unverifiable]
+    if not odd:
+        return ""
+    more = f" and {len(odd) - 5} more" if len(odd) > 5 else ""
+    return (f"note: {count(len(odd), 'run')} of a served policy whose server gave no identity "
+            f"({', '.join(odd[:5])}{more}): nothing shows that one checkpoint served all of its episodes\n")
 
 
 def plots_report(paths: list[Path], out_dir: Path, suites: list[str]) -> Report:

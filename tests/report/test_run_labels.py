@@ -173,3 +173,16 @@ def test_label_is_a_documented_option_a_resume_refuses(tmp_path: Path) -> None:
     assert "--label" in helped.output and "gaussiandream-native@full-2500" in helped.output
     p = CliRunner(mix_stderr=False).invoke(cli, ["run", "--resume", str(tmp_path), "--label", "x"])
     assert p.exit_code == 2 and "drop --label" in p.stderr, p.stderr
+
+
+def test_runs_of_a_server_that_names_nothing_are_flagged_in_the_tables(tmp_path: Path) -> None:
+    from gdbench.report.pipeline import tables_report
+
+    eps = [ep(t, i, i < 2) for t in TASKS for i in range(4)]
+    silent = {"url": "ws://gpu-box:8000", "metadata": {"reset_pose": [0.0]}, "verifiable": False}
+    named = {"url": "ws://gpu-box:8001", "metadata": {"gdbench": {"policy": "pi05", "identity": "30000"}}}
+    make_synthetic_run(tmp_path / "runs", "silent-run", "pi05@gpu-box:8000", SUITE, eps, policy_server=silent)
+    make_synthetic_run(tmp_path / "runs", "named-run", "pi05@30000@gpu-box:8001", SUITE, eps, policy_server=named)
+    text = tables_report([tmp_path / "runs"], tmp_path / "tables", ("md",), False, None).text
+    assert "note: 1 run of a served policy whose server gave no identity (silent-run)" in text, text
+    assert "named-run" not in text.split("note:")[-1]
