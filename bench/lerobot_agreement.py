@@ -93,7 +93,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, required=True)
     ap.add_argument("--benchmark", choices=list(BENCHMARKS), default="libero")
-    ap.add_argument("--task", default="", help="libero: the task (default: alphabet soup); metaworld: all of MT10")
+    ap.add_argument("--task", default="", help="libero: the task (default: alphabet soup); metaworld: the tasks, "
+                                                "comma-separated (default: all of MT10)")
+    ap.add_argument("--lerobot-tasks", default="",
+                    help="metaworld: the tasks lerobot-eval scores, comma-separated (default: --task's); its loop "
+                         "costs several times gdbench's, so a session may score a subset there")
+    ap.add_argument("--lerobot-parts", type=int, default=1,
+                    help="metaworld: run lerobot-eval as this many processes at once, each on a share of the tasks")
     ap.add_argument("--demos", type=int, default=50, help="demos per task")
     ap.add_argument("--steps", type=int, default=3000, help="lerobot-train steps")
     ap.add_argument("--batch", type=int, default=8)
@@ -120,7 +126,12 @@ def main() -> None:
 
     suite = load_suite(suite_name)
     tasks = [args.task or bench["task"]] if args.benchmark == "libero" else (
-        [args.task] if args.task else list(suite.task_names))
+        args.task.split(",") if args.task else list(suite.task_names))
+    for t in tasks:
+        suite.task(t)  # an unknown name is an error naming the suite's tasks, before any work
+    le_tasks = args.lerobot_tasks.split(",") if args.lerobot_tasks and args.benchmark == "metaworld" else tasks
+    if not set(le_tasks) <= set(tasks):
+        raise SystemExit(f"--lerobot-tasks {sorted(set(le_tasks) - set(tasks))} are not among the tasks {tasks}")
     lenv = {**child_env(), **gl, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "2")}
     ckpt_given = Path(args.checkpoint).resolve() if args.checkpoint else None
     timings: dict[str, float] = {}
@@ -152,7 +163,8 @@ def main() -> None:
 
     le_trials = args.lerobot_trials or args.trials
     le_dir = work / "lerobot_eval"
-    le_proc = None
+    le_procs: list[tuple[subprocess.Popen, Path]] = []
+    t_le = time.perf_counter()
     if not (le_dir / "eval_info.json").exists():  # LeRobot's side runs beside gdbench's, on the other core
         env = {**lenv, "OMP_NUM_THREADS": "1"}
         if args.benchmark == "libero":
@@ -161,17 +173,23 @@ def main() -> None:
                 raise SystemExit("LeRobot's LIBERO env is not installed: run `make lerobot-libero`")
             env.update(PYTHONPATH=str(cfg / "site"), LIBERO_CONFIG_PATH=str(cfg / "config"))
             task_id = suite.task_names.index(tasks[0])
-            env_args = ["--env.type=libero", f"--env.task={bench['lerobot_suite']}", f"--env.task_ids=[{task_id}]",
-                        "--env.observation_height=256", "--env.observation_width=256"]
+            parts = [["--env.type=libero", f"--env.task={bench['lerobot_suite']}", f"--env.task_ids=[{task_id}]",
+                      "--env.observation_height=256", "--env.observation_width=256"]]
         else:  # LeRobot's Meta-World env names tasks by their v3 env (reach-v3, ...)
-            env_args = ["--env.type=metaworld", "--env.task=" + ",".join(suite.task(t).env for t in tasks)]
+            k = max(1, min(args.lerobot_parts, len(le_tasks)))
+            parts = [["--env.type=metaworld", "--env.task=" + ",".join(suite.task(t).env for t in le_tasks[i::k])]
+                     for i in range(k)]
         runner = [str(lerobot_bin / "lerobot-eval")] if args.lerobot_videos else [str(lerobot_bin / "python"), "-c",
                                                                                   NO_VIDEOS]
-        cmd = [*runner, *env_args, f"--policy.path={ckpt}", "--policy.device=cpu",
-               f"--eval.n_episodes={le_trials}", "--eval.batch_size=1", f"--output_dir={le_dir}"]
-        print("+", " ".join(cmd), flush=True)
-        le_log = open(work / "lerobot_eval.log", "w")  # noqa: SIM115 - closed after the process
-        le_proc = (subprocess.Popen(cmd, env=env, stdout=le_log, stderr=subprocess.STDOUT), time.perf_counter())
+        for i, env_args in enumerate(parts):
+            part_dir = le_dir if len(parts) == 1 else le_dir / f"part{i}"
+            if (part_dir / "eval_info.json").exists():
+                continue  # done by an earlier, interrupted run of this script
+            cmd = [*runner, *env_args, f"--policy.path={ckpt}", "--policy.device=cpu",
+                   f"--eval.n_episodes={le_trials}", "--eval.batch_size=1", f"--output_dir={part_dir}"]
+            print("+", " ".join(cmd), flush=True)
+            log = open(work / f"lerobot_eval{'' if len(parts) == 1 else i}.log", "w")  # noqa: SIM115 - the process's
+            le_procs.append((subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), part_dir))
     gd_file = work / "gdbench.json"
     if not gd_file.exists():
         t0 = time.perf_counter()
@@ -183,21 +201,25 @@ def main() -> None:
             out.setdefault(r.task, {})[str(r.trial)] = r.success
         gd_file.write_text(json.dumps(out))
     ours = {task: {int(k): v for k, v in trials.items()} for task, trials in json.loads(gd_file.read_text()).items()}
-    if le_proc is not None:
-        code = le_proc[0].wait()
-        timings["lerobot-eval"] = time.perf_counter() - le_proc[1]
+    for proc, part_dir in le_procs:
+        code = proc.wait()
         if code != 0:
-            raise SystemExit(f"lerobot-eval failed ({code}); see {work / 'lerobot_eval.log'}")
-    info = json.loads((le_dir / "eval_info.json").read_text())
-    per_task = info["per_task"]
+            raise SystemExit(f"lerobot-eval failed ({code}) for {part_dir}; see its log in {work}")
+    if le_procs:
+        timings["lerobot-eval"] = time.perf_counter() - t_le
+    if not (le_dir / "eval_info.json").exists():  # the parts' tasks, as one lerobot-eval would list them
+        per_task = [pt for part in sorted(le_dir.glob("part*/eval_info.json"))
+                    for pt in json.loads(part.read_text())["per_task"]]
+        (le_dir / "eval_info.json").write_text(json.dumps({"per_task": per_task}, indent=2))
+    per_task = json.loads((le_dir / "eval_info.json").read_text())["per_task"]
     # LIBERO: one group (the suite), its task_ids as asked; Meta-World: one group a task (its env name), task_id 0
     key = ({t: (bench["lerobot_suite"], suite.task_names.index(t)) for t in tasks} if args.benchmark == "libero"
-           else {t: (suite.task(t).env, 0) for t in tasks})
+           else {t: (suite.task(t).env, 0) for t in le_tasks})
     found = {(pt["task_group"], pt["task_id"]): pt for pt in per_task}
     missing = [k for k in key.values() if k not in found]
     if missing:
         raise SystemExit(f"lerobot-eval reported no {missing}; it reported {sorted(found)}")
-    theirs = {t: dict(enumerate(bool(x) for x in found[key[t]]["metrics"]["successes"])) for t in tasks}
+    theirs = {t: dict(enumerate(bool(x) for x in found[key[t]]["metrics"]["successes"])) for t in key}
     kind = json.loads((ckpt / "config.json").read_text()).get("type", "?")
     trained = (f"{args.steps} steps x batch {args.batch} on {args.demos} expert demos a task" if ckpt_given is None
                else f"the given checkpoint {ckpt}")
@@ -205,7 +227,11 @@ def main() -> None:
     if args.benchmark == "libero":
         report_paired(tasks[0], ours[tasks[0]], theirs[tasks[0]])
     else:
-        report_unpaired(tasks, ours, theirs)
+        report_unpaired(le_tasks, ours, theirs)
+        rest = [t for t in tasks if t not in theirs]
+        if rest:
+            print("gdbench only (not scored by lerobot-eval here): " + ", ".join(
+                f"{t} {sum(ours[t].values())}/{len(ours[t])}" for t in rest))
     if timings:
         print("seconds:", {k: round(v) for k, v in timings.items()})
 
