@@ -92,6 +92,8 @@ def get_layout(name: str) -> Layout:
     if name not in LAYOUTS:
         raise DataError(f"unknown dataset layout {name!r}; valid: {', '.join(LAYOUTS)}")
     return LAYOUTS[name]
+
+
 CODECS = {"h264": "libx264", "av1": "libsvtav1"}  # --codec -> PyAV encoder
 GOP = 2  # a keyframe every 2 frames, as LeRobot encodes
 CRF = {"h264": 23, "av1": 30}
