@@ -4,7 +4,7 @@ equal to uninterrupted runs of the same trials.
 For ``--minutes`` (default 120) it runs, round after round, one ``gdbench run`` of each configuration below
 (procedural LIBERO-style in-process, the same against a served policy, Meta-World in-process, official
 LIBERO-Object in its own interpreter), each in a fresh results folder. While a run is going, at a moment drawn
-from the soak's seeded generator, it SIGKILLs one of: the driver, one of its workers, the official benchmark's
+from the soak's seeded generator (within the length of the configuration's uninterrupted run), it SIGKILLs one of: the driver, one of its workers, the official benchmark's
 interpreter (official runs) or the policy server (served runs), restarts what it killed (a server on its port,
 a driver with ``--resume``) and goes on until the run is complete with no episode ending in an error. Every
 finished run is then compared with the uninterrupted reference run of its configuration (made first, once):
@@ -154,13 +154,14 @@ def run_dir_of(out: Path) -> Path | None:
 
 
 def faulted_run(cfg: Config, out: Path, workers: int, server: Server, rng: random.Random, faults: Counter,
-                deadline: float) -> int:
-    """One run of ``cfg`` under faults until it is complete; the number of resumes it took."""
+                deadline: float, span: float) -> int:
+    """One run of ``cfg`` under faults until it is complete; the number of resumes it took. ``span``: how long
+    the uninterrupted run took, so that a fault falls inside a run, not after it."""
     resumes = 0
     proc = subprocess.Popen(run_args(cfg, out, workers, server), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=_env(), cwd=REPO)
     while True:
-        wait = rng.uniform(5.0, 60.0)  # the seeded moment of the next fault (a restart costs seconds)
+        wait = rng.uniform(0.1, 0.9) * span  # the seeded moment of the next fault, within a run's length
         t0 = time.monotonic()
         while proc.poll() is None and time.monotonic() - t0 < wait:
             time.sleep(0.05)
@@ -235,15 +236,17 @@ def main() -> None:
     server = Server()
     server.start()
     try:
-        refs = {}
+        refs, spans = {}, {}
         for cfg in chosen:  # the uninterrupted references, once
             out = root / "reference" / cfg.name
+            t0 = time.monotonic()
             done = subprocess.run(run_args(cfg, out, args.workers, server), capture_output=True, text=True,
                                   env=_env(), cwd=REPO, check=False)
             if done.returncode != 0:
                 raise SystemExit(f"the reference run of {cfg.name} failed ({done.returncode}):\n{done.stderr[-2000:]}")
+            spans[cfg.name] = time.monotonic() - t0
             refs[cfg.name], _ = episodes(out)
-            print(f"reference {cfg.name}: {len(refs[cfg.name])} episodes", flush=True)
+            print(f"reference {cfg.name}: {len(refs[cfg.name])} episodes in {spans[cfg.name]:.0f} s", flush=True)
         deadline = time.monotonic() + 60 * args.minutes
         faults: Counter = Counter()
         resumes = n_episodes = mismatches = rounds = 0
@@ -251,7 +254,7 @@ def main() -> None:
             rounds += 1
             for cfg in chosen:
                 out = root / f"round{rounds:03d}" / cfg.name
-                resumes += faulted_run(cfg, out, args.workers, server, rng, faults, deadline)
+                resumes += faulted_run(cfg, out, args.workers, server, rng, faults, deadline, spans[cfg.name])
                 final, dupes = episodes(out)
                 bad = dupes + sum(final.get(k) != v for k, v in refs[cfg.name].items()) + len(set(final) -
                                                                                               set(refs[cfg.name]))
