@@ -127,8 +127,6 @@ class ViewRecorder:
     """An episode recorder keeping every step's state observation and raw renders of ``cameras`` (at
     ``size``), and the executed actions: the demos of a family whose policies see a LeRobot env's view."""
 
-    labels = None
-
     def __init__(self, cameras: tuple[str, ...], size: int) -> None:
         self.cameras, self.size = tuple(cameras), int(size)
         self.frames: dict[str, list[np.ndarray]] = {}

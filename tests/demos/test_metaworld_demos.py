@@ -110,10 +110,7 @@ def test_lerobot_reads_the_export(recorded: Path, dataset: Path) -> None:
     """LeRobot's own LeRobotDataset (its interpreter) loads the export: features, lengths and frame 0."""
     from gdbench.policies.lerobot import child_env, lerobot_python
 
-    try:
-        python = lerobot_python()
-    except Exception as e:  # noqa: BLE001 - the interpreter is made by make setup
-        pytest.skip(f"LeRobot's interpreter is not here: {e}")
+    python = lerobot_python()  # made by make setup, as for every LeRobot test
     code = ("import json, sys\nfrom lerobot.datasets.lerobot_dataset import LeRobotDataset\n"
             "ds = LeRobotDataset('gdbench/mw', root=sys.argv[1], video_backend='pyav')\n"
             "x = ds[0]\n"
