@@ -26,6 +26,7 @@ from gdbench.fingerprint import fingerprint_text, served_fingerprint
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.labels import checkpoint_record, default_label, policy_identity, server_record
+from gdbench.protocol.latency import Latency, parse_latency
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.sources import changed_sources, keep_sources, run_sources
 from gdbench.protocol.store import RunStore, collect_versions, new_run_id
@@ -100,6 +101,7 @@ class PreparedRun:
             else:
                 self._run(self.jobs, on_result)
                 self._note_completion()
+            self._note_queries()
         finally:
             self.store.release()
         return load_run(self.store.run_dir)
@@ -130,6 +132,23 @@ class PreparedRun:
         rule.update({"trials_run": done, "trials_saved": max(0, rule["trials_planned"] - done),
                      "resumed_after_decision": True})
         self._save_meta()
+
+    def _note_queries(self) -> None:
+        """run.json's ``queries``: p50 / p95 of the policy queries' measured times over every stored episode
+        (``round_trip_ms`` as the runner timed them, ``server_ms`` as a policy server reported them), and the
+        modelled latencies (``latency_ms``) of a run with latency; what ``measured:RUN`` replays."""
+        from gdbench.protocol.latency import percentiles
+
+        latest = {r.key: r for r in self.store.load()}.values()
+        queries = {"round_trip_ms": percentiles([x for r in latest for x in r.query_ms])}
+        server = [x for r in latest for x in r.query_server_ms]
+        if server:
+            queries["server_ms"] = percentiles(server)
+        if self.config.latency.active:
+            queries["latency_ms"] = percentiles([x for r in latest for x in r.latency_ms])
+        if self.store.meta.get("queries") != queries:
+            self.store.meta["queries"] = queries
+            self._save_meta()
 
     def _save_meta(self) -> None:
         """run.json rewritten whole (atomically) with the store's metadata as it is now."""
@@ -259,14 +278,17 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                 record: str | None = None, resume: str | os.PathLike[str] | None = None,
                 run_id: str | None = None, label: str | None = None,
                 shard: tuple[int, int] | None = None, executor: str = "pool",
-                ray_address: str | None = None, perturb: Iterable[str] | None = None) -> PreparedRun:
+                ray_address: str | None = None, perturb: Iterable[str] | None = None,
+                latency_ms: str | float | None = None, execution: str | None = None) -> PreparedRun:
     """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
 
     Every mistake (an unknown suite, task or policy, more trials than are frozen, a policy that
     the suite's robot cannot serve, a perturbation its family does not define) is a
     :class:`GdbenchError` naming it, raised before any episode. ``perturb``: ``"axis=level"``
     perturbations of every episode (see :mod:`gdbench.suites.perturbations`; ``None``: a new run is
-    clean, a resumed run keeps its own, and refuses others).
+    clean, a resumed run keeps its own, and refuses others). ``latency_ms`` and ``execution``: the
+    modelled inference latency and what the robot does meanwhile (:mod:`gdbench.protocol.latency`;
+    ``None``: a new run is sync, a resumed run keeps its own, and refuses others).
     """
     from gdbench.families import family_of, load_suite, load_task_states
     from gdbench.families.init_states import manifest_path
@@ -277,6 +299,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     tasks = tuple(tasks)
     root = Path(out) if out else results_dir()
     asked = None if perturb is None else perturbation_set(perturb)  # AXIS=LEVEL checked before anything else
+    timing = None if latency_ms is None and execution is None else parse_latency(latency_ms, execution, base=root)
     if executor not in EXECUTORS:
         raise UnknownNameError("executor", executor, EXECUTORS)
     if executor == "ray":
@@ -310,6 +333,10 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
             raise SettingError("perturb", f"a resumed run keeps its perturbations "
                                           f"({', '.join(cfg.perturbations) or 'none: a clean run'}); it cannot "
                                           f"continue with {', '.join(p.key for p in asked) or 'none'}: start a new run")
+        if timing is not None and (timing.model, timing.execution) != (cfg.latency.model, cfg.latency.execution):
+            store.release()
+            raise SettingError("latency_ms", f"a resumed run keeps its latency ({cfg.latency.label}); it cannot "
+                                             f"continue with {timing.label}: start a new run")
         asked = perturbation_set(cfg.perturbations)
         suite, tasks, trials, policy_seed = cfg.suite, cfg.tasks, cfg.trials, cfg.policy_seed
         if "suite" in cfg.sources:
@@ -374,7 +401,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
                                    {t.name: t.group for t in spec.tasks if t.group}),
             recording=recording, save_actions=save_actions is not False, sources=sources, shard=shard,
             policy_identity=identity, policy_server=server, policy_checkpoint=checkpoint,
-            perturbations=tuple(p.key for p in perturbations))
+            perturbations=tuple(p.key for p in perturbations), latency=timing or Latency())
         versions: dict[str, Any] = dict(collect_versions())
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
@@ -398,7 +425,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         Job(spec.name, spec.version, suites_root, name, i, card.name, card.adapter,
             tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
             recording.video_max, recording.record, task_spec=by_name[name],  # the validated spec, not a name
-            perturbations=config.perturbations)
+            perturbations=config.perturbations, latency=config.latency if config.latency.active else None)
         for name, i in config.planned() if (spec.name, name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
@@ -485,7 +512,8 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
              label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None,
              shard: tuple[int, int] | None = None, executor: str = "pool", ray_address: str | None = None,
              perturb: Iterable[str] | None = None, until_decided: str | os.PathLike[str] | None = None,
-             stopping: Mapping[str, Any] | None = None) -> Run:
+             stopping: Mapping[str, Any] | None = None, latency_ms: str | float | None = None,
+             execution: str | None = None) -> Run:
     """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
 
     ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
@@ -498,7 +526,10 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
     with clean trial i; a resumed run keeps its own). ``until_decided`` (a finished run A of the same
     suite, tasks and trials): stop scheduling trials once the paired sequential comparison with A is
     decided; ``stopping`` its rule's keyword arguments (alpha, beta, effect, max_pairs, block_trials;
-    see :func:`until_decided`). Returns the :class:`Run` with every stored episode.
+    see :func:`until_decided`). ``latency_ms`` (``180``, ``"lognormal:mean=180,p95=300"``,
+    ``"measured:RUN"``) and ``execution`` (``sync`` | ``hold`` | ``async``): the world keeps moving
+    while the policy thinks (:mod:`gdbench.protocol.latency`). Returns the :class:`Run` with every
+    stored episode.
     """
     if stopping and until_decided is None:
         raise SettingError("stopping", "sets the rule of until_decided; give the run to compare with too")
@@ -506,7 +537,7 @@ def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Itera
                            policy_seed=policy_seed, workers=workers, out=out, batch=batch,
                            save_actions=save_actions, video=video, video_max=video_max, record=record,
                            resume=resume, run_id=run_id, label=label, shard=shard, executor=executor,
-                           ray_address=ray_address, perturb=perturb)
+                           ray_address=ray_address, perturb=perturb, latency_ms=latency_ms, execution=execution)
     if until_decided is not None:
         _until_decided(prepared, until_decided, **dict(stopping or {}))
     return prepared.execute(on_result)

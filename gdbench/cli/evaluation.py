@@ -18,6 +18,7 @@ from gdbench.cli.training import model_config, train_ablation_variant
 from gdbench.errors import SettingError, count
 from gdbench.paths import results_dir
 from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
+from gdbench.protocol.latency import EXECUTIONS
 from gdbench.suites.perturbations import AXES
 
 
@@ -55,6 +56,14 @@ from gdbench.suites.perturbations import AXES
                    "sensor=noise); trial i perturbed is paired with clean trial i. Axes and levels: "
                    + "; ".join(f"{a.name}={'|'.join(a.levels)}" for a in AXES.values())
                    + " (a resumed run keeps its own).")
+@click.option("--latency-ms", "latency_ms", metavar="MODEL", help="Modelled inference latency of every query: MS, "
+              "lognormal:mean=MS,p95=MS, uniform:low=MS,high=MS or measured:RUN (the query times an earlier run "
+              "recorded); drawn per query from the trial's seed, so the same on every machine (default 0; a "
+              "resumed run keeps its own).")
+@click.option("--execution", type=click.Choice(EXECUTIONS), help="What the robot does while a query is in flight: "
+              "sync (the world waits: today's protocol), hold (it holds still, then runs the new chunk), async "
+              "(it runs the rest of the previous chunk; the new chunk's actions whose time has passed are dropped); "
+              "default sync.")
 @click.option("--until-decided", "until", metavar="RUN_A", help="Compare with RUN_A (a finished run of the same suite, "
               "tasks and trials) as it runs: trials in blocks, in trial order, each block's pairs fed to a sequential "
               "test; no new trials once decided (recorded in run.json; --resume without it completes the run).")
@@ -70,7 +79,7 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
         batch: int | None, save_actions: bool | None, video: str | None, video_max: int | None,
         record_mode: str | None, resume: str | None, executor: str = "pool", ray_address: str | None = None,
         shard_text: str | None = None, run_id: str | None = None, label: str | None = None,
-        perturb: tuple[str, ...] = (),
+        perturb: tuple[str, ...] = (), latency_ms: str | None = None, execution: str | None = None,
         until: str | None = None, stopping: tuple[str, ...] = ()) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
 
@@ -102,7 +111,8 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
                                policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
                                out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
                                record=record_mode, resume=resume, run_id=run_id, label=label, shard=shard,
-                               executor=executor, ray_address=ray_address, perturb=list(perturb) if perturb else None)
+                               executor=executor, ray_address=ray_address, perturb=list(perturb) if perturb else None,
+                               latency_ms=latency_ms, execution=execution)
     except SettingError as e:  # name the option it came from
         raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
     if until:
@@ -127,6 +137,9 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
                + f"), {count(prepared.workers, 'worker')}"
                + (f", batches of {cfg.batch}" if cfg.batch > 1 else "")
                + (f", on Ray ({ray_address or 'a local cluster'})" if executor == "ray" else "") + f" -> {store.run_dir}")
+    if cfg.latency.active:
+        click.echo(f"latency: {cfg.latency.model_text} per query, {cfg.latency.execution} execution (modelled time, "
+                   f"the same on every machine)")
     if cfg.perturbations:
         click.echo(f"perturbed: {', '.join(cfg.perturbations)} (every trial, paired with its clean trial)")
     if rec.video != "none" or rec.record != "none":
@@ -346,12 +359,14 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                         raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
                                            f"ablation asks for other ones. Delete that run or choose another --out")
                 if resume:  # (gdbench run records a native checkpoint's provenance in run.json)
-                    ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb)
+                    ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb,
+                               latency_ms=v.latency_ms, execution=v.execution)
                 else:
                     ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
                                policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
                                policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
-                               run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb)
+                               run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb,
+                               latency_ms=v.latency_ms, execution=v.execution)
                 run_dirs.append(rdir)
     if not run_dirs:
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
@@ -434,7 +449,8 @@ def native_provenance(run_dirs: list[Path]) -> dict[str, dict[str, Any]]:
 
 def _checked_perturbations(spec: Any, suites: tuple[str, ...], report_only: bool) -> Any:
     """The spec with each variant's ``perturb`` in canonical order, every one checked (axis and level,
-    defined for each suite's family) before any variant runs (exit 2 naming the variant)."""
+    defined for each suite's family), and its latency model, before any variant runs (exit 2 naming the
+    variant)."""
     from gdbench.families import family_of, load_suite
     from gdbench.suites.perturbations import check_family, keys, perturbation_set
 
@@ -448,6 +464,10 @@ def _checked_perturbations(spec: Any, suites: tuple[str, ...], report_only: bool
                     if suite not in families:
                         families[suite] = family_of(load_suite(suite)).name
                     check_family(ps, families[suite], suite)
+            if v.latency_ms is not None or v.execution is not None:
+                from gdbench.protocol.latency import parse_latency
+
+                parse_latency(v.latency_ms, v.execution, base=results_dir())  # the form and a measured run's times
         except SettingError as e:
             raise click.BadParameter(f"{spec.path}: variant {v.name!r}: {e}", param_hint="--spec") from None
         variants.append(dataclasses.replace(v, perturb=tuple(keys(ps))))

@@ -160,4 +160,20 @@ def report_robustness(runs: tuple[str, ...], out: str | None, holm_across: str, 
     click.echo(rep.output, nl=False)
 
 
+@report.command("latency")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders of runs, with latency "
+              "and at latency 0 (default: results/runs).")
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder (default: results/latency).")
+def report_latency(runs: tuple[str, ...], out: str | None) -> None:
+    """Success against modelled latency: per policy and execution mode (hold, async) a curve with 95% Wilson
+    intervals, each point paired with the policy's latency-0 run on the same trials (difference with its 95%
+    interval, exact McNemar p); latency.csv, latency.md and a plot (latency.svg, .png)."""
+    from gdbench.report.latency import write_latency_report
+
+    out_dir = Path(out) if out else results_dir() / "latency"
+    md, written = write_latency_report([Path(r) for r in runs] or [results_dir() / "runs"], out_dir)
+    click.echo(md, nl=False)
+    click.echo(f"wrote {', '.join(str(p) for p in written)}")
+
+
 # ---------------------------------------------------------------------------- list

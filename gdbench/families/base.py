@@ -34,6 +34,7 @@ class Robot:
     cameras: tuple[str, ...]  # what a policy may ask to have rendered
     video_views: tuple[str, ...]  # what videos and recordings show
     image_size: int | None = None  # the one render size its suites' protocol fixes (None: whatever a policy asks)
+    control_hz: float = 20.0  # control steps per second (what a modelled latency is counted in)
 
     def __post_init__(self) -> None:
         if len(self.noop_action) != self.action_dim:
@@ -42,6 +43,14 @@ class Robot:
         absent = [c for c in self.video_views if c not in self.cameras]
         if absent:
             raise ValueError(f"{self.name}: video views {absent} are not cameras of the robot")
+
+    def hold_action(self, last: np.ndarray | None) -> np.ndarray:
+        """The action that keeps the robot still with the gripper as ``last`` commanded it (the no-op's
+        gripper before any action): the robot's last action value is its gripper."""
+        hold = np.array(self.noop_action, dtype=np.float64)
+        if last is not None:
+            hold[-1] = float(last[-1])
+        return hold
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ FAMILY = Family(
     description="Meta-World v3 (the metaworld package's Sawyer tasks, goal observable); trials freeze the "
                 "package's configuration vector",
     robot=Robot("Sawyer", mw.ACTION_DIM, "dx dy dz, gripper", mw.STATE_DIM, tuple(mw.NOOP), mw.CAMERAS,
-                mw.VIEW_CAMERAS),
+                mw.VIEW_CAMERAS, control_hz=80.0),  # the package's frame skip 5 at 2.5 ms
     conventions=("gdbench", "lerobot_metaworld"),
     parse=_parse,
     env_class=mw.MetaWorldTaskEnv,

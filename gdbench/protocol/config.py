@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from gdbench.errors import StoreError
+from gdbench.protocol.latency import Latency
 
 VIDEO_MODES = ("none", "failures", "all")
 RECORD_MODES = ("none", "rerun")
@@ -101,6 +102,9 @@ class RunConfig:
     # the perturbations of every episode ("axis=level" in canonical order, see gdbench.suites.perturbations);
     # () a clean run (and runs written before they existed); a resume keeps them
     perturbations: tuple[str, ...] = ()
+    # the modelled inference latency and execution mode (gdbench.protocol.latency; sync in runs written before
+    # it existed); a resume keeps it
+    latency: Latency = field(default_factory=Latency)
 
     def __post_init__(self) -> None:
         if self.trials <= 0 or self.batch <= 0 or self.workers <= 0:
@@ -129,6 +133,7 @@ class RunConfig:
         d = asdict(self)
         d["tasks"] = list(self.tasks)
         d["perturbations"] = list(self.perturbations)
+        d["latency"] = self.latency.to_json()
         if self.protocol is not None:
             d["protocol"]["tasks"] = list(self.protocol.tasks)
             d["protocol"]["groups"] = list(self.protocol.groups)
@@ -159,6 +164,7 @@ class RunConfig:
                 policy_server=dict(d.get("policy_server") or {}),
                 policy_checkpoint=dict(d.get("policy_checkpoint") or {}),
                 perturbations=tuple(str(k) for k in d.get("perturbations") or ()),
+                latency=Latency.from_json(d.get("latency")),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise StoreError(f"{where}: not a gdbench run configuration ({type(e).__name__}: {e})") from None

@@ -33,9 +33,10 @@ import numpy as np
 from gdbench.families import family_of, get_family
 from gdbench.policies.base import Policy, PolicyError, Requirements, TaskInfo, check_actions
 from gdbench.policies.conventions import ConventionError, get_convention
+from gdbench.protocol.latency import COMMITTED_KEY, DELAY_KEY, Latency, delay_steps
 from gdbench.protocol.perturb import SensorStream, json_safe, perturbed_instruction, scene_side, sensor_stream
 from gdbench.protocol.results import EpisodeError, EpisodeResult
-from gdbench.seeding import policy_episode_seed
+from gdbench.seeding import policy_episode_seed, trial_seed
 from gdbench.sim.contract import Facts, TaskEnv
 from gdbench.suites.perturbations import Perturbation, keys
 from gdbench.suites.spec import TaskSpec
@@ -141,6 +142,7 @@ def episode_steps(
     on_step: Callable[[TaskEnv, dict[str, Any]], None] | None = None,
     recorder: EpisodeRecorder | None = None,
     perturbations: tuple[Perturbation, ...] = (),
+    latency: Latency | None = None,
 ) -> Generator[Request, Reply, EpisodeResult]:
     """One episode as a generator of policy requests, so one driver can run many at once.
 
@@ -152,6 +154,8 @@ def episode_steps(
     other episodes a driver runs beside it. ``recorder`` (optional) sees the episode as it goes
     (see the module docstring). ``perturbations``: the run's (the env, built with the scene ones,
     applies those; the runner the language and sensor ones, see :mod:`gdbench.protocol.perturb`).
+    ``latency``: the run's modelled inference latency and execution mode (:mod:`gdbench.protocol.latency`;
+    None or sync: the world waits for every answer).
     """
     t_start = time.perf_counter()
     seed = policy_episode_seed(policy_seed, task.suite, task.name, trial)
@@ -176,6 +180,8 @@ def episode_steps(
         facts = None
     info = task_info(task, seed, trial, facts)
     sensor = sensor_stream(task, trial, perturbations)
+    clock = _Clock(latency, family_of(task).robot.hold_action, family_of(task).robot.control_hz,
+                   trial_seed(task.suite, task.name, trial)) if latency is not None and latency.active else None
     told, applied = perturbed_instruction(family_of(task).resolve(task, trial), trial, info.instruction,
                                           perturbations)
     if applied:
@@ -188,7 +194,7 @@ def episode_steps(
             error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
     if error is None:
         success, error = yield from _settle_and_act(env, req, task, progress, on_step, record,
-                                                    told if applied else None, sensor)
+                                                    told if applied else None, sensor, clock)
         steps = env.steps
     result = EpisodeResult(
         suite=task.suite,
@@ -214,6 +220,10 @@ def episode_steps(
         perturbations=tuple(keys(perturbations)),
         perturbation_detail={**detail, **({sensor.perturbation.key: json_safe(sensor.detail())} if sensor else {})},
         actions=np.array(progress.executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
+        query_ms=tuple(progress.query_ms),
+        query_server_ms=tuple(progress.query_server_ms),
+        latency_ms=tuple(clock.ms) if clock is not None else (),
+        delay_steps=tuple(clock.steps) if clock is not None else (),
     )
     record("finish", env, result)
     return result
@@ -231,20 +241,76 @@ class _Progress:
     server_ms: float = 0.0  # model time the policy's server reported, over the queries that reported it
     server_calls: int = 0
 
+    query_ms: list[float] = field(default_factory=list)  # each query's time as the runner measured it
+    query_server_ms: list[float] = field(default_factory=list)  # the model times a policy server reported
+
+    def answered(self, answer: Reply) -> None:
+        """Count a query's reply ``(actions, seconds[, server ms])``."""
+        self.policy_time += answer[1]
+        self.calls += 1
+        self.query_ms.append(round(answer[1] * 1000, 3))
+        server_ms = answer[2] if len(answer) > 2 else None
+        if server_ms is not None:
+            self.server_ms += server_ms
+            self.server_calls += 1
+            self.query_server_ms.append(round(server_ms, 3))
+
     def saw(self, truth: dict[str, bool]) -> None:
         self.truth = truth
         for k, v in truth.items():
             self.ever[k] = self.ever.get(k, False) or v
 
 
+class _Clock:
+    """The modelled time of one episode's queries: how long each is in flight, what the robot does
+    meanwhile and which actions of its answer then run (see :mod:`gdbench.protocol.latency`).
+
+    ``async`` is an asynchronous client with one query in flight: query k, sent at step s, answers
+    ``B`` at s + d; the robot runs ``B[i]`` at step s + i from then on, until the next answer
+    replaces it. The next query is sent at s + max(replan_every, d), so while it is in flight the
+    robot runs ``B[max(replan_every, d):]`` (the committed prefix), then holds if that runs out."""
+
+    def __init__(self, latency: Latency, hold: Callable[[np.ndarray | None], np.ndarray], control_hz: float,
+                 scene_seed: int) -> None:
+        self.mode, self.hold, self.hz = latency.execution, hold, control_hz
+        self.draws = latency.draws(scene_seed)
+        self.answer: np.ndarray | None = None  # async: the last answer and the step its query was sent
+        self.sent_at = 0
+        self.ms: list[float] = []  # each query's latency
+        self.steps: list[int] = []  # and the control steps it was in flight
+
+    def in_flight(self, progress: _Progress, t: int) -> list[np.ndarray]:
+        """The actions the robot executes while the query sent at step ``t`` is in flight (the committed
+        prefix): holds (``hold``), or what the last answer has for those steps and then holds (``async``)."""
+        ms = next(self.draws)
+        d = delay_steps(ms, self.hz)
+        self.ms.append(round(ms, 3))
+        self.steps.append(d)
+        out: list[np.ndarray] = []
+        if self.mode == "async" and self.answer is not None:
+            out = list(self.answer[t - self.sent_at: t - self.sent_at + d])
+        last = out[-1] if out else (progress.executed[-1] if progress.executed else None)
+        return out + [self.hold(last) for _ in range(d - len(out))]
+
+    def executed(self, actions: np.ndarray, t: int, delay: int, replan_every: int) -> list[np.ndarray]:
+        """The answer's actions that run once it arrives ``delay`` steps after step ``t``, until the next
+        query: its first ``replan_every`` (``hold``), or those of steps t + delay .. t + replan_every - 1,
+        whose time has not passed (``async``; none when the query took longer than that)."""
+        if self.mode != "async":
+            return list(actions[:replan_every])
+        self.answer, self.sent_at = actions, t
+        return list(actions[delay:replan_every])
+
+
 def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _Progress,
                     on_step: Callable[[TaskEnv, dict[str, Any]], None] | None, record: _Guarded,
                     instruction: str | None = None, sensor: SensorStream | None = None,
-                    ) -> Generator[Request, Reply, tuple[bool, EpisodeError | None]]:
+                    clock: _Clock | None = None) -> Generator[Request, Reply, tuple[bool, EpisodeError | None]]:
     """Settle with the robot's no-op action, then step the policy's chunks until the episode ends;
     returns (success, error). An exception is an error of the policy or of the simulator,
     whichever was running. ``instruction``: what the policy is told instead of the task's;
-    ``sensor``: what degrades the images it receives (see :mod:`gdbench.protocol.perturb`)."""
+    ``sensor``: what degrades the images it receives (see :mod:`gdbench.protocol.perturb`);
+    ``clock``: the modelled latency of each query (None: the world waits for every answer)."""
     convention = get_convention(req.convention)
     frames = _Frames(env, tuple(req.cameras), tuple(req.history))
     chunk: list[np.ndarray] = []
@@ -266,15 +332,15 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
                 sent = convention.encode(obs)
                 if sensor is not None and req.cameras:
                     sent = sensor.apply(sent, t, frames.slots(t), convention.camera_keys.values())
+                committed = clock.in_flight(progress, t) if clock is not None else []
+                if committed:  # the policy is told what executes while it thinks (real-time chunking)
+                    sent[DELAY_KEY] = len(committed)
+                    sent[COMMITTED_KEY] = np.array(committed, dtype=np.float64)
                 answer = yield ("act", sent)
                 actions = check_actions(answer[0], env.action_space.shape[0])
-                progress.policy_time += answer[1]
-                progress.calls += 1
-                server_ms = answer[2] if len(answer) > 2 else None
-                if server_ms is not None:
-                    progress.server_ms += server_ms
-                    progress.server_calls += 1
-                chunk = list(actions[: req.replan_every])
+                progress.answered(answer)
+                chunk = committed + (clock.executed(actions, t, len(committed), req.replan_every)
+                                     if clock is not None else list(actions[: req.replan_every]))
                 record("on_query", env, t, obs, actions)
                 frames.plan(t, len(chunk))
                 where = "simulator"
@@ -320,14 +386,15 @@ def run_episode(
     on_step: Callable[[TaskEnv, dict[str, Any]], None] | None = None,
     recorder: EpisodeRecorder | None = None,
     perturbations: tuple[Perturbation, ...] = (),
+    latency: Latency | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result
-    (``perturbations``: the run's, see :func:`episode_steps`)."""
+    (``perturbations``, ``latency``: the run's, see :func:`episode_steps`)."""
     if policy.requirements.privileged and getattr(env, "privileged", True) is False:
         raise ValueError("the policy reads privileged state (object poses), which this env does not give: "
                          "build it with privileged=True (gym.make(..., privileged=True))")
     gen = episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, scene_seed, on_step,
-                        recorder, perturbations)
+                        recorder, perturbations, latency)
     reply: Reply | None = None
     exc: BaseException | None = None
     while True:
@@ -403,6 +470,7 @@ def run_episodes_batched(
     scene_seeds: list[int] | None = None,
     recorders: list[EpisodeRecorder | None] | None = None,
     perturbations: tuple[Perturbation, ...] = (),
+    latency: Latency | None = None,
 ) -> list[EpisodeResult]:
     """Run one episode per env at once, answering all their queries with one ``act_batch`` call.
 
@@ -416,7 +484,7 @@ def run_episodes_batched(
     seeds = scene_seeds or [0] * len(trials)
     recs = recorders or [None] * len(trials)
     gens = [episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s, recorder=r,
-                          perturbations=perturbations)
+                          perturbations=perturbations, latency=latency)
             for env, trial, s, r in zip(envs, trials, seeds, recs, strict=True)]
     results: list[EpisodeResult | None] = [None] * len(gens)
     tasks: list[TaskInfo | None] = [None] * len(gens)

@@ -29,6 +29,7 @@ from gdbench.protocol.results import EpisodeError, EpisodeResult
 if TYPE_CHECKING:
     import numpy as np
 
+    from gdbench.protocol.latency import Latency
     from gdbench.record.hook import RecordingHook
     from gdbench.sim.contract import TaskEnv
     from gdbench.suites.perturbations import Perturbation
@@ -55,6 +56,7 @@ class Job:
     # the validated task spec the run recorded (a worker never reloads the suite by name); None: by name
     task_spec: TaskSpec | None = None
     perturbations: tuple[str, ...] = ()  # the run's, "axis=level" (see gdbench.suites.perturbations)
+    latency: Latency | None = None  # the run's modelled latency (None: sync, see gdbench.protocol.latency)
 
     def perturbation_set(self) -> tuple[Perturbation, ...]:
         from gdbench.suites.perturbations import perturbation_set
@@ -142,10 +144,12 @@ class _Worker:
         recorders = [j.recorder() for j in jobs]
         perturbations = first.perturbation_set()
         if len(jobs) == 1:
-            return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,  
-                                scene_seed=seeds[0], recorder=recorders[0], perturbations=perturbations)]
-        return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,  
-                                    first.policy_seed, seeds, recorders, perturbations=perturbations)
+            return [run_episode(envs[0], policy, task, first.trial, first.policy_name, first.policy_seed,
+                                scene_seed=seeds[0], recorder=recorders[0], perturbations=perturbations,
+                                latency=first.latency)]
+        return run_episodes_batched(envs, policy, task, [j.trial for j in jobs], first.policy_name,
+                                    first.policy_seed, seeds, recorders, perturbations=perturbations,
+                                    latency=first.latency)
 
     def close(self) -> None:
         for envs, _, _ in self.envs.values():

@@ -50,6 +50,14 @@ class EpisodeResult:
     # and sensor axes; JSON data)
     perturbations: tuple[str, ...] = ()
     perturbation_detail: dict[str, Any] = field(default_factory=dict)
+    # each policy query's time as the runner measured it (a served policy's round trip), and the model times a
+    # policy server reported, in ms (() in older run files)
+    query_ms: tuple[float, ...] = ()
+    query_server_ms: tuple[float, ...] = ()
+    # a run with modelled latency (gdbench.protocol.latency): each query's latency (ms) and the control steps it
+    # was in flight (() for a sync run)
+    latency_ms: tuple[float, ...] = ()
+    delay_steps: tuple[int, ...] = ()
     # the policy actions executed, in order (stored beside the record, never in the JSON line)
     actions: Any = field(default=None, compare=False, repr=False)
 
@@ -71,7 +79,8 @@ class EpisodeResult:
         err = d.get("error")
         if err is not None:
             d["error"] = EpisodeError(**err)
-        if "perturbations" in d:
-            d["perturbations"] = tuple(d["perturbations"] or ())
+        for key in ("perturbations", "query_ms", "query_server_ms", "latency_ms", "delay_steps"):
+            if key in d:
+                d[key] = tuple(d[key] or ())
         names = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in names})

@@ -60,7 +60,7 @@ TRAIN_KINDS = ("base", "z", "A", "B", "C", "D", "full", "blind")
 ALPHA = 0.05  # two-sided family-wise level of the paired tests (Holm)
 POWER = 0.8  # the power the minimum detectable effect is computed for
 AVERAGE = "Average"  # the scope of the mean over every suite (the grid's Average row)
-VARIANT_KEYS = ("name", "policy", "args", "on", "seed", "perturb", "train")
+VARIANT_KEYS = ("name", "policy", "args", "on", "seed", "perturb", "train", "latency_ms", "execution")
 HEAD_KEYS = ("name", "description", "suites", "switches", "trials", "tasks", "reference", "seeds")
 
 
@@ -73,6 +73,9 @@ class Variant:
     seed: int = 0
     perturb: tuple[str, ...] = ()  # "axis=level" perturbations of every trial of the variant's runs
     train: str = ""  # what --train trains (one of TRAIN_KINDS); "" derives it from ``on`` (none on: the base)
+    # the modelled latency and execution mode of its runs (gdbench run --latency-ms, --execution; None: sync)
+    latency_ms: str | None = None
+    execution: str | None = None
 
 
 @dataclass(frozen=True)
@@ -206,7 +209,15 @@ def load_spec(path: Path) -> AblationSpec:
         if seeds and "seed" in v:
             raise err(f"the spec's ablation.seeds {seeds} give every run its seed; drop this variant's seed",
                       f"{where}.seed")
-        variants.append(Variant(vname, policy, dict(args), tuple(on), seed, tuple(perturb), train))
+        latency = v.get("latency_ms")
+        if latency is not None and (isinstance(latency, bool) or not isinstance(latency, (int, float, str))):
+            raise err(f"expected a latency model (180, \"lognormal:mean=180,p95=300\", \"measured:RUN\"), got "
+                      f"{latency!r}", f"{where}.latency_ms")
+        execution = v.get("execution")
+        if execution is not None and not isinstance(execution, str):
+            raise err(f"expected sync, hold or async, got {execution!r}", f"{where}.execution")
+        variants.append(Variant(vname, policy, dict(args), tuple(on), seed, tuple(perturb), train,
+                                None if latency is None else str(latency), execution))
     return AblationSpec(name, str(head.get("description", "")), tuple(suites), tuple(switches), tuple(variants),
                         trials, tuple(tasks), str(head.get("reference", "")), str(path), tuple(seeds))
 

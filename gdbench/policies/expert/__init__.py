@@ -90,10 +90,20 @@ class ScriptedExpert:
     requirements = Requirements(cameras=(), privileged=True, replan_every=1)
     families = tuple(ROBOTS)  # the suite families it can act in (a run of another is refused before it starts)
 
-    def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0) -> None:
+    def __init__(self, carry_clearance: float = 0.08, noise: float = 0.0, seed: int = 0, chunk: int = 1,
+                 replan_every: int | None = None) -> None:
         for name, value, top in (("carry_clearance", carry_clearance, 0.5), ("noise", noise, 10.0)):
             if not 0.0 <= float(value) <= top:  # nan fails too
                 raise ValueError(f"{name} must be between 0 and {top}, got {value!r}")
+        # the chunked interface (for latency runs): each answer is the expert's action held for ``chunk`` steps
+        # (a zero-order hold), of which ``replan_every`` run before the next query
+        n = int(chunk) if replan_every is None else int(replan_every)
+        if int(chunk) < 1 or not 1 <= n <= int(chunk):
+            raise ValueError(f"chunk must be >= 1 and replan_every in 1..chunk, got chunk={chunk!r}, "
+                             f"replan_every={replan_every!r}")
+        self.chunk = int(chunk)
+        if (self.chunk, n) != (1, 1):
+            self.requirements = dataclasses.replace(ScriptedExpert.requirements, replan_every=n)
         self.carry_clearance = float(carry_clearance)
         self.noise = float(noise)
         self.base_seed = int(seed)
@@ -154,7 +164,7 @@ class ScriptedExpert:
         if self.robot.base_action:
             action, clean = (np.concatenate([self.robot.base_action, a]) for a in (action, clean))
         self.clean_action = clean  # what the expert meant before the noise: a demo's label (DART)
-        return action[None]
+        return np.repeat(action[None], self.chunk, axis=0)
 
     def _step(self, scene: Scene, hand: Hand, pos: np.ndarray, rot: np.ndarray) -> Step:
         """One step of the skill for the current goal; the orientation as a matrix."""
