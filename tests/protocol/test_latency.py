@@ -10,14 +10,12 @@ import sys
 
 import numpy as np
 import pytest
+import servers
 
 import gdbench
 from gdbench.errors import SettingError
 from gdbench.protocol.latency import Latency, delay_steps, lognormal_params, parse_latency
 from gdbench.protocol.store import episode_actions_path
-
-sys.path.insert(0, os.path.dirname(os.path.dirname(__file__)))
-import servers  # noqa: E402
 
 SUITE, TASK = "libero_spatial", "on_stove"
 CHUNKED = {"chunk": 8, "replan_every": 1}  # the expert's action held for 8 steps, re-asked every step
@@ -139,7 +137,7 @@ def test_a_served_policy_is_told_the_committed_prefix_the_env_then_executes(tmp_
         p = subprocess.run([*CLI, "run", "--suite", SUITE, "--task", TASK, "--trials", "1", "--workers", "1",
                             "--policy", "remote", "--policy-arg", f"port={port}", "--out", str(tmp_path),
                             "--latency-ms", "uniform:low=20,high=210", "--execution", mode],
-                           capture_output=True, text=True, env=env, timeout=600)
+                           capture_output=True, text=True, env=env, timeout=600, check=False)
         assert p.returncode == 0, p.stderr
     finally:
         proc.terminate()
