@@ -52,29 +52,33 @@ def _outcomes(store: RunStore) -> dict[Key, bool]:
 def latency_points(paths: list[Path]) -> list[LatencyPoint]:
     """Every run under ``paths`` grouped by policy and suite, tasks and trials; a group without a run with
     latency is left out (there is no curve to draw)."""
-    groups: dict[tuple[str, ...], list[tuple[Latency, str, dict[Key, bool]]]] = defaultdict(list)
+    groups: dict[tuple[str, ...], list[tuple[Latency, str, str, dict[Key, bool]]]] = defaultdict(list)
     for rdir in find_runs(paths):
         store = RunStore.open(rdir, repair=False)
         cfg = store.run_config
-        key = (cfg.suite, cfg.policy, cfg.policy_card, json.dumps(cfg.policy_params, sort_keys=True, default=str),
-               ",".join(cfg.tasks), str(cfg.trials), ",".join(cfg.perturbations))
-        groups[key].append((cfg.latency, store.run_id, _outcomes(store)))
+        # the same policy: its card, parameters and what it said it runs (labels differ: an ablation names each
+        # variant's runs apart)
+        key = (cfg.suite, cfg.policy_card, json.dumps(cfg.policy_params, sort_keys=True, default=str),
+               cfg.policy_identity, ",".join(cfg.tasks), str(cfg.trials), ",".join(cfg.perturbations))
+        groups[key].append((cfg.latency, store.run_id, cfg.policy, _outcomes(store)))
     points: list[LatencyPoint] = []
     for key, runs in sorted(groups.items()):
-        if not any(lat.active for lat, _, _ in runs):
+        if not any(lat.active for lat, _, _, _ in runs):
             continue
-        group = f"{key[1]} on {key[0]}" + (f" ({key[6]})" if key[6] else "")
-        zero = next(((rid, out) for lat, rid, out in runs if not lat.active), None)
-        for lat, rid, out in sorted(runs, key=lambda r: (r[0].active, r[0].execution, r[0].mean_ms(), r[1])):
+        zero = next(((rid, label, out) for lat, rid, label, out in runs if not lat.active), None)
+        name = zero[1] if zero is not None else runs[0][2]
+        group = f"{name} on {key[0]}" + (f" ({key[6]})" if key[6] else "")
+        for lat, rid, _, out in sorted(runs, key=lambda r: (r[0].active, r[0].execution, r[0].mean_ms(), r[1])):
             k, n = sum(out.values()), len(out)
             point = LatencyPoint(group, lat.execution if lat.active else "sync",
                                  lat.model_text if lat.active else "0 ms", lat.mean_ms() if lat.active else 0.0,
                                  k, n, wilson_interval(k, n), rid)
             if zero is not None and lat.active:
-                shared = sorted(set(zero[1]) & set(out))
-                a = sum(zero[1][s] and out[s] for s in shared)
-                b = sum(zero[1][s] and not out[s] for s in shared)
-                c = sum(out[s] and not zero[1][s] for s in shared)
+                base = zero[2]
+                shared = sorted(set(base) & set(out))
+                a = sum(base[s] and out[s] for s in shared)
+                b = sum(base[s] and not out[s] for s in shared)
+                c = sum(out[s] and not base[s] for s in shared)
                 d = len(shared) - a - b - c
                 lo, hi = paired_difference(a, b, c, d)
                 diff = (c - b) / len(shared) if shared else 0.0

@@ -3,6 +3,7 @@ scripted expert through its chunked interface, a real policy server on 127.0.0.1
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import subprocess
@@ -62,7 +63,8 @@ def test_latency_zero_is_todays_protocol_bit_for_bit(tmp_path) -> None:
 
 def test_hold_and_async_repeat_on_any_worker_count_and_fall_with_latency(tmp_path) -> None:
     """The same episodes on 1 and 2 workers and on a rerun; a latency the expert's chunk covers keeps it
-    succeeding under async, while hold (it stops every query) runs out of steps."""
+    succeeding under async, while hold (it stops every query) runs out of steps; the report pairs both
+    curves with the policy's latency-0 run."""
     def go(mode: str, workers: int) -> gdbench.Run:
         return gdbench.evaluate(suite=SUITE, tasks=[TASK], trials=2, workers=workers, out=tmp_path,
                                 policy_args=CHUNKED, latency_ms="uniform:low=20,high=80", execution=mode)
@@ -79,6 +81,17 @@ def test_hold_and_async_repeat_on_any_worker_count_and_fall_with_latency(tmp_pat
     meta = json.loads((one.run_dir / "run.json").read_text())
     assert meta["queries"]["latency_ms"]["count"] == sum(len(r.latency_ms) for r in one.records)
     assert 20 <= meta["queries"]["latency_ms"]["p50"] <= 80
+    gdbench.evaluate(suite=SUITE, tasks=[TASK], trials=2, workers=1, out=tmp_path, policy_args=CHUNKED)
+    p = subprocess.run([*CLI, "report", "latency", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "lat")],
+                       capture_output=True, text=True, timeout=300, check=False)
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader((tmp_path / "lat" / "latency.csv").open()))
+    assert [r["execution"] for r in rows] == ["sync"] + ["async"] * 3 + ["hold"] * 3  # one curve per mode
+    assert {(r["execution"], r["successes"], r["vs_0_delta"], r["pairs_both_0only_thisonly_neither"])
+            for r in rows} == {("sync", "2", "", ""), ("async", "2", "+0.000", "2/0/0/0"),
+                               ("hold", "0", "-1.000", "0/2/0/0")}
+    assert (tmp_path / "lat" / "latency.svg").read_text().lstrip().startswith("<?xml")
+    assert "| hold | uniform:low=20,high=80 |" in p.stdout
 
 
 def test_a_resume_keeps_its_latency_and_measured_replays_a_runs_query_times(tmp_path) -> None:
