@@ -61,6 +61,7 @@ def test_latency_zero_is_todays_protocol_bit_for_bit(tmp_path) -> None:
         "model": "0", "execution": "hold"}
 
 
+@pytest.mark.slow
 def test_hold_and_async_repeat_on_any_worker_count_and_fall_with_latency(tmp_path) -> None:
     """The same episodes on 1 and 2 workers and on a rerun; a latency the expert's chunk covers keeps it
     succeeding under async, while hold (it stops every query) runs out of steps; the report pairs both
@@ -94,6 +95,7 @@ def test_hold_and_async_repeat_on_any_worker_count_and_fall_with_latency(tmp_pat
     assert "| hold | uniform:low=20,high=80 |" in p.stdout
 
 
+@pytest.mark.slow
 def test_a_resume_keeps_its_latency_and_measured_replays_a_runs_query_times(tmp_path) -> None:
     run = gdbench.evaluate(suite=SUITE, tasks=[TASK], trials=1, workers=1, out=tmp_path, policy_args=CHUNKED,
                            latency_ms="100", execution="async")
@@ -138,6 +140,7 @@ def make(log, chunk=6, replan_every=2):
 '''
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["async", "hold"])
 def test_a_served_policy_is_told_the_committed_prefix_the_env_then_executes(tmp_path, mode) -> None:
     (tmp_path / "latpolicy.py").write_text(LOGGED)
