@@ -240,7 +240,6 @@ class _Progress:
     calls: int = 0
     server_ms: float = 0.0  # model time the policy's server reported, over the queries that reported it
     server_calls: int = 0
-
     query_ms: list[float] = field(default_factory=list)  # each query's time as the runner measured it
     query_server_ms: list[float] = field(default_factory=list)  # the model times a policy server reported
 
