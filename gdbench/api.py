@@ -16,24 +16,23 @@ from __future__ import annotations
 import dataclasses
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gdbench.errors import GdbenchError, PolicySetupError, SettingError, StoreError, UnknownNameError
+from gdbench.errors import GdbenchError, PolicySetupError, SettingError, StoreError
 from gdbench.fingerprint import fingerprint_text, served_fingerprint
 from gdbench.paths import results_dir
-from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES, Recording, RunConfig, SuiteProtocol
+from gdbench.protocol.config import Recording, RunConfig, SuiteProtocol
 from gdbench.protocol.labels import checkpoint_record, default_label, policy_identity, server_record
 from gdbench.protocol.latency import Latency, parse_latency
+from gdbench.protocol.request import EvalRequest
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.sources import changed_sources, keep_sources, run_sources
 from gdbench.protocol.store import RunStore, collect_versions, new_run_id
 
 DEFAULT_VIDEO_MAX = 5
-EXECUTORS = ("pool", "ray")
-SERVER_PARAMS = ("host", "port")  # the policy parameters a resume may change: where a policy server lives
 
 
 @dataclass(frozen=True)
@@ -225,9 +224,6 @@ def until_decided(prepared: PreparedRun, run_a: str | os.PathLike[str], *, alpha
     return prepared
 
 
-_until_decided = until_decided  # for evaluate(), whose argument of that name shadows it
-
-
 def load_run(run_dir: str | os.PathLike[str]) -> Run:
     """A stored run (its configuration and episodes)."""
     store = RunStore.open(run_dir, repair=False)
@@ -271,61 +267,44 @@ def check_rerun() -> None:
         raise GdbenchError(f"--record rerun needs rerun-sdk: pip install 'gdbench[record]' ({e})") from None
 
 
-def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
-                trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
-                workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
-                save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
-                record: str | None = None, resume: str | os.PathLike[str] | None = None,
-                run_id: str | None = None, label: str | None = None,
-                shard: tuple[int, int] | None = None, executor: str = "pool",
-                ray_address: str | None = None, perturb: Iterable[str] | None = None,
-                latency_ms: str | float | None = None, execution: str | None = None) -> PreparedRun:
+def prepare_run(request: EvalRequest | str | None = None, policy: str | None = None, /,
+                **settings: Any) -> PreparedRun:
     """Validate an evaluation and create its store (or reopen ``resume``); nothing runs yet.
 
-    Every mistake (an unknown suite, task or policy, more trials than are frozen, a policy that
-    the suite's robot cannot serve, a perturbation its family does not define) is a
-    :class:`GdbenchError` naming it, raised before any episode. ``perturb``: ``"axis=level"``
-    perturbations of every episode (see :mod:`gdbench.suites.perturbations`; ``None``: a new run is
-    clean, a resumed run keeps its own, and refuses others). ``latency_ms`` and ``execution``: the
-    modelled inference latency and what the robot does meanwhile (:mod:`gdbench.protocol.latency`;
-    ``None``: a new run is sync, a resumed run keeps its own, and refuses others).
+    ``request``: an :class:`~gdbench.protocol.request.EvalRequest`, or its settings as keywords (the
+    suite and policy also positionally). Every mistake (an unknown suite, task or policy, more trials
+    than are frozen, a policy that the suite's robot cannot serve, a perturbation its family does not
+    define) is a :class:`GdbenchError` naming it, raised before any episode. ``perturb``:
+    ``"axis=level"`` perturbations of every episode (see :mod:`gdbench.suites.perturbations`;
+    ``None``: a new run is clean, a resumed run keeps its own, and refuses others). ``latency_ms``
+    and ``execution``: the modelled inference latency and what the robot does meanwhile
+    (:mod:`gdbench.protocol.latency`; ``None``: a new run is sync, a resumed run keeps its own, and
+    refuses others). ``until_decided`` and ``stopping`` are applied by :func:`evaluate` (or
+    :func:`until_decided`), not here.
     """
+    r = EvalRequest.of(request, policy, **settings)
+    suite, policy_name, tasks, trials, workers, batch = r.suite, r.policy, r.tasks, r.trials, r.workers, r.batch
+    video, video_max, record, resume, shard, save_actions = (r.video, r.video_max, r.record, r.resume, r.shard,
+                                                             r.save_actions)
+    policy_seed, executor, label = r.policy_seed, r.executor, r.label
     from gdbench.families import family_of, load_suite, load_task_states
     from gdbench.families.init_states import manifest_path
     from gdbench.policies.registry import load_card
     from gdbench.protocol.executor import Job
     from gdbench.suites.perturbations import perturbation_set
 
-    tasks = tuple(tasks)
-    root = Path(out) if out else results_dir()
-    asked = None if perturb is None else perturbation_set(perturb)  # AXIS=LEVEL checked before anything else
-    timing = None if latency_ms is None and execution is None else parse_latency(latency_ms, execution, base=root)
-    if executor not in EXECUTORS:
-        raise UnknownNameError("executor", executor, EXECUTORS)
+    root = Path(r.out) if r.out else results_dir()
+    asked = None if r.perturb is None else perturbation_set(r.perturb)
+    timing = (None if r.latency_ms is None and r.execution is None
+              else parse_latency(r.latency_ms, r.execution, base=root))
     if executor == "ray":
         from gdbench.protocol.ray_executor import _ray
 
         _ray()  # installed, or a clear error before anything is created
-    for name, value, valid in (("video", video, VIDEO_MODES), ("record", record, RECORD_MODES)):
-        if value is not None and value not in valid:
-            raise UnknownNameError(f"{name} mode", value, valid)
-    for name, value in (("trials", trials), ("workers", workers), ("batch", batch), ("video_max", video_max)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value <= 0):
-            raise SettingError(name, f"{name} must be a positive integer, got {value!r}")
     store: RunStore | None = None
     cfg: RunConfig | None = None
     if resume is not None:
-        given = [name for name, value in (("suite", suite), ("tasks", tasks), ("trials", trials),
-                                          ("batch", batch), ("shard", shard), ("label", label)) if value]
-        if given:
-            raise GdbenchError(f"a resumed run continues with its own settings (and keeps its label); drop "
-                               f"{', '.join(given)}")
-        moved = dict(policy_args or {})
-        other = sorted(set(moved) - set(SERVER_PARAMS))
-        if other:
-            raise SettingError("policy_args", f"a resumed run keeps its policy's settings; of its parameters only "
-                                              f"where its server lives may change ({', '.join(SERVER_PARAMS)}), "
-                                              f"not {', '.join(other)}")
+        moved = dict(r.policy_args)  # where its server lives (EvalRequest refuses any other parameter)
         store = RunStore.open(resolve_run_dir(resume, root), lock=True)  # one writer: locked before any repair
         cfg = store.run_config
         if asked is not None and tuple(p.key for p in asked) != cfg.perturbations:
@@ -352,7 +331,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
     else:
         if not suite:
             raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
-        card = load_card(policy).with_overrides(dict(policy_args or {}))
+        card = load_card(policy_name).with_overrides(dict(r.policy_args))
     recording = Recording(video or "none", video_max or DEFAULT_VIDEO_MAX, record or "none")
     if recording.record == "rerun":
         check_rerun()
@@ -393,7 +372,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         config = RunConfig(
             suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
             policy=label or default_label(card.name, card.params, identity, server),
-            policy_card=card.path or policy, policy_adapter=card.adapter,
+            policy_card=card.path or policy_name, policy_adapter=card.adapter,
             policy_params=dict(card.params), policy_seed=policy_seed, workers=n_workers,
             settle_steps=spec.settle_steps, max_steps={t.name: t.max_steps for t in task_specs}, batch=batch,
             observation=req.record(),  # the convention (image orientation, size, state) the policy saw
@@ -406,7 +385,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         if family.external_versions is not None:  # its envs run in another interpreter: record its packages
             versions["benchmark"] = family.external_versions()
         shard_tag = f"-shard{shard[0]}of{shard[1]}" if shard else ""
-        store = RunStore.create(root, run_id or new_run_id(f"{spec.name}-{card.name}{shard_tag}"), config.to_json(),
+        store = RunStore.create(root, r.run_id or new_run_id(f"{spec.name}-{card.name}{shard_tag}"), config.to_json(),
                                 versions=versions, lock=True)
         keep_sources(store.run_dir, sources)
     else:
@@ -429,7 +408,7 @@ def prepare_run(suite: str | None = None, policy: str = "scripted", *, tasks: It
         for name, i in config.planned() if (spec.name, name, i) not in done
     ]
     return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
-                       retried, card.name, req.convention, executor, ray_address)
+                       retried, card.name, req.convention, executor, r.ray_address)
 
 
 def _check_perturbations(perturbations: tuple[Any, ...], family: Any, suite: str, tasks: list[Any]) -> None:
@@ -504,40 +483,29 @@ def _check_policy(card: Any, family: str, batch: int) -> tuple[Any, int, str, di
     return req, batch, identity, server, checkpoint
 
 
-def evaluate(suite: str | None = None, policy: str = "scripted", *, tasks: Iterable[str] = (),
-             trials: int | None = None, policy_args: Mapping[str, Any] | None = None, policy_seed: int = 0,
-             workers: int | None = None, out: str | os.PathLike[str] | None = None, batch: int | None = None,
-             save_actions: bool | None = None, video: str | None = None, video_max: int | None = None,
-             record: str | None = None, resume: str | os.PathLike[str] | None = None, run_id: str | None = None,
-             label: str | None = None, on_result: Callable[[EpisodeResult], None] | None = None,
-             shard: tuple[int, int] | None = None, executor: str = "pool", ray_address: str | None = None,
-             perturb: Iterable[str] | None = None, until_decided: str | os.PathLike[str] | None = None,
-             stopping: Mapping[str, Any] | None = None, latency_ms: str | float | None = None,
-             execution: str | None = None) -> Run:
-    """Evaluate ``policy`` (a card name, a card path or ``module:factory``) on ``suite``.
+def evaluate(request: EvalRequest | str | None = None, policy: str | None = None, /, *,
+             on_result: Callable[[EpisodeResult], None] | None = None, **settings: Any) -> Run:
+    """Evaluate a policy (a card name, a card path or ``module:factory``) on a suite.
 
-    ``tasks`` (default: all) x ``trials`` (default: the suite's 50) frozen trials run on ``workers``
-    processes (default: every core); each episode is stored in ``out/runs/<run id>/`` as it finishes
-    (``out`` defaults to ``results/``). ``policy_args`` override the card's parameters (Python values).
-    ``resume`` (a run folder or id) runs only what is missing or ended with an error, with the
-    run's own settings. ``label`` names the run's row in tables (default: the card's name with what
-    tells its runs apart, see :mod:`gdbench.protocol.labels`; a resumed run keeps its own). ``perturb``:
-    ``["camera=medium", "sensor=noise"]``, every episode's perturbations (trial i perturbed, paired
-    with clean trial i; a resumed run keeps its own). ``until_decided`` (a finished run A of the same
-    suite, tasks and trials): stop scheduling trials once the paired sequential comparison with A is
-    decided; ``stopping`` its rule's keyword arguments (alpha, beta, effect, max_pairs, block_trials;
-    see :func:`until_decided`). ``latency_ms`` (``180``, ``"lognormal:mean=180,p95=300"``,
-    ``"measured:RUN"``) and ``execution`` (``sync`` | ``hold`` | ``async``): the world keeps moving
-    while the policy thinks (:mod:`gdbench.protocol.latency`). Returns the :class:`Run` with every
-    stored episode.
+    ``request``: an :class:`~gdbench.protocol.request.EvalRequest`, or its settings as keywords (the
+    suite and policy also positionally): ``tasks`` (default: all) x ``trials`` (default: the suite's 50)
+    frozen trials run on ``workers`` processes (default: every core); each episode is stored in
+    ``out/runs/<run id>/`` as it finishes (``out`` defaults to ``results/``). ``policy_args`` override
+    the card's parameters (Python values). ``resume`` (a run folder or id) runs only what is missing or
+    ended with an error, with the run's own settings. ``label`` names the run's row in tables (default:
+    the card's name with what tells its runs apart, see :mod:`gdbench.protocol.labels`; a resumed run
+    keeps its own). ``perturb``: ``["camera=medium", "sensor=noise"]``, every episode's perturbations
+    (trial i perturbed, paired with clean trial i; a resumed run keeps its own). ``latency_ms``
+    (``180``, ``"lognormal:mean=180,p95=300"``, ``"measured:RUN"``) and ``execution`` (``sync`` |
+    ``hold`` | ``async``): the world keeps moving while the policy thinks
+    (:mod:`gdbench.protocol.latency`). ``until_decided`` (a finished run A of the same suite, tasks and
+    trials): stop scheduling trials once the paired sequential comparison with A is decided;
+    ``stopping`` its rule's keyword arguments (alpha, beta, effect, max_pairs, block_trials; see
+    :func:`until_decided`). ``on_result`` sees each episode as it is stored. Returns the :class:`Run`
+    with every stored episode.
     """
-    if stopping and until_decided is None:
-        raise SettingError("stopping", "sets the rule of until_decided; give the run to compare with too")
-    prepared = prepare_run(suite, policy, tasks=tasks, trials=trials, policy_args=policy_args,
-                           policy_seed=policy_seed, workers=workers, out=out, batch=batch,
-                           save_actions=save_actions, video=video, video_max=video_max, record=record,
-                           resume=resume, run_id=run_id, label=label, shard=shard, executor=executor,
-                           ray_address=ray_address, perturb=perturb, latency_ms=latency_ms, execution=execution)
-    if until_decided is not None:
-        _until_decided(prepared, until_decided, **dict(stopping or {}))
+    r = EvalRequest.of(request, policy, **settings)
+    prepared = prepare_run(r)
+    if r.until_decided is not None:
+        until_decided(prepared, r.until_decided, **r.stopping)
     return prepared.execute(on_result)

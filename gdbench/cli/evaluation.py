@@ -17,113 +17,48 @@ from gdbench.cli.base import cli, positive
 from gdbench.cli.training import model_config, train_ablation_variant
 from gdbench.errors import SettingError, count
 from gdbench.paths import results_dir
-from gdbench.protocol.config import RECORD_MODES, VIDEO_MODES
-from gdbench.protocol.latency import EXECUTIONS
-from gdbench.suites.perturbations import AXES
+from gdbench.protocol.request import EvalRequest, cli_options, flag_of, resume_conflicts
 
 
 @cli.command()
-@click.option("--suite", "suite_name", help="Suite to evaluate (see `gdbench list suites`).")
-@click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all).")
-@click.option("--trials", type=int, callback=positive, help="Trials per task (default: the suite's, 50).")
-@click.option("--policy", "policy_name", default="scripted", show_default=True,
-              help="Policy card name or path to a card .toml (see `gdbench list policies`).")
-@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE",
-              help="Override a card parameter (with --resume: only host and port, where a policy server lives).")
-@click.option("--policy-seed", type=int, default=0, show_default=True, help="Seed for stochastic policies.")
-@click.option("--workers", type=int, callback=positive, help="Worker processes (default: all cores).")
-@click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
-@click.option("--batch", type=int, callback=positive, help="Episodes of a task each worker runs at once, their "
-              "policy queries answered in one batched call (policies with act_batch; default 1).")
-@click.option("--save-actions/--no-save-actions", default=None,
-              help="Keep each episode's actions in the run (actions/), for the replay policy (default: keep; a "
-                   "resumed run keeps its own choice).")
-@click.option("--video", type=click.Choice(VIDEO_MODES), help="Write mp4s of the agent and wrist views with the "
-              "instruction and outcome to videos/<suite>/<task>/ (default: none; a resumed run keeps its own).")
-@click.option("--video-max", type=int, callback=positive, help="At most this many videos per task, the lowest "
-              "trials (default 5).")
-@click.option("--record", "record_mode", type=click.Choice(RECORD_MODES), help="'rerun': one .rrd per episode in "
-              "recordings/<suite>/<task>/ (cameras, eef path, actions, chunks, subgoals, outcome; default: none).")
-@click.option("--resume", "resume", help="Resume a run (its directory or run id under --out/runs/); episodes "
-              "that ended with an error are run again.")
-@click.option("--executor", type=click.Choice(("pool", "ray")), default="pool", show_default=True,
-              help="pool: worker processes on this machine; ray: Ray actors on a cluster (--workers of them).")
-@click.option("--ray-address", help="With --executor ray: the cluster to join (default: a new local one).")
-@click.option("--shard", "shard_text", metavar="I/N", help="Run only slice I of N of the plan (1 <= I <= N), into "
-              "a run of its own, for job arrays; `gdbench merge` joins the shards' runs.")
-@click.option("--perturb", "perturb", multiple=True, metavar="AXIS=LEVEL",
-              help="Perturb every trial (repeatable, one level per axis: --perturb camera=medium --perturb "
-                   "sensor=noise); trial i perturbed is paired with clean trial i. Axes and levels: "
-                   + "; ".join(f"{a.name}={'|'.join(a.levels)}" for a in AXES.values())
-                   + " (a resumed run keeps its own).")
-@click.option("--latency-ms", "latency_ms", metavar="MODEL", help="Modelled inference latency of every query: MS, "
-              "lognormal:mean=MS,p95=MS, uniform:low=MS,high=MS or measured:RUN (the query times an earlier run "
-              "recorded); drawn per query from the trial's seed, so the same on every machine (default 0; a "
-              "resumed run keeps its own).")
-@click.option("--execution", type=click.Choice(EXECUTIONS), help="What the robot does while a query is in flight: "
-              "sync (the world waits: today's protocol), hold (it holds still, then runs the new chunk), async "
-              "(it runs the rest of the previous chunk; the new chunk's actions whose time has passed are dropped); "
-              "default sync.")
-@click.option("--until-decided", "until", metavar="RUN_A", help="Compare with RUN_A (a finished run of the same suite, "
-              "tasks and trials) as it runs: trials in blocks, in trial order, each block's pairs fed to a sequential "
-              "test; no new trials once decided (recorded in run.json; --resume without it completes the run).")
-@click.option("--stopping", "stopping", multiple=True, metavar="KEY=VALUE", help="With --until-decided: alpha (0.05), "
-              "beta (0.2), effect (0.1: the minimum difference of success rates), max_trials (all), block (trials per "
-              "task per block; default: enough for every worker).")
-@click.option("--run-id", hidden=True, help="Name of the new run (default: <time>-<suite>-<policy>-<random>).")
-@click.option("--label", help="The run's row in tables (default: the card's name and what tells its runs apart: "
-              "its checkpoint, gaussiandream-native@full-2500, or its server, remote@host:port; a resumed run keeps "
-              "its own).")
-def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, policy_name: str,
-        policy_args: tuple[str, ...], policy_seed: int, workers: int | None, out: str | None,
-        batch: int | None, save_actions: bool | None, video: str | None, video_max: int | None,
-        record_mode: str | None, resume: str | None, executor: str = "pool", ray_address: str | None = None,
-        shard_text: str | None = None, run_id: str | None = None, label: str | None = None,
-        perturb: tuple[str, ...] = (), latency_ms: str | None = None, execution: str | None = None,
-        until: str | None = None, stopping: tuple[str, ...] = ()) -> None:
+@cli_options
+def run(**options: Any) -> None:
     """Evaluate a policy on a suite: every task x trial, results appended as they finish.
 
     Recording (``--video``, ``--record``) renders extra views but never changes an outcome. The
-    same run from Python: :func:`gdbench.evaluate`.
+    same run from Python: :func:`gdbench.evaluate`; the options are the fields of
+    :class:`gdbench.protocol.request.EvalRequest`.
     """
+    from gdbench.api import prepare_run, until_decided
+
+    if options.get("resume"):
+        given = resume_conflicts(options)
+        if given:
+            raise click.UsageError(f"--resume continues a run with its own settings; drop "
+                                   f"{', '.join(flag_of(g) for g in given)}")
+    elif not options.get("suite"):
+        raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
+    if options.get("stopping") and not options.get("until_decided"):
+        raise click.UsageError("--stopping sets the rule of --until-decided RUN_A; give that too")
+    try:
+        request = EvalRequest.from_cli(options)
+        prepared = prepare_run(request)
+        if request.until_decided:
+            until_decided(prepared, request.until_decided, **request.stopping)
+    except SettingError as e:  # name the option it came from
+        raise click.BadParameter(str(e), param_hint=flag_of(e.setting)) from None
+    _execute(prepared, request)
+
+
+def _execute(prepared: Any, request: EvalRequest) -> None:
+    """Run a prepared run with a progress bar, and print its outcome (exit 3 when episodes ended in errors)."""
     from tqdm import tqdm
 
-    from gdbench.api import prepare_run
-    from gdbench.policies.registry import parse_policy_args
-    from gdbench.protocol.config import parse_shard
     from gdbench.report.aggregate import aggregate
     from gdbench.report.load import load_episodes
     from gdbench.report.pipeline import suite_summary
 
-    if resume:
-        given = [name for name, value in (("--suite", suite_name), ("--task", tasks), ("--trials", trials),
-                                          ("--batch", batch), ("--shard", shard_text), ("--label", label)) if value]
-        if given:
-            raise click.UsageError(f"--resume continues a run with its own settings; drop {', '.join(given)}")
-    elif not suite_name:
-        raise click.UsageError("--suite is required (or --resume RUN); see `gdbench list suites`")
-    try:
-        shard = parse_shard(shard_text) if shard_text else None
-    except ValueError as e:
-        raise click.BadParameter(str(e), param_hint="--shard") from None
-    try:
-        prepared = prepare_run(suite_name, policy_name, tasks=tasks, trials=trials,
-                               policy_args=parse_policy_args(policy_args), policy_seed=policy_seed, workers=workers,
-                               out=out, batch=batch, save_actions=save_actions, video=video, video_max=video_max,
-                               record=record_mode, resume=resume, run_id=run_id, label=label, shard=shard,
-                               executor=executor, ray_address=ray_address, perturb=list(perturb) if perturb else None,
-                               latency_ms=latency_ms, execution=execution)
-    except SettingError as e:  # name the option it came from
-        raise click.BadParameter(str(e), param_hint=f"--{e.setting.replace('_', '-')}") from None
-    if until:
-        from gdbench.api import until_decided
-
-        try:
-            until_decided(prepared, until, **_stopping(stopping))
-        except SettingError as e:
-            raise click.BadParameter(str(e), param_hint="--until-decided") from None
-    elif stopping:
-        raise click.UsageError("--stopping sets the rule of --until-decided RUN_A; give that too")
+    executor, ray_address = request.executor, request.ray_address
     store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
     if prepared.resumed:
         click.echo(f"resuming {store.run_dir} ({count(prepared.done, 'episode')} already done"
@@ -189,22 +124,6 @@ def run(suite_name: str | None, tasks: tuple[str, ...], trials: int | None, poli
                    f"{store.episodes_path}). Run {'it' if counts['errors'] == 1 else 'them'} again with: gdbench run "
                    f"--resume {store.run_dir}", err=True)
         sys.exit(EXIT_EPISODE_ERRORS)
-
-
-def _stopping(items: tuple[str, ...]) -> dict[str, Any]:
-    """``--stopping KEY=VALUE`` as until_decided's keyword arguments."""
-    kinds = {"alpha": float, "beta": float, "effect": float, "max_trials": int, "block": int}
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or key not in kinds:
-            raise click.BadParameter(f"{item!r}: expected KEY=VALUE with KEY one of {', '.join(kinds)}",
-                                     param_hint="--stopping")
-        try:
-            out[{"max_trials": "max_pairs", "block": "block_trials"}.get(key, key)] = kinds[key](value)
-        except ValueError:
-            raise click.BadParameter(f"{item!r}: {key} must be a number", param_hint="--stopping") from None
-    return out
 
 
 class RunTerminated(BaseException):
@@ -362,7 +281,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                     ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb,
                                latency_ms=v.latency_ms, execution=v.execution)
                 else:
-                    ctx.invoke(run, suite_name=suite, tasks=spec.tasks, trials=spec.trials, policy_name=v.policy,
+                    ctx.invoke(run, suite=suite, tasks=spec.tasks, trials=spec.trials, policy=v.policy,
                                policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
                                policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
                                run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb,
