@@ -35,7 +35,7 @@ import numpy as np
 from gdbench.policies import pipe
 from gdbench.policies.base import Requirements
 from gdbench.policies.conventions import get_convention
-from gdbench.protocol.episode import Reply, Request, episode_steps
+from gdbench.protocol.episode import Query, Reply, episode_steps
 from gdbench.protocol.results import EpisodeResult
 
 
@@ -46,7 +46,7 @@ class TaskServer:
         self.env: Any = None
         self.task: Any = None
         self.req: Requirements | None = None
-        self.gen: Generator[Request, Reply, EpisodeResult] | None = None
+        self.gen: Generator[Query, Reply, EpisodeResult] | None = None
         self.last: dict[str, Any] = {}
         self.trials = 0
         self.log = ""
@@ -76,7 +76,7 @@ class TaskServer:
         try:
             kind, payload = next(self.gen) if reply is None else self.gen.send(reply)
             while kind == "reset":
-                kind, payload = self.gen.send((None, 0.0))
+                kind, payload = self.gen.send(Reply(None, 0.0))
         except StopIteration as stop:
             result: EpisodeResult = stop.value
             self.gen = None
@@ -112,7 +112,7 @@ class TaskServer:
     def step(self, action: Any) -> dict[str, Any]:
         if self.gen is None:
             return {"obs": self.last, "done": True, "success": False, "steps": 0, "error": "no episode in progress"}
-        return self._next((np.asarray(action, dtype=np.float64).reshape(1, -1), 0.0))
+        return self._next(Reply(np.asarray(action, dtype=np.float64).reshape(1, -1), 0.0))
 
     def close(self) -> None:
         if self.env is not None:

@@ -26,7 +26,7 @@ import time
 import traceback
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -97,9 +97,22 @@ class _Frames:
         return {k: np.stack(v) for k, v in out.items()}
 
 
-Request = tuple[str, Any]  # ("reset", TaskInfo) or ("act", observation)
-# what a driver sends back: (reply, policy seconds) or (reply, policy seconds, server ms or None)
-Reply = tuple[Any, float] | tuple[Any, float, float | None]
+class Query(NamedTuple):
+    """What an episode asks its driver: ``reset`` (``payload`` the :class:`TaskInfo`) or ``act`` (``payload``
+    the observation, already encoded by the policy's convention)."""
+
+    kind: str
+    payload: Any
+
+
+class Reply(NamedTuple):
+    """What a driver sends back: the policy's answer (None for a reset), the seconds it took as the driver
+    timed it, and the model time a policy server reported for it (ms; None if none). A plain tuple in this
+    order is taken too."""
+
+    value: Any
+    seconds: float
+    server_ms: float | None = None
 
 
 class EpisodeRecorder(Protocol):
@@ -143,14 +156,13 @@ def episode_steps(
     recorder: EpisodeRecorder | None = None,
     perturbations: tuple[Perturbation, ...] = (),
     latency: Latency | None = None,
-) -> Generator[Request, Reply, EpisodeResult]:
+) -> Generator[Query, Reply, EpisodeResult]:
     """One episode as a generator of policy requests, so one driver can run many at once.
 
-    It yields ``("reset", TaskInfo)`` once and then ``("act", obs)`` (``obs`` already encoded by
-    the policy's convention) whenever the action chunk is used up; the driver sends back
-    ``(reply, policy_seconds)`` (or ``(reply, policy_seconds, server_ms)`` with the model time a
-    policy server reported for a query, ``None`` if it reported none) or throws the policy's
-    exception into it. It returns the episode's :class:`EpisodeResult`. The episode depends only on its own replies, never on the
+    It yields a :class:`Query`: ``reset`` (its TaskInfo) once and then ``act`` (the observation,
+    already encoded by the policy's convention) whenever the action chunk is used up; the driver
+    sends back a :class:`Reply` (the answer, the seconds it took, the model time a policy server
+    reported) or throws the policy's exception into it. It returns the episode's :class:`EpisodeResult`. The episode depends only on its own replies, never on the
     other episodes a driver runs beside it. ``recorder`` (optional) sees the episode as it goes
     (see the module docstring). ``perturbations``: the run's (the env, built with the scene ones,
     applies those; the runner the language and sensor ones, see :mod:`gdbench.protocol.perturb`).
@@ -189,7 +201,7 @@ def episode_steps(
         detail.update(applied)
     if error is None:
         try:
-            progress.policy_time += (yield ("reset", info))[1]
+            progress.policy_time += Reply(*(yield Query("reset", info))).seconds
         except Exception as e:  # noqa: BLE001
             error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
     if error is None:
@@ -244,15 +256,14 @@ class _Progress:
     query_server_ms: list[float] = field(default_factory=list)  # the model times a policy server reported
 
     def answered(self, answer: Reply) -> None:
-        """Count a query's reply ``(actions, seconds[, server ms])``."""
-        self.policy_time += answer[1]
+        """Count a query's reply."""
+        self.policy_time += answer.seconds
         self.calls += 1
-        self.query_ms.append(round(answer[1] * 1000, 3))
-        server_ms = answer[2] if len(answer) > 2 else None
-        if server_ms is not None:
-            self.server_ms += server_ms
+        self.query_ms.append(round(answer.seconds * 1000, 3))
+        if answer.server_ms is not None:
+            self.server_ms += answer.server_ms
             self.server_calls += 1
-            self.query_server_ms.append(round(server_ms, 3))
+            self.query_server_ms.append(round(answer.server_ms, 3))
 
     def saw(self, truth: dict[str, bool]) -> None:
         self.truth = truth
@@ -304,7 +315,7 @@ class _Clock:
 def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _Progress,
                     on_step: Callable[[TaskEnv, dict[str, Any]], None] | None, record: _Guarded,
                     instruction: str | None = None, sensor: SensorStream | None = None,
-                    clock: _Clock | None = None) -> Generator[Request, Reply, tuple[bool, EpisodeError | None]]:
+                    clock: _Clock | None = None) -> Generator[Query, Reply, tuple[bool, EpisodeError | None]]:
     """Settle with the robot's no-op action, then step the policy's chunks until the episode ends;
     returns (success, error). An exception is an error of the policy or of the simulator,
     whichever was running. ``instruction``: what the policy is told instead of the task's;
@@ -313,16 +324,16 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
     convention = get_convention(req.convention)
     frames = _Frames(env, tuple(req.cameras), tuple(req.history))
     chunk: list[np.ndarray] = []
-    done = False
-    where = "simulator"
+    ended = False
+    where = "simulator"  # what is running: an exception is an error of the policy or of the simulator
     cameras = tuple(req.cameras)
     try:
         for k in range(task.settle_steps):
             if cameras and k == task.settle_steps - 1:
                 env.will_observe(cameras)  # the first query reads the frame after settling
-            _, done, _, info = env.advance(env.noop_action)
+            _, ended, _, info = env.advance(env.noop_action)  # terminated: the task succeeded while settling
         t = 0  # policy step counter (after settling)
-        while not done:
+        while not ended:
             if not chunk:
                 where = "policy"
                 obs = _observation(env, req, frames, t)
@@ -335,8 +346,8 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
                 if committed:  # the policy is told what executes while it thinks (real-time chunking)
                     sent[DELAY_KEY] = len(committed)
                     sent[COMMITTED_KEY] = np.array(committed, dtype=np.float64)
-                answer = yield ("act", sent)
-                actions = check_actions(answer[0], env.action_space.shape[0])
+                answer = Reply(*(yield Query("act", sent)))
+                actions = check_actions(answer.value, env.action_space.shape[0])
                 progress.answered(answer)
                 chunk = committed + (clock.executed(actions, t, len(committed), req.replan_every)
                                      if clock is not None else list(actions[: req.replan_every]))
@@ -353,8 +364,8 @@ def _settle_and_act(env: TaskEnv, req: Requirements, task: TaskSpec, progress: _
             if on_step is not None:
                 on_step(env, info)
             record("on_step", env, t, action, info)
-            done = term or trunc
-            if not done:
+            ended = term or trunc
+            if not ended:
                 frames.maybe_capture(t)
         return bool(info["success"]), None
     except Exception as e:  # noqa: BLE001
@@ -410,7 +421,7 @@ def run_episode(
             exc = e
             continue
         seconds = time.perf_counter() - t0
-        reply = (out, seconds) if kind == "reset" else (out, seconds, server_ms(policy))
+        reply = Reply(out, seconds) if kind == "reset" else Reply(out, seconds, server_ms(policy))
 
 
 def server_ms(policy: Any) -> float | None:
@@ -431,8 +442,8 @@ def end_episode(policy: Any, result: EpisodeResult) -> None:
               f"{result.trial} ({type(e).__name__}: {e}); the episode result is kept", file=sys.stderr, flush=True)
 
 
-def _resume(gen: Generator[Request, Reply, EpisodeResult], reply: Reply | None,
-            exc: BaseException | None) -> Request:
+def _resume(gen: Generator[Query, Reply, EpisodeResult], reply: Reply | None,
+            exc: BaseException | None) -> Query:
     """The episode's next request after ``reply`` (or after the policy raised ``exc``)."""
     if exc is not None:
         return gen.throw(exc)
@@ -488,7 +499,7 @@ def run_episodes_batched(
     results: list[EpisodeResult | None] = [None] * len(gens)
     tasks: list[TaskInfo | None] = [None] * len(gens)
     states: list[Any] = [None] * len(gens)
-    pending: dict[int, Request] = {}
+    pending: dict[int, Query] = {}
 
     def advance(i: int, reply: Reply | None = None, exc: BaseException | None = None) -> None:
         try:
@@ -510,7 +521,7 @@ def run_episodes_batched(
                 except Exception as e:  # noqa: BLE001
                     advance(i, exc=e)
                     continue
-                advance(i, (None, time.perf_counter() - t0))
+                advance(i, Reply(None, time.perf_counter() - t0))
         asking = [i for i, (kind, _) in pending.items() if kind == "act"]
         if not asking:
             continue
@@ -526,5 +537,5 @@ def run_episodes_batched(
             continue
         share = (time.perf_counter() - t0) / len(asking)
         for i, reply in zip(asking, replies, strict=True):
-            advance(i, (reply, share))
+            advance(i, Reply(reply, share))
     return [r for r in results if r is not None]
