@@ -50,6 +50,10 @@ def results_dir() -> Path:
     return Path(os.environ.get("GDBENCH_RESULTS_DIR", "results"))
 
 
+RUN_FILE = "run.json"  # a run folder's configuration and identity (written by the store)
+EPISODES_FILE = "episodes.jsonl"  # a run folder's episode records, one JSON line each
+
+
 def episode_actions_path(run_dir: str | os.PathLike[str], suite: str, task: str, trial: int) -> Path:
     """Where a run keeps the executed actions of one episode (written by the store, read by replay)."""
     return Path(run_dir) / "actions" / suite / task / f"{int(trial):03d}.npz"

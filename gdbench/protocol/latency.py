@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from gdbench.errors import SettingError, UnknownNameError
+from gdbench.paths import EPISODES_FILE, RUN_FILE
 from gdbench.seeding import derive_seed
 
 EXECUTIONS = ("sync", "hold", "async")
@@ -213,8 +214,6 @@ def parse_latency(text: str | float | None, execution: str | None, *,
 
 def measured_samples(run: str, base: str | os.PathLike[str] | None = None) -> tuple[str, tuple[float, ...]]:
     """The folder of ``run`` and the query times (ms, sorted) its episodes recorded."""
-    from gdbench.protocol.store import EPISODES_FILE, RUN_FILE
-
     rdir = Path(run)
     if not (rdir / RUN_FILE).is_file() and base is not None and (Path(base) / "runs" / run / RUN_FILE).is_file():
         rdir = Path(base) / "runs" / run

@@ -39,21 +39,16 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from gdbench.errors import RunLockedError, StoreError
-from gdbench.paths import git_revision  # run.json records it (and tests import it from here)
-
-if TYPE_CHECKING:
-    from gdbench.protocol.config import RunConfig
-from gdbench.paths import episode_actions_path
+from gdbench.paths import EPISODES_FILE, RUN_FILE, episode_actions_path, git_revision
+from gdbench.protocol.config import RunConfig
 from gdbench.protocol.results import EpisodeResult
 
 RUN_SCHEMA_VERSION = 1
-RUN_FILE = "run.json"
-EPISODES_FILE = "episodes.jsonl"
 LOCK_FILE = "run.lock"  # the writer's lock (see RunStore.lock)
 DEFAULT_PACKAGES = ("gdbench", "numpy", "mujoco", "robosuite", "gymnasium", "scipy")
 
@@ -363,8 +358,6 @@ class RunStore:
     @property
     def run_config(self) -> RunConfig:
         """The run's typed configuration (:class:`gdbench.protocol.config.RunConfig`)."""
-        from gdbench.protocol.config import RunConfig
-
         return RunConfig.from_json(self.config, str(self.run_dir / RUN_FILE))
 
     @property
