@@ -6,6 +6,10 @@ family is a module with a ``FAMILY`` record and one line below. Everything else 
 * :func:`load_suite` reads a suite file and lets its family parse the rest;
 * :func:`family_of` is the record of a suite or task;
 * :func:`open_task` / :func:`task_env` are "load suite -> load frozen states -> build env", once.
+
+Inside the package the imports run one way: the family modules (:mod:`~gdbench.families.base` and one
+per family) <- :mod:`~gdbench.families.registry` (the table) <- :mod:`~gdbench.families.init_states`
+(frozen states, sampled by their family's record) <- this module; none of them imports this one.
 """
 
 from __future__ import annotations

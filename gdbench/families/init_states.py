@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gdbench.errors import InitStateError
+from gdbench.errors import GdbenchError, InitStateError
+from gdbench.families.registry import family_of, get_family
 from gdbench.paths import suites_dir
 from gdbench.sim.scene import state_hash
 from gdbench.suites.spec import SuiteSpec, TaskSpec
@@ -34,8 +35,6 @@ def manifest_path(suite: str, root: Path | None = None) -> Path:
 def generate_task_states(task: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
     """Sample the ``task.trials`` frozen states of a task and their seeds (its family says how:
     a scene's integration state, a Meta-World configuration vector)."""
-    from gdbench.families.registry import family_of
-
     return family_of(task).sample_states(task)
 
 
@@ -44,8 +43,6 @@ def write_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None
     d = states_dir(suite.name, root)
     d.mkdir(parents=True, exist_ok=True)
     manifest: dict = {"suite": suite.name, "version": suite.version, "tasks": {}}
-    from gdbench.families.registry import get_family
-
     stored = get_family(suite.family).stores_states
     for task in suite.tasks:
         states, seeds = generate_task_states(task)
@@ -72,9 +69,6 @@ class Difference:
 
 def verify_suite_states(suite: SuiteSpec, root: Path | None = None, progress=None) -> list[Difference]:
     """Regenerate every frozen state and compare with the committed files; [] when identical."""
-    from gdbench.errors import GdbenchError
-    from gdbench.families.registry import get_family
-
     diffs: list[Difference] = []
     external = not get_family(suite.family).stores_states
     for task in suite.tasks:
@@ -106,8 +100,6 @@ def load_task_states(task: TaskSpec, root: Path | None = None) -> np.ndarray:
     """The frozen states of ``task`` (checked against the manifest's hashes); for a family whose
     states an external benchmark ships (``Family.stores_states`` False), the manifest's hashes of
     them (strings), which the task's env checks when it restores a trial."""
-    from gdbench.families.registry import get_family
-
     if not get_family(task.family).stores_states:
         return load_task_hashes(task, root)
     path = states_dir(task.suite, root) / f"{task.name}.npz"

@@ -1,4 +1,8 @@
-"""The registered suite families: one line per family."""
+"""The registered suite families: one line per family.
+
+The table reads each family's record from its own module, never through the :mod:`gdbench.families`
+package (the recipe built on top of this table and of :mod:`gdbench.families.init_states`).
+"""
 
 from __future__ import annotations
 
@@ -6,15 +10,18 @@ from collections.abc import Mapping
 from types import MappingProxyType
 
 from gdbench.errors import UnknownNameError
-from gdbench.families import kitchen, metaworld, official, tabletop
 from gdbench.families.base import Family
+from gdbench.families.kitchen import FAMILY as KITCHEN
+from gdbench.families.metaworld import FAMILY as METAWORLD
+from gdbench.families.official import FAMILY as OFFICIAL
+from gdbench.families.tabletop import FAMILY as TABLETOP
 from gdbench.suites.spec import SuiteSpec, TaskSpec
 
 FAMILIES: Mapping[str, Family] = MappingProxyType({f.name: f for f in (
-    tabletop.FAMILY,
-    kitchen.FAMILY,
-    metaworld.FAMILY,
-    official.FAMILY,
+    TABLETOP,
+    KITCHEN,
+    METAWORLD,
+    OFFICIAL,
 )})
 
 
