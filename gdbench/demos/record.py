@@ -266,7 +266,7 @@ def record_task_demos(task: Any, episodes: int, out_dir: Path, size: int = 128, 
     env = family.build_env(task, cameras=(), image_size=size, privileged=True,
                            **({"perturbations": perts} if perts else {}))
     policy, rec, write, env_kwargs = _demonstrator(layout, task, size, noise)
-    orientation = getattr(env, "demo_orientation", "raw")
+    orientation = env.demo_orientation
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     try:
         with h5py.File(path, "a") as f:

@@ -5,7 +5,9 @@ registers the installed suites' ids (:mod:`gdbench.suites.registration`, reading
 :func:`register_envs` registers a folder of your own suite files.
 Keyword arguments of ``make`` go to the task's env, which its family's record builds (``cameras``,
 ``image_size``, ``depth``, ``privileged``, ``render_mode``): :class:`gdbench.sim.env.GdbenchEnv`,
-:class:`gdbench.sim.kitchen_env.KitchenEnv` or :class:`gdbench.sim.metaworld_env.MetaWorldTaskEnv`.
+:class:`gdbench.sim.kitchen_env.KitchenEnv`, :class:`gdbench.sim.metaworld_env.MetaWorldTaskEnv` or the
+official LIBERO's env. Each is a :class:`gdbench.sim.contract.TaskEnv`, whose ``reset``, ``step`` and
+``render`` (written once there, for every family) are the Gymnasium API over the runner's contract.
 """
 
 from __future__ import annotations

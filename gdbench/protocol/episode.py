@@ -185,7 +185,7 @@ def episode_steps(
         init_hash = env.init_state_hash
         facts = env.task_facts()
         if scene_side(perturbations):
-            detail.update(json_safe(env.perturbation_detail()))  # type: ignore[attr-defined]
+            detail.update(json_safe(env.perturbation_detail()))
         record("start", env, task, trial)
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
         error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
@@ -400,7 +400,7 @@ def run_episode(
 ) -> EpisodeResult:
     """Run one episode of ``task`` from frozen trial ``trial`` and return its typed result
     (``perturbations``, ``latency``: the run's, see :func:`episode_steps`)."""
-    if policy.requirements.privileged and getattr(env, "privileged", True) is False:
+    if policy.requirements.privileged and not env.privileged:
         raise ValueError("the policy reads privileged state (object poses), which this env does not give: "
                          "build it with privileged=True (gym.make(..., privileged=True))")
     gen = episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, scene_seed, on_step,

@@ -30,7 +30,6 @@ import copy
 import string
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
@@ -39,6 +38,7 @@ from gdbench.catalogue import build_model
 from gdbench.geometry import quat_xyzw_to_axis_angle, wxyz_to_xyzw
 from gdbench.sim import perturb as pt
 from gdbench.sim.cameras import CameraRenderer
+from gdbench.sim.contract import TaskEnv
 from gdbench.sim.placement import footprint, sample_poses
 from gdbench.sim.predicates import BoundAway, BoundJointState, BoundRelation, Snapshot
 from gdbench.sim.scene import SceneObject, TableScene, state_hash
@@ -90,10 +90,9 @@ def checked_action(action: np.ndarray, size: int, layout: str) -> np.ndarray:
     return a
 
 
-class GdbenchEnv(gym.Env):
+class GdbenchEnv(TaskEnv):
     """A LIBERO-style table-top task on robosuite; see the module docstring for the spaces."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
     available_cameras: ClassVar[tuple[str, ...]] = CAMERAS
     action_dim: ClassVar[int] = 7
     action_layout: ClassVar[str] = "dx dy dz, rx ry rz, gripper"
@@ -118,15 +117,13 @@ class GdbenchEnv(gym.Env):
         unknown = [c for c in cameras if c not in self.available_cameras]
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; valid cameras: {', '.join(self.available_cameras)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; valid: rgb_array or None")
+        self._set_render_mode(render_mode)
         self.task = task
         self.cameras = tuple(cameras)
         h, w = (image_size, image_size) if isinstance(image_size, int) else image_size
         self.image_hw = (int(h), int(w))
         self.depth = bool(depth)
         self.privileged = bool(privileged)
-        self.render_mode = render_mode
         self._set_perturbations(task, perturbations)
         self.scene = self._make_scene(task)
         self.object_names = [o.name for o in task.objects]
@@ -367,12 +364,7 @@ class GdbenchEnv(gym.Env):
         joints = {f"{o.name}.{part}": q for o in self.task.objects for part, q in o.joints}
         return self.scene.compose_state({**sample_poses(self.task.objects, rng), **self._distractor_parks()}, joints)
 
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        info = self.restore_trial(options)
-        return self.observe(), info
-
+    # ------------------------------------------------------------------ the runner's contract (gdbench.sim.contract)
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """:meth:`reset` without building an observation (no camera is rendered); returns ``info``."""
         self._trial, state = reset_options(options, self.init_states, self.task.env_id)
@@ -395,13 +387,7 @@ class GdbenchEnv(gym.Env):
     def _after_restore(self) -> None:
         """What a family does once a state is restored, before perturbations (a kitchen casts its objects)."""
 
-    def step(self, action: np.ndarray):
-        reward, terminated, truncated, info = self.advance(action)
-        return self.observe(), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
+    def _upright_frame(self) -> np.ndarray:
         return self._renderer().upright(self.scene.mj_data, self.render_camera)
 
     def close(self) -> None:
@@ -411,13 +397,6 @@ class GdbenchEnv(gym.Env):
         scene = getattr(self, "scene", None)
         if scene is not None:
             scene.close()
-
-    # ------------------------------------------------------------------ fast path
-    def task_facts(self) -> None:
-        """None: the task spec describes the goal and the objects (the runner's contract)."""
-
-    def will_observe(self, cameras: tuple[str, ...]) -> None:
-        """Nothing to prepare: :meth:`observe` renders the current state when asked."""
 
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step without building an observation: (reward, terminated, truncated, info)."""
@@ -495,14 +474,6 @@ class GdbenchEnv(gym.Env):
     def state_hash(self) -> str:
         """Hash of the current full integration state (for determinism checks)."""
         return state_hash(self.scene.get_state())
-
-    @property
-    def steps(self) -> int:
-        return self._steps
-
-    @property
-    def init_state_hash(self) -> str:
-        return self._init_hash
 
     # ------------------------------------------------------------------ internals
     def _control(self, action: np.ndarray) -> None:

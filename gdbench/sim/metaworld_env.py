@@ -26,13 +26,13 @@ import pickle
 from collections.abc import Iterator
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from gdbench.errors import FamilyError, UnknownNameError
 from gdbench.sim import perturb as pt
+from gdbench.sim.contract import TaskEnv
 from gdbench.sim.env import checked_action, reset_options
 from gdbench.sim.scene import state_hash
 from gdbench.suites.perturbations import Perturbation, check_family, perturbation_rng, perturbation_set
@@ -118,12 +118,15 @@ def generate_rand_vecs(name: str, seeds: list[int]) -> np.ndarray:
         env.close()
 
 
-class MetaWorldTaskEnv(gym.Env):
-    """One Meta-World task with frozen trials, following the same contract as ``GdbenchEnv``."""
+class MetaWorldTaskEnv(TaskEnv):
+    """One Meta-World task with frozen trials, following the same contract as ``GdbenchEnv``.
+    ``privileged`` is accepted for ``gym.make`` and always true: the 39-D state already holds the
+    object and goal positions (there is no separate ``privileged`` entry)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 80}
     view_cameras = VIEW_CAMERAS
     noop_action = NOOP
+    privileged = True
 
     def __init__(self, task: Any, init_states: np.ndarray | None = None, cameras: tuple[str, ...] | list[str] = (),
                  image_size: int | tuple[int, int] = 128, depth: bool = False, privileged: bool = True,
@@ -132,8 +135,7 @@ class MetaWorldTaskEnv(gym.Env):
         unknown = [c for c in cameras if c not in CAMERAS]
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; Meta-World cameras: {', '.join(CAMERAS)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; valid: rgb_array or None")
+        self._set_render_mode(render_mode)
         perts = perturbation_set(perturbations)
         check_family(perts, task.family, task.suite)
         self.perturbations = tuple(p for p in perts if p.kind == "scene")
@@ -143,7 +145,6 @@ class MetaWorldTaskEnv(gym.Env):
         h, w = (image_size, image_size) if isinstance(image_size, int) else image_size
         self.image_hw = (int(h), int(w))
         self.depth = bool(depth)
-        self.render_mode = render_mode
         self.max_episode_steps = task.settle_steps + task.max_steps
         self._cls = env_class(task.env)
         self._kwargs = _task_kwargs(task.env)
@@ -200,12 +201,7 @@ class MetaWorldTaskEnv(gym.Env):
             self._sampler = self._cls()
         return sample_rand_vec(self.task.env, int(rng.integers(2**31)), self._sampler)
 
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        info = self.restore_trial(options)
-        return self.observe(), info
-
+    # ------------------------------------------------------------------ the runner's contract (gdbench.sim.contract)
     def restore_trial(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
         """Start a trial (``{"trial": i}``), a given configuration (``{"state": rand_vec}``) or a
         fresh one drawn from the env's seed; no camera is rendered. Returns ``info``."""
@@ -224,13 +220,7 @@ class MetaWorldTaskEnv(gym.Env):
         self._success = False
         return self._info()
 
-    def step(self, action: np.ndarray):
-        reward, terminated, truncated, info = self.advance(action)
-        return self.observe(), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
+    def _upright_frame(self) -> np.ndarray:
         return self._renderer().upright(self.mw.data, "corner")
 
     def close(self) -> None:
@@ -243,13 +233,6 @@ class MetaWorldTaskEnv(gym.Env):
         for mw in (getattr(self, "mw", None), getattr(self, "_sampler", None)):
             if mw is not None:
                 mw.close()
-
-    # ------------------------------------------------------------------ fast path
-    def task_facts(self) -> None:
-        """None: the task spec describes the goal and the objects (the runner's contract)."""
-
-    def will_observe(self, cameras: tuple[str, ...]) -> None:
-        """Nothing to prepare: :meth:`observe` renders the current state when asked."""
 
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step: (reward, terminated on success, truncated at the budget, info)."""
@@ -330,14 +313,6 @@ class MetaWorldTaskEnv(gym.Env):
         buf = np.empty(size, dtype=np.float64)
         mujoco.mj_getState(m, d, buf, mujoco.mjtState.mjSTATE_INTEGRATION)
         return state_hash(buf)
-
-    @property
-    def steps(self) -> int:
-        return self._steps
-
-    @property
-    def init_state_hash(self) -> str:
-        return self._init_hash
 
     # ------------------------------------------------------------------ perturbations
     def perturbation_detail(self) -> dict[str, dict[str, Any]]:
