@@ -131,7 +131,7 @@ def run_gdbench(task: str, episodes: int, workers: int = 1) -> Measured:
 
 def run_openpi(task_index: int, episodes: int, max_steps: int) -> Measured:
     """openpi's loop in the benchmark's interpreter (a subprocess)."""
-    from gdbench.sim.official_env import NO_CONFIG, libero_python
+    from gdbench.official.client import NO_CONFIG, libero_python
 
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     env.update(PYTHONNOUSERSITE="1", PYTHONDONTWRITEBYTECODE="1", LIBERO_CONFIG_PATH=str(NO_CONFIG),

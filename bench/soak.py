@@ -169,8 +169,8 @@ def faulted_run(cfg: Config, out: Path, workers: int, server: Server, rng: rando
             kinds = ["driver"]
             kids = [p for p in children(proc.pid) if "python" in cmdline(p)
                     and not any(x in cmdline(p) for x in ("resource_tracker", "forkserver"))]
-            workers_ = [p for p in kids if "libero_worker" not in cmdline(p) and "venv-libero" not in cmdline(p)]
-            official = [p for p in kids if "venv-libero" in cmdline(p) or "libero_worker" in cmdline(p)]
+            workers_ = [p for p in kids if "official/worker" not in cmdline(p) and "venv-libero" not in cmdline(p)]
+            official = [p for p in kids if "venv-libero" in cmdline(p) or "official/worker" in cmdline(p)]
             if workers_:
                 kinds.append("worker")
             if cfg.official and official:

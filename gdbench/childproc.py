@@ -1,7 +1,7 @@
 """A program in another interpreter, driven over a framed request/reply pipe.
 
 gdbench starts two such programs: the official LIBERO benchmark's worker (robosuite 1.4,
-``gdbench/sim/libero_worker.py``) and a LeRobot checkpoint's worker (LeRobot's interpreter,
+``gdbench/official/worker``) and a LeRobot checkpoint's worker (LeRobot's interpreter,
 ``lerobot_env_gdbench.policy_worker``). Both read ``(method, kwargs)`` frames on stdin and answer
 ``("ok", value)`` or ``("error", type, message, traceback)`` on stdout, and print anything else on
 stderr, whose last lines are kept for the message when the program dies. The frames' encoding is

@@ -195,7 +195,7 @@ def doctor() -> None:
 def _official_benchmark() -> None:
     """Whether the official LIBERO benchmark's interpreter is there, and its versions."""
     from gdbench.errors import GdbenchError
-    from gdbench.sim.official_env import benchmark_versions, libero_python
+    from gdbench.official.client import benchmark_versions, libero_python
 
     try:
         python = libero_python()

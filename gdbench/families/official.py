@@ -14,7 +14,7 @@ import numpy as np
 
 from gdbench.errors import InitStateError
 from gdbench.families.base import Family, Robot
-from gdbench.sim import official_env as off
+from gdbench.official import client as off
 from gdbench.suites.official import OfficialTask, parse_official_suite
 from gdbench.suites.spec import TaskSpec
 
@@ -101,7 +101,7 @@ def _toml_str(s: str) -> str:
 
 def suite_file_text(name: str, facts: dict[str, Any], version: str) -> str:
     """The suite file of official suite ``name`` from the installed benchmark's ``facts``
-    (:func:`gdbench.sim.official_env.describe_benchmark`)."""
+    (:func:`gdbench.official.client.describe_benchmark`)."""
     benchmark, prompt, budget, what = official_suites()[name]
     lines = [
         f"# {what}.",
@@ -135,7 +135,7 @@ def write_suite_files(directory: Any, names: list[str] | None = None) -> list[st
     import json
     from pathlib import Path
 
-    from gdbench.sim.official_env import benchmark_versions, describe_benchmark
+    from gdbench.official.client import benchmark_versions, describe_benchmark
 
     d = Path(directory)
     (d / "init_states").mkdir(parents=True, exist_ok=True)

@@ -16,8 +16,8 @@ from gdbench.families import open_task
 from gdbench.families.init_states import load_task_hashes
 from gdbench.geometry import backproject
 from gdbench.models.gaussiandream.data import DemoData
+from gdbench.official.client import OfficialLiberoEnv
 from gdbench.paths import REPO_DIR
-from gdbench.sim.official_env import OfficialLiberoEnv
 
 SUITE = "official_libero_object"
 TASK = "pick_up_the_alphabet_soup_and_place_it_in_the_basket"

@@ -21,11 +21,11 @@ from gdbench.errors import BenchmarkWorkerError, FamilyError, InitStateError
 from gdbench.families import family_of, load_suite, open_task
 from gdbench.families.gym import register_envs
 from gdbench.families.official import official_suites, suite_file_text
+from gdbench.official import wire
+from gdbench.official.client import LiberoProcess
 from gdbench.paths import suites_dir
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.protocol.episode import run_episode
-from gdbench.sim import libero_worker
-from gdbench.sim.official_env import LiberoProcess
 from gdbench.sim.scene import state_hash
 
 GOAL = "official_libero_goal"
@@ -51,7 +51,7 @@ def small_suite_copy(tmp: Path, suite: str, n_tasks: int) -> Path:
 def test_the_state_hash_is_gdbenchs() -> None:
     """The worker cannot import gdbench; its hash of a state is gdbench's frozen-trial hash."""
     s = np.random.default_rng(0).normal(size=92)
-    assert libero_worker.state_digest(s) == state_hash(s)
+    assert wire.state_digest(s) == state_hash(s)
 
 
 def test_no_interpreter_is_a_usage_error_before_any_episode(tmp_path: Path) -> None:

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from gdbench.families import open_task
+from gdbench.official.client import OfficialLiberoEnv
 from gdbench.policies.expert import with_drawers_opened
-from gdbench.sim.official_env import OfficialLiberoEnv
 
 SPATIAL = "official_libero_spatial"
 BOWL_TASK = "pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate"

@@ -20,10 +20,10 @@ import numpy as np
 from openpi_client import image_tools
 
 from gdbench.families import family_of, open_task
+from gdbench.official.client import libero_python
+from gdbench.official.wire import state_digest
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.protocol.episode import run_episode
-from gdbench.sim.libero_worker import state_digest
-from gdbench.sim.official_env import libero_python
 
 SUITE = "official_libero_spatial"
 TASK = "pick_up_the_black_bowl_next_to_the_ramekin_and_place_it_on_the_plate"

@@ -1,7 +1,7 @@
 """The official worker's hard reset from a copy of the task's compiled model is robosuite's own.
 
 A hard reset rebuilds a task's XML and compiled it afresh (2.7 of 3.2 s); the worker compiles it
-once and gives each later reset a copy (``libero_worker.OfficialTask._compile_once``). For the
+once and gives each later reset a copy (``gdbench.official.worker.robosuite14.copy_compiled_models``). For the
 first task of every official suite (and of one LIBERO-PRO kind), trial 1 restored after trial 0
 from a copied model must give the same first frames, state and, after a few steps, the same
 simulator state as trial 1 restored by a worker that compiles at every reset, as openpi's loop
@@ -15,7 +15,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from gdbench.sim.official_env import LiberoProcess
+from gdbench.official.client import LiberoProcess
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")
 SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_10", "libero_90", "libero_spatial_swap")

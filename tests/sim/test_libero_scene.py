@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from gdbench.official.worker.scene_facts import _ranges, upright
 from gdbench.policies.expert.articulated import openness
-from gdbench.sim.libero_scene import _ranges, upright
 from gdbench.suites.goals import JOINT_STATES
 
 # LIBERO's articulation ranges and joint limits (WoodenCabinet's drawers, FlatStove's knob, Microwave's door)
