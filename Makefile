@@ -33,6 +33,10 @@ system:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
 	    texlive-latex-base texlive-latex-recommended >/dev/null; \
 	fi
+	@if ! command -v chromium >/dev/null; then \
+	  echo "installing Debian's chromium (the results site's browser tests drive it headless through Playwright)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	fi
 
 venv: $(BIN)/gdbench
 
