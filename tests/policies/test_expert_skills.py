@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import gdbench.policies.expert as expert_pkg
 from gdbench.policies.base import TaskInfo
 from gdbench.policies.expert import ROBOTS, ExpertTaskError, ScriptedExpert
 from gdbench.policies.expert.articulated import joint_done
 from gdbench.policies.expert.doors import Leaf, is_door
 from gdbench.policies.expert.grasp import plan_grasp
-from gdbench.policies.expert.motion import CLOSE, POS_SCALE, Goal, Hand, Phase, Scene, rotate
+from gdbench.policies.expert.motion import CLOSE, OPEN, POS_SCALE, Goal, Hand, Scene, rotate
+from gdbench.policies.expert.phases import NEXT_GOAL, Ladder, Phase, Progress, SkillStep, held
 from gdbench.policies.expert.push import Push
 from gdbench.suites.goals import JOINT_STATES
 
@@ -63,10 +67,10 @@ def test_box_is_grasped_across_its_narrow_axis() -> None:
     quat = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
     scene = Scene(objects, {"box": [0.1, 0.2, 0.9, *quat]})
     hand = _hand()
-    memo, bottom = plan_grasp(scene, hand, Goal("On", "box", "plate", "top", 0, ()))
-    assert np.isclose(bottom, 0.87)
-    assert np.allclose(memo["point"], [0.1, 0.2, 0.89])
-    closing = hand.axis0 + memo["yaw"]  # the fingers close along the box's x (its narrow side)
+    grasp = plan_grasp(scene, hand, Goal("On", "box", "plate", "top", 0, ()))
+    assert np.isclose(grasp.bottom, 0.87) and grasp.kind == "body"
+    assert np.allclose(grasp.point, [0.1, 0.2, 0.89]) and np.allclose(grasp.offset, [0.0, 0.0, -0.01])
+    closing = hand.axis0 + grasp.yaw  # the fingers close along the box's x (its narrow side)
     assert np.isclose(math.remainder(closing - yaw, math.pi), 0.0)
 
 
@@ -74,7 +78,7 @@ def test_push_sets_up_behind_the_object_on_the_line_to_the_target() -> None:
     plate = _box(None, top=0.01)
     target = _box(None) | {"fixture": True}
     scene = Scene({"plate": plate, "mat": target}, {"plate": [0.0, 0.0, 0.9, *IDENTITY], "mat": [0.3, 0.0, 0.87, *IDENTITY]})
-    hand, ph = _hand(), Phase()
+    hand, ph = _hand(), Progress()
     goal_pos, _, grip = Push().step(scene, hand, ph, Goal("On", "plate", "mat", "top", 0, ()), np.array([0.0, 0.0, 1.2]))
     assert grip == CLOSE and ph.name == "approach" and ph.steps == 1
     assert np.isclose(goal_pos[0], -(plate["radius"] + 0.03)) and np.isclose(goal_pos[1], 0.0)  # behind, -x
@@ -87,11 +91,11 @@ def test_push_sets_up_inside_the_rim_when_something_stands_behind_the_object() -
     cabinet = _box(None, top=0.1) | {"fixture": True, "half_size": [0.1, 0.1, 0.1]}
     priv = {"plate": [0.0, 0.0, 0.9, *IDENTITY], "mat": [0.3, 0.0, 0.87, *IDENTITY]}
     goal = Goal("On", "plate", "mat", "top", 0, ())
-    free = Push().step(Scene({"plate": plate, "mat": target}, priv), _hand(), Phase(), goal, np.array([0.0, 0.0, 1.2]))
+    free = Push().step(Scene({"plate": plate, "mat": target}, priv), _hand(), Progress(), goal, np.array([0.0, 0.0, 1.2]))
     # a cabinet 12 cm behind the plate (the gap is narrower than the hand): the fingers set up inside
     # the rim on the target's side, just below its top, and press it outwards
     scene = Scene({"plate": plate, "mat": target, "cab": cabinet}, {**priv, "cab": [-0.18, 0.0, 0.9, *IDENTITY]})
-    hand, ph = _hand(), Phase()
+    hand, ph = _hand(), Progress()
     Push().step(scene, hand, ph, goal, np.array([0.0, 0.0, 1.2]))
     ph.enter("push_down")
     inside, _, grip = Push().step(scene, hand, ph, goal, np.array([0.0, 0.0, 1.2]))
@@ -125,3 +129,74 @@ def test_family_picks_the_robot_and_unknown_families_are_refused() -> None:
     action = expert.act({"privileged": priv})
     assert action.shape == (1, 12) and list(action[0, :5]) == [0.0, 0.0, 0.0, 0.0, -1.0]
     assert np.allclose(expert.hand.home, [0.2, 0.1, 1.1])  # a mobile robot's home is where its hand starts
+
+
+class _Walk(SkillStep):
+    """A step of the test ladders below: the hand at ``x`` along a line, a ``flag`` for branches."""
+
+    def __init__(self, ph: Progress, x: float, flag: bool = False) -> None:
+        super().__init__(Scene({}, {}), _hand(), ph, Goal("On", "a", "b", "top", 0, ()), np.array([x, 0.0, 1.0]))
+        self.x, self.flag = x, flag
+
+
+def _to(x: float):
+    return lambda c: (np.array([x, 0.0, 1.0]), 0.0, OPEN)
+
+
+WALK = Ladder(
+    Phase("approach", _to(1.0), speed=0.7, exit=lambda c: "hold" if c.flag else c.x >= 1.0, timeout=3, then="grip"),
+    Phase("grip", _to(2.0), exit=held(2), then="carry"),
+    Phase("carry", _to(3.0), speed=0.4, exit=lambda c: c.x >= 3.0, then="drop"),
+    Phase("drop", _to(4.0), eager=True, exit=held(1)),
+    Phase("hold", _to(5.0), timeout=1, then="approach"),
+)
+
+
+def test_a_ladder_moves_on_by_its_exit_tests_timeouts_and_branches() -> None:
+    ph = Progress()
+    steps = []
+
+    def tick(x: float, flag: bool = False) -> tuple[str, int, float]:
+        ph.steps += 1
+        c = _Walk(ph, x, flag)
+        target = WALK.step(ph, c)
+        steps.append((ph.name, ph.steps, float(target[0][0]), c.hand.speed))
+        return steps[-1]
+
+    assert tick(0.0) == ("approach", 1, 1.0, 0.7)  # the phase's target, its speed set
+    assert tick(1.0) == ("grip", 0, 1.0, 0.7)  # its exit test passed: the next phase counts from 0 (the step is the old one's)
+    assert tick(1.0)[:2] == ("grip", 1) and tick(1.0)[:2] == ("carry", 0)  # held for 2 steps
+    assert tick(1.5) == ("carry", 1, 3.0, 0.4)
+    assert tick(3.0) == ("drop", 0, 4.0, 0.4)  # an eager phase acts on the step it is entered
+    assert tick(3.0)[:2] == ("approach", 0) and ph.finished  # the last phase's then: the goal is met
+    ph = Progress()
+    for _ in range(3):
+        tick(0.0)
+    assert ph.name == "approach" and tick(0.0)[:2] == ("grip", 0)  # timed out: after more than 3 steps
+    ph = Progress()
+    assert tick(1.0, flag=True)[:2] == ("hold", 0)  # a branch wins over the exit test (and the timeout)
+    assert tick(0.0)[:2] == ("hold", 1) and tick(0.0)[:2] == ("approach", 0)  # only a timeout ends it
+
+
+def test_ladders_refuse_unknown_phases() -> None:
+    with pytest.raises(ValueError, match="'nowhere'"):
+        Ladder(Phase("approach", _to(0.0), then="nowhere"))
+    with pytest.raises(ValueError, match="repeat"):
+        Ladder(Phase("approach", _to(0.0)), Phase("approach", _to(1.0)))
+    lost = Ladder(Phase("approach", _to(0.0), exit=lambda c: "elsewhere"))
+    ph = Progress()
+    with pytest.raises(AssertionError, match="unknown phase elsewhere"):
+        lost.step(ph, _Walk(ph, 0.0))
+    ph.enter("gone")
+    with pytest.raises(AssertionError, match="unknown phase gone"):
+        WALK.step(ph, _Walk(ph, 0.0))
+    assert WALK.with_phases(Phase("hold", _to(6.0))).phases["hold"].then == NEXT_GOAL
+
+
+def test_no_function_of_the_expert_is_over_60_lines() -> None:
+    long = []
+    for path in sorted(Path(expert_pkg.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 60:
+                long.append(f"{path.name}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)")
+    assert not long, long

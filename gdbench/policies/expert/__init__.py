@@ -6,6 +6,12 @@ the OSC_POSE controller with one closed-loop skill per goal: pick and place for 
 with the family's joint skills (:mod:`.articulated`, :mod:`.doors`, :mod:`.kitchen`). ``Away``
 goals are met last by taking the hand back towards home and up.
 
+Each skill declares its phases as data: a :class:`~.phases.Ladder` of frozen
+:class:`~.phases.Phase` records (name, target, exit test, timeout, the phase that follows), run one
+step at a time on the skill's step type (its geometry at that step and its typed state, such as the
+pick's :class:`~.grasp.Grasp`). The skills live for one goal: each goal starts afresh at
+``approach``.
+
 What differs between families is one :class:`RobotSkills` record per family (:data:`ROBOTS`): the
 action layout (the kitchens' PandaOmron keeps its base still and its torso held), where "home"
 is, whether RoboCasa-style fixture rules apply (cavities entered and emptied from the front), and
@@ -26,7 +32,8 @@ from gdbench.geometry import quat_to_mat, rot_z
 from gdbench.policies.base import Requirements, TaskInfo
 from gdbench.policies.expert.articulated import TableJoints, openness
 from gdbench.policies.expert.kitchen import KitchenJoints
-from gdbench.policies.expert.motion import HOME, JOINT_SKILLS, OPEN, Goal, Hand, Phase, Scene, Step
+from gdbench.policies.expert.motion import HOME, JOINT_SKILLS, OPEN, Goal, Hand, Scene, Step
+from gdbench.policies.expert.phases import Progress
 from gdbench.policies.expert.place import PickPlace
 from gdbench.policies.expert.push import Push
 
@@ -34,7 +41,7 @@ from gdbench.policies.expert.push import Push
 class JointSkills(Protocol):
     """A set of joint skills: a step for the goal, or None when another set serves it."""
 
-    def step(self, scene: Scene, hand: Hand, ph: Phase, goal: Goal, pos: np.ndarray, rot: np.ndarray
+    def step(self, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, rot: np.ndarray
              ) -> Step | None: ...
 
 
@@ -126,8 +133,13 @@ class ScriptedExpert:
         self.task = dataclasses.replace(task, goal=self.goals)
         self.rng = np.random.default_rng(task.seed)
         self.goal_index = 0
-        self.phase = Phase()
         self.hand: Hand | None = None
+        self._start_goal()
+
+    def _start_goal(self) -> None:
+        """Fresh skills (and their state) for the goal at ``goal_index``, from its first phase."""
+        robot = self.robot
+        self.phase = Progress()
         self.pick = PickPlace(self.carry_clearance, robot.kitchen_fixtures, robot.rim_facing_robot)
         self.push = Push()
         self.joints = tuple(make() for make in robot.joint_skills)
@@ -154,8 +166,8 @@ class ScriptedExpert:
         else:
             target, r_des, grip = self._step(Scene(self.task.objects, priv), hand, pos, rot)
             if self.phase.finished:
-                self.phase.finished = False
                 self.goal_index += 1
+                self._start_goal()
         action = hand.servo(pos, rot, target, r_des, grip)
         clean = np.clip(action, -1.0, 1.0)
         if self.noise > 0:

@@ -5,7 +5,9 @@ vertical hinge are pushed shut (:mod:`.doors`)."""
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -13,7 +15,8 @@ import numpy as np
 from gdbench.geometry import rot_z, wrap_half_pi
 from gdbench.geometry import rotation_angle as angle_of
 from gdbench.policies.expert.doors import DoorClose, is_door
-from gdbench.policies.expert.motion import CLOSE, JOINT_SKILLS, OPEN, Goal, Hand, Phase, Scene, Step
+from gdbench.policies.expert.motion import CLOSE, JOINT_SKILLS, OPEN, Goal, Hand, Scene, Step
+from gdbench.policies.expert.phases import Ladder, Phase, Progress, SkillStep, held
 from gdbench.suites.goals import JOINT_STATES
 
 
@@ -35,119 +38,158 @@ def joint_done(spec: dict[str, Any], pred: str, q: float, margin: float) -> bool
     return x >= threshold + margin if compare == "ge" else x <= threshold - margin
 
 
-def push_shut(hand: Hand, ph: Phase, pos: np.ndarray, handle: np.ndarray, u: np.ndarray, opened: float) -> Step:
+class ShutStep(SkillStep):
+    """Pushing a low drawer shut: the closed hand pointing down in front of the handle bar."""
+
+    def __init__(self, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, handle: np.ndarray,
+                 u: np.ndarray, opened: float) -> None:
+        super().__init__(scene, hand, ph, goal, pos)
+        self.handle = handle
+        self.u = u = u / np.linalg.norm(u)
+        self.opened = opened
+        yaw = wrap_half_pi(math.atan2(u[0], -u[1]) - hand.axis0)  # fingers side by side along the bar
+        self.r_des = rot_z(yaw) @ hand.r0
+        self.front = handle + 0.06 * u
+
+    @functools.cached_property
+    def above(self) -> np.ndarray:
+        return np.array([self.front[0], self.front[1], max(self.handle[2] + 0.12, self.pos[2])])
+
+    @property
+    def level(self) -> np.ndarray:
+        return np.array([self.front[0], self.front[1], self.handle[2] + 0.002])
+
+    def through(self) -> np.ndarray:
+        goal = self.handle - 0.05 * self.u
+        goal[2] = self.handle[2] + 0.002
+        return goal
+
+
+SHUT: Ladder[ShutStep] = Ladder(
+    Phase("approach", lambda c: (c.above, c.r_des, CLOSE), speed=1.0,
+          exit=lambda c: np.linalg.norm(c.above[:2] - c.pos[:2]) < 0.015, timeout=80, then="reach"),
+    Phase("reach", lambda c: (c.level, c.r_des, CLOSE), speed=0.6,
+          exit=lambda c: abs(c.pos[2] - c.level[2]) < 0.008, timeout=60, then="move"),
+    Phase("move", lambda c: (c.through(), c.r_des, CLOSE), speed=0.5,
+          exit=lambda c: c.opened <= JOINT_SKILLS["Close"][1], timeout=120, then="retreat_joint"),
+    Phase("retreat_joint", lambda c: (c.pos + 0.03 * c.u + np.array([0, 0, 0.03]), c.r_des, CLOSE), exit=held(10)),
+)
+
+
+def push_shut(hand: Hand, ph: Progress, pos: np.ndarray, handle: np.ndarray, u: np.ndarray, opened: float,
+              scene: Scene, goal: Goal) -> Step:
     """Push a low drawer shut (too close to the table for the level handle grasp, whose fingers
     close vertically): the closed hand points down in front of the handle bar and pushes it along
     the slide until the drawer is shut (the bar must stand out further than anything above it)."""
-    u = u / np.linalg.norm(u)
-    yaw = wrap_half_pi(math.atan2(u[0], -u[1]) - hand.axis0)  # fingers side by side along the bar
-    r_des = rot_z(yaw) @ hand.r0
+    c = ShutStep(scene, hand, ph, goal, pos, handle, u, opened)
     ph.steps += 1
-    front = handle + 0.06 * u
-    if ph.name == "approach":
-        hand.speed = 1.0
-        goal = np.array([front[0], front[1], max(handle[2] + 0.12, pos[2])])
-        if np.linalg.norm(goal[:2] - pos[:2]) < 0.015 or ph.steps > 80:
-            ph.enter("reach")
-        return goal, r_des, CLOSE
-    if ph.name == "reach":
-        hand.speed = 0.6
-        goal = np.array([front[0], front[1], handle[2] + 0.002])
-        if abs(pos[2] - goal[2]) < 0.008 or ph.steps > 60:
-            ph.enter("move")
-        return goal, r_des, CLOSE
-    if ph.name == "move":
-        hand.speed = 0.5
-        goal = handle - 0.05 * u
-        goal[2] = handle[2] + 0.002
-        if opened <= JOINT_SKILLS["Close"][1] or ph.steps > 120:
-            ph.enter("retreat_joint")
-        return goal, r_des, CLOSE
-    if ph.name == "retreat_joint":
-        if ph.steps >= 10:
-            ph.next_goal()
-        return pos + 0.03 * u + np.array([0, 0, 0.03]), r_des, CLOSE
-    raise AssertionError(f"unknown phase {ph.name}")
+    return SHUT.step(ph, c)
 
 
-class TableJoints:
-    """Drawers (grasped, or pushed shut when low), knobs and closing doors; serves every joint goal it
-    is given (the table's skill set, and the kitchen's after its own)."""
+class JointStep(SkillStep):
+    """A drawer's or a knob's handle at one step, the hand's orientation for it, and where it
+    waits before reaching (``pre``)."""
 
-    def __init__(self) -> None:
-        self.knob_yaw = 0.0
-        self.door = DoorClose()
-
-    def step(self, scene: Scene, hand: Hand, ph: Phase, goal: Goal, pos: np.ndarray, rot: np.ndarray) -> Step:
-        pred, fixture, part = goal.pred, goal.subject, goal.region
-        spec = scene.objects[fixture]["parts"][part]
-        ppos, prot, q = scene.part(fixture, part)
+    def __init__(self, skill: TableJoints, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray,
+                 rot: np.ndarray) -> None:
+        super().__init__(scene, hand, ph, goal, pos)
+        self.skill = skill
+        self.rot = rot
+        fixture, part = goal.subject, goal.region
+        self.spec = spec = scene.objects[fixture]["parts"][part]
+        ppos, self.prot, q = scene.part(fixture, part)
         x = openness(spec, q)
-        sign, stop = JOINT_SKILLS[pred]
-        handle = ppos + prot @ np.asarray(spec["handle"])
+        self.sign, stop = JOINT_SKILLS[goal.pred]
+        self.handle = ppos + self.prot @ np.asarray(spec["handle"])
+        self.done = x >= stop if self.sign > 0 else x <= stop
+        self.slide = spec["joint"] == "slide"
         fixture_rot = scene.rot(fixture)
-        if is_door(spec):
-            return self.door.step(scene, hand, ph, goal, pos, x)
-        bottom = float(scene.priv[fixture][2]) + scene.objects[fixture]["bottom"]
-        if spec["joint"] == "slide" and pred == "Close" and handle[2] - bottom < 0.10:
-            return push_shut(hand, ph, pos, handle, fixture_rot @ np.asarray(spec["axis"]), x)
-        ph.steps += 1
-        done = x >= stop if sign > 0 else x <= stop
-        if spec["joint"] == "slide":
-            u = fixture_rot @ np.asarray(spec["axis"])  # the direction the part opens
+        if self.slide:
+            self.u = u = fixture_rot @ np.asarray(spec["axis"])  # the direction the part opens
             # hand pointing into the fixture (-u), fingers closing vertically across the bar
             z_h = -u / np.linalg.norm(u)
             x_h = np.array([0.0, 0.0, 1.0])
-            r_des = np.column_stack([x_h, np.cross(z_h, x_h), z_h])
-            pre = handle + 0.10 * u
+            self.r_des = np.column_stack([x_h, np.cross(z_h, x_h), z_h])
+            self.pre = self.handle + 0.10 * u
         else:
-            axis = fixture_rot @ np.asarray(spec["axis"])
-            bar = prot[:, spec["handle_axis"]]
+            self.axis = fixture_rot @ np.asarray(spec["axis"])
+            bar = self.prot[:, spec["handle_axis"]]
             closing = math.atan2(bar[1], bar[0]) + math.pi / 2  # fingers close across the bar
             if ph.name in ("approach", "reach", "grip"):
-                self.knob_yaw = wrap_half_pi(closing - hand.axis0)
-            r_des = rot_z(self.knob_yaw) @ hand.r0
-            pre = handle + np.array([0.0, 0.0, 0.08])
-        if ph.name == "approach":
-            hand.speed = 1.0
-            if not done and ph.steps <= 45 and angle_of(r_des @ rot.T) > 0.6:  # see the pick's approach
-                return (hand.toward_home(pos), rot, OPEN) if hand.far_from_home(pos) else (pos, r_des, OPEN)
-            if done:
-                ph.enter("retreat_joint")
-            elif np.linalg.norm(pre - pos) < 0.02 or ph.steps > 80:
-                ph.enter("reach")
-            return pre, r_des, OPEN
-        if ph.name == "reach":
-            hand.speed = 0.6
-            err = handle - pos
-            if spec["joint"] == "slide":  # an offset along the bar does not matter for the grasp
-                bar = prot[:, spec["handle_axis"]]
-                err = err - (err @ bar) * bar * (abs(err @ bar) < 0.025)
-            if np.linalg.norm(err) < 0.006 or ph.steps > 40:
-                ph.enter("grip")
-            return handle, r_des, OPEN
-        if ph.name == "grip":
-            if ph.steps >= 8:
-                ph.enter("move")
-            return handle, r_des, CLOSE
-        if ph.name == "move":
-            hand.speed = 0.5
-            if done or ph.steps > 120:
-                ph.enter("release_joint")
-            if spec["joint"] == "slide":
-                return handle + sign * 0.04 * u, r_des, CLOSE
-            self.knob_yaw += sign * 0.08 * (1 if axis[2] > 0 else -1)
-            return handle, rot_z(self.knob_yaw) @ hand.r0, CLOSE
-        if ph.name == "release_joint":
-            if ph.steps >= 4:
-                ph.enter("retreat_joint")
-            return pos, rot, OPEN
-        if ph.name == "retreat_joint":
-            if ph.steps >= (16 if spec["joint"] == "slide" else 10):
-                ph.next_goal()
-            # back off the handle, then (drawers) rise above the drawer front so that the next
-            # motion cannot catch it (the step that ends the goal already counts from 0 again)
-            away = (0.07 * u + (0.1 if ph.steps > 5 else 0.0) * np.array([0.0, 0.0, 1.0])
-                    if spec["joint"] == "slide" else np.array([0.0, 0.0, 0.06]))
-            return handle + away, rot, OPEN
-        raise AssertionError(f"unknown phase {ph.name}")
+                skill.knob_yaw = wrap_half_pi(closing - hand.axis0)
+            self.r_des = rot_z(skill.knob_yaw) @ hand.r0
+            self.pre = self.handle + np.array([0.0, 0.0, 0.08])
+
+    @property
+    def turning(self) -> bool:
+        """A big turn of the wrist first (see the pick's approach)."""
+        return bool(not self.done and self.steps <= 45 and angle_of(self.r_des @ self.rot.T) > 0.6)
+
+    @property
+    def retreat_steps(self) -> int:
+        return 16 if self.slide else 10
+
+
+def _joint_approach(c: JointStep) -> Step:
+    if c.turning:
+        return (c.hand.toward_home(c.pos), c.rot, OPEN) if c.hand.far_from_home(c.pos) else (c.pos, c.r_des, OPEN)
+    return c.pre, c.r_des, OPEN
+
+
+def _at_handle(c: JointStep) -> bool:
+    err = c.handle - c.pos
+    if c.slide:  # an offset along the bar does not matter for the grasp
+        bar = c.prot[:, c.spec["handle_axis"]]
+        err = err - (err @ bar) * bar * (abs(err @ bar) < 0.025)
+    return bool(np.linalg.norm(err) < 0.006)
+
+
+def _joint_move(c: JointStep) -> Step:
+    if c.slide:
+        return c.handle + c.sign * 0.04 * c.u, c.r_des, CLOSE
+    c.skill.knob_yaw += c.sign * 0.08 * (1 if c.axis[2] > 0 else -1)
+    return c.handle, rot_z(c.skill.knob_yaw) @ c.hand.r0, CLOSE
+
+
+def _joint_retreat(c: JointStep) -> Step:
+    """Back off the handle, then (drawers) rise above the drawer front so that the next motion
+    cannot catch it (not on the step that ends the goal)."""
+    if not c.slide:
+        return c.handle + np.array([0.0, 0.0, 0.06]), c.rot, OPEN
+    rise = 0.1 if 5 < c.steps < c.retreat_steps else 0.0
+    return c.handle + (0.07 * c.u + rise * np.array([0.0, 0.0, 1.0])), c.rot, OPEN
+
+
+JOINT: Ladder[JointStep] = Ladder(
+    Phase("approach", _joint_approach, speed=1.0, timeout=80, then="reach",
+          exit=lambda c: "retreat_joint" if c.done else not c.turning and np.linalg.norm(c.pre - c.pos) < 0.02),
+    Phase("reach", lambda c: (c.handle, c.r_des, OPEN), speed=0.6, exit=_at_handle, timeout=40, then="grip"),
+    Phase("grip", lambda c: (c.handle, c.r_des, CLOSE), exit=held(8), then="move"),
+    Phase("move", _joint_move, speed=0.5, exit=lambda c: c.done, timeout=120, then="release_joint"),
+    Phase("release_joint", lambda c: (c.pos, c.rot, OPEN), exit=held(4), then="retreat_joint"),
+    Phase("retreat_joint", _joint_retreat, exit=lambda c: c.steps >= c.retreat_steps),
+)
+
+
+@dataclass
+class TableJoints:
+    """Drawers (grasped, or pushed shut when low), knobs and closing doors; serves every joint goal it
+    is given (the table's skill set, and the kitchen's after its own). One lives for one goal."""
+
+    knob_yaw: float = 0.0  # the hand's yaw on a knob's bar, turned with the knob
+    door: DoorClose = field(default_factory=DoorClose)
+
+    def step(self, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, rot: np.ndarray) -> Step:
+        fixture, part = goal.subject, goal.region
+        spec = scene.objects[fixture]["parts"][part]
+        ppos, prot, q = scene.part(fixture, part)
+        if is_door(spec):
+            return self.door.step(scene, hand, ph, goal, pos, openness(spec, q))
+        handle = ppos + prot @ np.asarray(spec["handle"])
+        bottom = float(scene.priv[fixture][2]) + scene.objects[fixture]["bottom"]
+        if spec["joint"] == "slide" and goal.pred == "Close" and handle[2] - bottom < 0.10:
+            u = scene.rot(fixture) @ np.asarray(spec["axis"])
+            return push_shut(hand, ph, pos, handle, u, openness(spec, q), scene, goal)
+        c = JointStep(self, scene, hand, ph, goal, pos, rot)
+        ph.steps += 1
+        return JOINT.step(ph, c)

@@ -5,20 +5,55 @@ narrow axis; round things from whatever direction the hand already closes in."""
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from gdbench.geometry import wrap_half_pi
 from gdbench.policies.expert.motion import Goal, Hand, Scene
+from gdbench.policies.expert.phases import Progress, SkillStep
 from gdbench.policies.expert.regions import part_below_another
 
 NEAR_HOME = 0.25  # metres (horizontal) from the hand's home within which a rim's side is the wrist's choice
 
 
-def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = True) -> tuple[dict[str, Any], float]:
-    """The grasp of the goal's subject (a fresh memo for the pick-and-place skill: grasp point, hand
-    yaw, the point's offset from the object's centre, the grasp kind) and the object's bottom height.
+@dataclass
+class Grasp:
+    """One attempt of the pick-and-place skill at its goal (its typed state, planned afresh at each
+    approach): the grasp, and what the skill settles on the way."""
+
+    point: np.ndarray  # the grasp point (world; it follows the object while the hand approaches)
+    yaw: float  # the hand's yaw about the top-down hand
+    offset: np.ndarray  # the grasp point's offset from the object's centre
+    kind: str  # the grasp's kind: "rim", "body", ...
+    bottom: float  # the object's bottom height when the attempt started
+    inside: tuple[str, str] | None = None  # (kitchens) the fixture and enclosed region it stands in
+    way_in: str | None = None  # (from a cavity) "slide": level with the grasp, or "over": above the object
+    nudge_side: float = 0.0  # (from a cavity) the side wall a low box is nudged away from (sign along y)
+    carry_z: float = 0.0  # the object's bottom height while carried
+    spot: np.ndarray | None = None  # where in the target region it goes (the region's frame)
+    yaw_aligned: float | None = None  # the hand's yaw that lines the object up with a tight region
+    yaw_want: float | None = None  # the object's yaw in that region
+
+
+class PickStep(SkillStep):
+    """The pick-and-place skill at one step: its attempt, the subject's pose and bottom, the phase
+    it began the step in (``name``), whether the target region is entered from the front."""
+
+    def __init__(self, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, g: Grasp, *,
+                 kitchen_fixtures: bool, carry_clearance: float, enclosed: bool) -> None:
+        super().__init__(scene, hand, ph, goal, pos)
+        self.g = g
+        self.name = ph.name
+        self.kitchen_fixtures, self.carry_clearance, self.enclosed = kitchen_fixtures, carry_clearance, enclosed
+        self.info = scene.objects[goal.subject]
+        self.c, _ = scene.pose(goal.subject)
+        self.bottom = self.c[2] + self.info["bottom"]
+
+
+def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = True) -> Grasp:
+    """The grasp of the goal's subject (a fresh attempt for the pick-and-place skill: grasp point, hand
+    yaw, the point's offset from the object's centre, the grasp kind, the object's bottom height).
     A rim is pinched on the side facing the robot, or (``rim_facing_robot`` off) on either side across
     the line the hand closes along at its start, which needs no turn of the wrist, unless the object
     stands far from the hand's home (then on the side facing home, where the arm reaches down)."""
@@ -46,7 +81,7 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = Tr
         closing = math.atan2(local[1], local[0])
         point = np.array([c[0], c[1], bottom + g["z"]])
     yaw = wrap_half_pi(closing - hand.axis0)
-    return {"point": point, "yaw": yaw, "offset": point - c, "kind": g["kind"]}, bottom
+    return Grasp(point, yaw, point - c, g["kind"], bottom)
 
 
 def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi,

@@ -1,9 +1,9 @@
 """What every skill of the scripted expert shares: gripper commands, the OSC servo, the hand's
-frame and speed, the phase state of the current skill and the privileged scene it reads.
+frame and speed, and the privileged scene it reads (the phase tables skills are made of:
+:mod:`.phases`).
 
-Skills are functions (or small classes) of these explicit inputs; none of them sees the
-simulator: poses come from ``obs["privileged"]`` (:class:`Scene`), geometry from
-``TaskInfo.objects``.
+Skills are small classes of these explicit inputs; none of them sees the simulator: poses come
+from ``obs["privileged"]`` (:class:`Scene`), geometry from ``TaskInfo.objects``.
 """
 
 from __future__ import annotations
@@ -61,24 +61,6 @@ class Scene:
         """World position, rotation and joint position of a fixture's moving part."""
         p = np.asarray(self.priv[f"{fixture}.{part}"], dtype=np.float64)
         return p[:3], quat_to_mat(p[3:7]), float(p[7])
-
-
-@dataclass
-class Phase:
-    """The phase of the skill at work, the steps spent in it, and whether the goal is done."""
-
-    name: str = "approach"
-    steps: int = 0
-    finished: bool = False
-
-    def enter(self, name: str) -> None:
-        self.name = name
-        self.steps = 0
-
-    def next_goal(self) -> None:
-        """The skill has met its goal: the expert moves on (the next skill starts at ``approach``)."""
-        self.enter("approach")
-        self.finished = True
 
 
 @dataclass
