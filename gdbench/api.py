@@ -282,133 +282,210 @@ def prepare_run(request: EvalRequest | str | None = None, policy: str | None = N
     refuses others). ``until_decided`` and ``stopping`` are applied by :func:`evaluate` (or
     :func:`until_decided`), not here.
     """
-    r = EvalRequest.of(request, policy, **settings)
-    suite, policy_name, tasks, trials, workers, batch = r.suite, r.policy, r.tasks, r.trials, r.workers, r.batch
-    video, video_max, record, resume, shard, save_actions = (r.video, r.video_max, r.record, r.resume, r.shard,
-                                                             r.save_actions)
-    policy_seed, executor, label = r.policy_seed, r.executor, r.label
-    from gdbench.families import family_of, load_suite, load_task_states
-    from gdbench.families.init_states import manifest_path
-    from gdbench.policies.registry import load_card
-    from gdbench.protocol.executor import Job
+    from gdbench.families import family_of
     from gdbench.suites.perturbations import perturbation_set
 
+    r = EvalRequest.of(request, policy, **settings)
     root = Path(r.out) if r.out else results_dir()
     asked = None if r.perturb is None else perturbation_set(r.perturb)
     timing = (None if r.latency_ms is None and r.execution is None
               else parse_latency(r.latency_ms, r.execution, base=root))
-    if executor == "ray":
+    if r.executor == "ray":
         from gdbench.protocol.ray_executor import _ray
 
         _ray()  # installed, or a clear error before anything is created
+    go = _resumed(r, root, asked, timing) if r.resume is not None else _new(r, asked)
+    _check_recording(go.recording)
+    spec, suites_root, sources = _suite_and_sources(go)
+    task_specs, n_trials = _checked_tasks(spec, go.tasks, go.trials, suites_root)
+    family = family_of(spec)
+    perturbations = go.perturbations or ()
+    _check_perturbations(perturbations, family, spec.name, task_specs)
+    req, batch, identity, server, checkpoint = _check_policy(go.card, family.name, go.batch or 1)
+    n_workers = _checked_workers(r.workers)
+    if go.store is None or go.cfg is None:
+        config = RunConfig(
+            suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
+            policy=r.label or default_label(go.card.name, go.card.params, identity, server),
+            policy_card=go.card.path or r.policy, policy_adapter=go.card.adapter, policy_params=dict(go.card.params),
+            policy_seed=go.policy_seed, workers=n_workers, settle_steps=spec.settle_steps,
+            max_steps={t.name: t.max_steps for t in task_specs}, batch=batch,
+            observation=req.record(),  # the convention (image orientation, size, state) the policy saw
+            protocol=_protocol(spec), recording=go.recording, save_actions=go.save_actions is not False,
+            sources=sources, shard=go.shard, policy_identity=identity, policy_server=server,
+            policy_checkpoint=checkpoint, perturbations=tuple(p.key for p in perturbations),
+            latency=timing or Latency())
+        store = _create_store(root, r.run_id, config, family, go.card.name, go.shard)
+        keep_sources(store.run_dir, sources)
+    else:
+        store = go.store
+        _check_same_weights(store, go.cfg.policy_checkpoint, checkpoint)
+        _check_served_policy(store, go.cfg.policy_server, server)
+        config = dataclasses.replace(go.cfg, recording=go.recording)  # the run's own, recorded as now asked
+    done = store.done_keys()
+    return PreparedRun(store, config, _jobs(spec, suites_root, task_specs, go, config, store, done), n_workers,
+                       go.save_actions is not False, r.resume is not None, len(done),
+                       len(store.done_keys(include_errors=True)) - len(done), go.card.name, req.convention,
+                       r.executor, r.ray_address)
+
+
+def _protocol(spec: Any) -> SuiteProtocol:
+    """The suite's protocol as a run records it: trials, tasks, groups."""
+    return SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups, {t.name: t.group for t in spec.tasks
+                                                                            if t.group})
+
+
+@dataclass
+class _Settings:
+    """What a run goes with: the request's for a new run; for a resumed one its own (``store`` and ``cfg``,
+    locked), with the recording and where its server lives as now asked."""
+
+    suite: str
+    tasks: tuple[str, ...]
+    trials: int | None
+    policy_seed: int
+    card: Any  # the policy card with its parameters
+    batch: int | None
+    recording: Recording
+    save_actions: bool | None
+    shard: tuple[int, int] | None
+    perturbations: tuple[Any, ...] | None  # parsed; None: none asked for (a new run is clean)
     store: RunStore | None = None
     cfg: RunConfig | None = None
-    if resume is not None:
-        moved = dict(r.policy_args)  # where its server lives (EvalRequest refuses any other parameter)
-        store = RunStore.open(resolve_run_dir(resume, root), lock=True)  # one writer: locked before any repair
-        cfg = store.run_config
-        if asked is not None and tuple(p.key for p in asked) != cfg.perturbations:
-            store.release()
-            raise SettingError("perturb", f"a resumed run keeps its perturbations "
-                                          f"({', '.join(cfg.perturbations) or 'none: a clean run'}); it cannot "
-                                          f"continue with {', '.join(p.key for p in asked) or 'none'}: start a new run")
-        if timing is not None and (timing.model, timing.execution) != (cfg.latency.model, cfg.latency.execution):
-            store.release()
-            raise SettingError("latency_ms", f"a resumed run keeps its latency ({cfg.latency.label}); it cannot "
-                                             f"continue with {timing.label}: start a new run")
-        asked = perturbation_set(cfg.perturbations)
-        suite, tasks, trials, policy_seed = cfg.suite, cfg.tasks, cfg.trials, cfg.policy_seed
-        if "suite" in cfg.sources:
-            suite = cfg.sources["suite"]["path"]  # the file the run was started from, not a same-named one
-        # the run's own parameters (where its server lives may have moved)
-        card = dataclasses.replace(load_card(cfg.policy_card), params={**cfg.policy_params, **moved})
-        batch = cfg.batch
-        video, video_max, record = (video or cfg.recording.video, video_max or cfg.recording.video_max,
-                                    record or cfg.recording.record)
-        if save_actions is None:
-            save_actions = cfg.save_actions
-        shard = cfg.shard
-    else:
-        if not suite:
-            raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
-        card = load_card(policy_name).with_overrides(dict(r.policy_args))
-    recording = Recording(video or "none", video_max or DEFAULT_VIDEO_MAX, record or "none")
+
+
+def _new(r: EvalRequest, asked: tuple[Any, ...] | None) -> _Settings:
+    from gdbench.policies.registry import load_card
+
+    if not r.suite:
+        raise GdbenchError("a suite is required (or resume a run); see `gdbench list suites`")
+    card = load_card(r.policy).with_overrides(dict(r.policy_args))
+    recording = Recording(r.video or "none", r.video_max or DEFAULT_VIDEO_MAX, r.record or "none")
+    return _Settings(r.suite, r.tasks, r.trials, r.policy_seed, card, r.batch, recording, r.save_actions, r.shard,
+                     asked)
+
+
+def _resumed(r: EvalRequest, root: Path, asked: tuple[Any, ...] | None, timing: Latency | None) -> _Settings:
+    """Reopen (and lock) the run to resume: its own settings; refused if the request changes one it keeps."""
+    from gdbench.policies.registry import load_card
+    from gdbench.suites.perturbations import perturbation_set
+
+    assert r.resume is not None
+    moved = dict(r.policy_args)  # where its server lives (EvalRequest refuses any other parameter)
+    store = RunStore.open(resolve_run_dir(r.resume, root), lock=True)  # one writer: locked before any repair
+    cfg = store.run_config
+    if asked is not None and tuple(p.key for p in asked) != cfg.perturbations:
+        store.release()
+        raise SettingError("perturb", f"a resumed run keeps its perturbations "
+                                      f"({', '.join(cfg.perturbations) or 'none: a clean run'}); it cannot "
+                                      f"continue with {', '.join(p.key for p in asked) or 'none'}: start a new run")
+    if timing is not None and (timing.model, timing.execution) != (cfg.latency.model, cfg.latency.execution):
+        store.release()
+        raise SettingError("latency_ms", f"a resumed run keeps its latency ({cfg.latency.label}); it cannot "
+                                         f"continue with {timing.label}: start a new run")
+    suite = cfg.sources["suite"]["path"] if "suite" in cfg.sources else cfg.suite  # the file it started from
+    # the run's own parameters (where its server lives may have moved)
+    card = dataclasses.replace(load_card(cfg.policy_card), params={**cfg.policy_params, **moved})
+    recording = Recording(r.video or cfg.recording.video or "none",
+                          r.video_max or cfg.recording.video_max or DEFAULT_VIDEO_MAX,
+                          r.record or cfg.recording.record or "none")
+    save_actions = cfg.save_actions if r.save_actions is None else r.save_actions
+    return _Settings(suite, cfg.tasks, cfg.trials, cfg.policy_seed, card, cfg.batch, recording, save_actions,
+                     cfg.shard, perturbation_set(cfg.perturbations), store, cfg)
+
+
+def _suite_and_sources(go: _Settings) -> tuple[Any, str | None, dict[str, Any]]:
+    """The suite, the folder its files come from, and the files the run depends on (hashed); a resumed
+    run whose files changed since its episodes ran is refused."""
+    from gdbench.families import load_suite
+    from gdbench.families.init_states import manifest_path
+
+    spec = load_suite(go.suite)
+    suites_root = _suites_root(go.suite, spec.name)
+    sources = run_sources(spec.path, manifest_path(spec.name, Path(suites_root) if suites_root else None),
+                          go.card.path or None)
+    if go.store is not None and go.cfg is not None:
+        changed = changed_sources(go.store.run_dir, go.cfg.sources, sources)
+        if changed:
+            go.store.release()
+            raise StoreError(f"cannot resume {go.store.run_dir}: " + "; ".join(changed) + ". Its episodes so far "
+                             "ran with the recorded files: restore them to finish the run, or start a new run")
+    return spec, suites_root, sources
+
+
+def _check_recording(recording: Recording) -> None:
+    """rerun-sdk, PyAV and its H.264 encoder when the run records, before any episode."""
     if recording.record == "rerun":
         check_rerun()
     if recording.video != "none":
         from gdbench.record.video import check_video
 
-        check_video()  # PyAV and its H.264 encoder, before any episode
-    spec = load_suite(suite)
-    suites_root = _suites_root(suite, spec.name)
-    sources = run_sources(spec.path, manifest_path(spec.name, Path(suites_root) if suites_root else None),
-                          card.path or None)
-    if store is not None and cfg is not None:
-        changed = changed_sources(store.run_dir, cfg.sources, sources)
-        if changed:
-            store.release()
-            raise StoreError(f"cannot resume {store.run_dir}: " + "; ".join(changed) + ". Its episodes so far ran "
-                             "with the recorded files: restore them to finish the run, or start a new run")
+        check_video()
+
+
+def _checked_tasks(spec: Any, tasks: tuple[str, ...], trials: int | None,
+                   suites_root: str | None) -> tuple[list[Any], int]:
+    """The tasks to run (validated specs, in order, once each) and the trials per task, each within the
+    suite's trials and the task's frozen init states (checked now, not in a worker)."""
+    from gdbench.families import load_task_states
+
     task_specs = [spec.task(t) for t in dict.fromkeys(tasks)] if tasks else list(spec.tasks)
     n_trials = trials or spec.trials
     for t in task_specs:
         if n_trials > t.trials:
             raise SettingError("trials", f"trials {n_trials}: {spec.name} has {t.trials} frozen trials per task")
-        frozen = len(load_task_states(t, Path(suites_root) if suites_root else None))  # fail now, not in a worker
+        frozen = len(load_task_states(t, Path(suites_root) if suites_root else None))
         if n_trials > frozen:
             raise SettingError("trials", f"trials {n_trials}: {spec.name}/{t.name} has {frozen} frozen init states "
                                          f"(valid: 1 to {frozen}); freeze more with `gdbench plan --suite "
                                          f"{spec.name} --write` after raising its trials")
-    family = family_of(spec)
-    perturbations = asked or ()
-    _check_perturbations(perturbations, family, spec.name, task_specs)
-    req, batch, identity, server, checkpoint = _check_policy(card, family.name, batch or 1)
+    return task_specs, n_trials
+
+
+def _checked_workers(workers: int | None) -> int:
     n_workers = workers or os.cpu_count() or 1
     most = max_workers()
     if n_workers > most:
         raise SettingError("workers", f"workers {n_workers}: at most {most} on this machine ({os.cpu_count()} cores; "
                                       f"valid: 1 to {most})")
-    if store is None or cfg is None:
-        config = RunConfig(
-            suite=spec.name, suite_version=spec.version, tasks=tuple(t.name for t in task_specs), trials=n_trials,
-            policy=label or default_label(card.name, card.params, identity, server),
-            policy_card=card.path or policy_name, policy_adapter=card.adapter,
-            policy_params=dict(card.params), policy_seed=policy_seed, workers=n_workers,
-            settle_steps=spec.settle_steps, max_steps={t.name: t.max_steps for t in task_specs}, batch=batch,
-            observation=req.record(),  # the convention (image orientation, size, state) the policy saw
-            protocol=SuiteProtocol(spec.trials, tuple(spec.task_names), spec.groups,
-                                   {t.name: t.group for t in spec.tasks if t.group}),
-            recording=recording, save_actions=save_actions is not False, sources=sources, shard=shard,
-            policy_identity=identity, policy_server=server, policy_checkpoint=checkpoint,
-            perturbations=tuple(p.key for p in perturbations), latency=timing or Latency())
-        versions: dict[str, Any] = dict(collect_versions())
-        if family.external_versions is not None:  # its envs run in another interpreter: record its packages
-            versions["benchmark"] = family.external_versions()
-        shard_tag = f"-shard{shard[0]}of{shard[1]}" if shard else ""
-        store = RunStore.create(root, r.run_id or new_run_id(f"{spec.name}-{card.name}{shard_tag}"), config.to_json(),
-                                versions=versions, lock=True)
-        keep_sources(store.run_dir, sources)
-    else:
-        was, now = cfg.policy_checkpoint.get("weights_sha256"), checkpoint.get("weights_sha256")
-        if was and now != was:
-            store.release()
-            raise StoreError(f"cannot resume {store.run_dir}: its episodes so far ran the checkpoint whose weights "
-                             f"hash to {was[:16]}, and {checkpoint.get('folder', 'the folder')} now holds "
-                             f"{(now or 'none')[:16]}; restore those weights to finish the run, or start a new run")
-        _check_served_policy(store, cfg.policy_server, server)
-        config = dataclasses.replace(cfg, recording=recording)  # the run's own, recorded as now asked
-    done = store.done_keys()
-    retried = len(store.done_keys(include_errors=True)) - len(done)
+    return n_workers
+
+
+def _create_store(root: Path, run_id: str | None, config: RunConfig, family: Any, card_name: str,
+                  shard: tuple[int, int] | None) -> RunStore:
+    """A new run's store (locked), with the versions of what it runs on."""
+    versions: dict[str, Any] = dict(collect_versions())
+    if family.external_versions is not None:  # its envs run in another interpreter: record its packages
+        versions["benchmark"] = family.external_versions()
+    shard_tag = f"-shard{shard[0]}of{shard[1]}" if shard else ""
+    return RunStore.create(root, run_id or new_run_id(f"{config.suite}-{card_name}{shard_tag}"), config.to_json(),
+                           versions=versions, lock=True)
+
+
+def _check_same_weights(store: RunStore, was_record: Mapping[str, Any], checkpoint: Mapping[str, Any]) -> None:
+    """Refuse to resume a run whose local checkpoint's weights changed since its episodes ran."""
+    was, now = was_record.get("weights_sha256"), checkpoint.get("weights_sha256")
+    if was and now != was:
+        store.release()
+        raise StoreError(f"cannot resume {store.run_dir}: its episodes so far ran the checkpoint whose weights "
+                         f"hash to {was[:16]}, and {checkpoint.get('folder', 'the folder')} now holds "
+                         f"{(now or 'none')[:16]}; restore those weights to finish the run, or start a new run")
+
+
+def _jobs(spec: Any, suites_root: str | None, task_specs: list[Any], go: _Settings, config: RunConfig,
+          store: RunStore, done: set[Any]) -> list[Any]:
+    """The episodes still to run: every planned (task, trial) not yet done."""
+    from gdbench.protocol.executor import Job
+
+    card, recording = go.card, config.recording
     by_name = {t.name: t for t in task_specs}
-    jobs = [
+    return [
         Job(spec.name, spec.version, suites_root, name, i, card.name, card.adapter,
-            tuple(sorted(card.params.items())), policy_seed, str(store.run_dir), recording.video,
+            tuple(sorted(card.params.items())), config.policy_seed, str(store.run_dir), recording.video,
             recording.video_max, recording.record, task_spec=by_name[name],  # the validated spec, not a name
             perturbations=config.perturbations, latency=config.latency if config.latency.active else None)
         for name, i in config.planned() if (spec.name, name, i) not in done
     ]
-    return PreparedRun(store, config, jobs, n_workers, save_actions is not False, resume is not None, len(done),
-                       retried, card.name, req.convention, executor, r.ray_address)
 
 
 def _check_perturbations(perturbations: tuple[Any, ...], family: Any, suite: str, tasks: list[Any]) -> None:

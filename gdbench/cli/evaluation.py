@@ -15,9 +15,9 @@ import click
 
 from gdbench.cli.base import cli, positive
 from gdbench.cli.training import model_config, train_ablation_variant
-from gdbench.errors import SettingError, count
+from gdbench.errors import GdbenchError, SettingError, count
 from gdbench.paths import results_dir
-from gdbench.protocol.request import EvalRequest, cli_options, flag_of, resume_conflicts
+from gdbench.protocol.request import RESUME_KEEPS, EvalRequest, cli_options, flag_of, resume_conflicts
 
 
 @cli.command()
@@ -52,13 +52,15 @@ def run(**options: Any) -> None:
 
 def _execute(prepared: Any, request: EvalRequest) -> None:
     """Run a prepared run with a progress bar, and print its outcome (exit 3 when episodes ended in errors)."""
-    from tqdm import tqdm
+    _announce(prepared, request)
+    t0 = time.time()
+    counts = _run_with_progress(prepared)
+    click.echo(f"done in {time.time() - t0:.1f} s: {_counted(counts)}")
+    _print_outcome(prepared, counts)
 
-    from gdbench.report.aggregate import aggregate
-    from gdbench.report.load import load_episodes
-    from gdbench.report.pipeline import suite_summary
 
-    executor, ray_address = request.executor, request.ray_address
+def _announce(prepared: Any, request: EvalRequest) -> None:
+    """What is about to run: the run, its policy and workers, and any latency, perturbation, recording."""
     store, cfg, rec = prepared.store, prepared.config, prepared.config.recording
     if prepared.resumed:
         click.echo(f"resuming {store.run_dir} ({count(prepared.done, 'episode')} already done"
@@ -71,7 +73,8 @@ def _execute(prepared: Any, request: EvalRequest) -> None:
                + (f"; labelled {cfg.policy} in tables" if cfg.policy != prepared.policy_name else "")
                + f"), {count(prepared.workers, 'worker')}"
                + (f", batches of {cfg.batch}" if cfg.batch > 1 else "")
-               + (f", on Ray ({ray_address or 'a local cluster'})" if executor == "ray" else "") + f" -> {store.run_dir}")
+               + (f", on Ray ({request.ray_address or 'a local cluster'})" if request.executor == "ray" else "")
+               + f" -> {store.run_dir}")
     if cfg.latency.active:
         click.echo(f"latency: {cfg.latency.model_text} per query, {cfg.latency.execution} execution (modelled time, "
                    f"the same on every machine)")
@@ -81,8 +84,15 @@ def _execute(prepared: Any, request: EvalRequest) -> None:
         click.echo("recording: " + ", ".join(
             ([f"videos ({rec.video}, at most {rec.video_max} per task)"] if rec.video != "none" else [])
             + (["rerun .rrd per episode"] if rec.record != "none" else [])))
+
+
+def _run_with_progress(prepared: Any) -> dict[str, int]:
+    """Execute the run behind a progress bar; the outcome counts. An interrupt or SIGTERM stops it with every
+    finished episode kept, the command to resume printed, and its own exit code."""
+    from tqdm import tqdm
+
+    store = prepared.store
     counts = {"success": 0, "failures": 0, "errors": 0}
-    t0 = time.time()
     bar = tqdm(total=len(prepared.jobs), unit="ep", dynamic_ncols=True, file=sys.stderr)
 
     def progress(result: Any) -> None:
@@ -108,7 +118,16 @@ def _execute(prepared: Any, request: EvalRequest) -> None:
         store.release()
         record_provenance(store.run_dir)  # a native checkpoint's: what was evaluated, even when stopped
     bar.close()
-    click.echo(f"done in {time.time() - t0:.1f} s: {_counted(counts)}")
+    return counts
+
+
+def _print_outcome(prepared: Any, counts: dict[str, int]) -> None:
+    """The sequential decision (if any), the run's success table, and the episodes that ended in errors."""
+    from gdbench.report.aggregate import aggregate
+    from gdbench.report.load import load_episodes
+    from gdbench.report.pipeline import suite_summary
+
+    store = prepared.store
     if prepared.decision is not None:
         from gdbench.report.sequential import summary_lines
 
@@ -222,22 +241,13 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
     the grid shows the mean over seeds with a hierarchical bootstrap interval, and each variant's
     paired test against the base on the same trials (Holm across the variants); the provenance and
     loss curves of trained checkpoints are printed and written beside it."""
-    from gdbench.errors import GdbenchError
-    from gdbench.paths import ablations_dir, reference_dir
-    from gdbench.protocol.store import RunStore
+    from gdbench.paths import reference_dir
     from gdbench.report.ablation import load_spec
     from gdbench.report.pipeline import ablation_report
 
     if device is not None and not train_variants:
         raise click.UsageError("--device chooses where --train trains; give --train too (evaluation runs on the CPU)")
-    path = Path(spec_name)
-    if path.suffix != ".toml":
-        path = ablations_dir() / f"{spec_name}.toml"
-        if not path.is_file():
-            from gdbench.errors import UnknownNameError
-
-            raise UnknownNameError("ablation spec", spec_name, [p.stem for p in ablations_dir().glob("*.toml")])
-    spec = _checked_perturbations(load_spec(path), suites, report_only)
+    spec = _checked_variants(load_spec(_spec_path(spec_name), EvalRequest.variant_settings()), suites, report_only)
     bad = [s for s in suites if s not in spec.suites]
     if bad:
         raise click.BadParameter(f"{', '.join(map(repr, bad))} {'is' if len(bad) == 1 else 'are'} not among the "
@@ -264,34 +274,52 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                                            device=device or "cpu", seed=seed)
             for suite in spec.suites:
                 rdir = root / "runs" / spec.run_id(v.name, suite, seed)
-                if report_only:
-                    if (rdir / "run.json").is_file():
-                        run_dirs.append(rdir)
-                    continue
-                click.echo(f"== {spec.name}: variant {v.name}" + ("" if seed is None else f" seed {seed}") +
-                           f" on {suite}")
-                resume = (rdir / "run.json").is_file()
-                if resume:
-                    cfg = RunStore.open(rdir, repair=False).run_config  # read only: never repairs a run being written
-                    want_tasks = tuple(spec.tasks) if spec.tasks else None
-                    if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
-                        raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
-                                           f"ablation asks for other ones. Delete that run or choose another --out")
-                if resume:  # (gdbench run records a native checkpoint's provenance in run.json)
-                    ctx.invoke(run, resume=str(rdir), out=str(root), workers=workers, perturb=v.perturb,
-                               latency_ms=v.latency_ms, execution=v.execution)
-                else:
-                    ctx.invoke(run, suite=suite, tasks=spec.tasks, trials=spec.trials, policy=v.policy,
-                               policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
-                               policy_seed=v.seed if seed is None else seed, workers=workers, out=str(root),
-                               run_id=rdir.name, label=spec.label(v.name, seed), perturb=v.perturb,
-                               latency_ms=v.latency_ms, execution=v.execution)
-                run_dirs.append(rdir)
+                if not report_only:
+                    _run_variant(ctx, spec, v, seed, suite, rdir, workers)
+                if not report_only or (rdir / "run.json").is_file():
+                    run_dirs.append(rdir)
     if not run_dirs:
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
                            f"{spec_name}` first")
     click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir(),
                                provenance=native_provenance(run_dirs)).output, nl=False)
+
+
+def _spec_path(spec_name: str) -> Path:
+    """An ablation spec's file: a .toml path, or a name in ablations/ (exit 2 with the names if there is none)."""
+    from gdbench.paths import ablations_dir
+
+    path = Path(spec_name)
+    if path.suffix != ".toml":
+        path = ablations_dir() / f"{spec_name}.toml"
+        if not path.is_file():
+            from gdbench.errors import UnknownNameError
+
+            raise UnknownNameError("ablation spec", spec_name, [p.stem for p in ablations_dir().glob("*.toml")])
+    return path
+
+
+def _run_variant(ctx: click.Context, spec: Any, v: Any, seed: int | None, suite: str, rdir: Path,
+                 workers: int | None) -> None:
+    """Run (or resume) one variant (and seed) on one suite into ``rdir`` with ``gdbench run``; a run that
+    exists with other trials or tasks than the ablation asks for is refused."""
+    from gdbench.protocol.store import RunStore
+
+    click.echo(f"== {spec.name}: variant {v.name}" + ("" if seed is None else f" seed {seed}") + f" on {suite}")
+    if (rdir / "run.json").is_file():
+        cfg = RunStore.open(rdir, repair=False).run_config  # read only: never repairs a run being written
+        want_tasks = tuple(spec.tasks) if spec.tasks else None
+        if (spec.trials and cfg.trials != spec.trials) or (want_tasks and cfg.tasks != want_tasks):
+            raise GdbenchError(f"{rdir} exists with trials={cfg.trials}, tasks={list(cfg.tasks)}; this "
+                               f"ablation asks for other ones. Delete that run or choose another --out")
+        kept = {k: val for k, val in v.settings.items() if k not in RESUME_KEEPS}
+        # (gdbench run records a native checkpoint's provenance in run.json)
+        ctx.invoke(run, resume=str(rdir), out=str(rdir.parent.parent), workers=workers, **kept)
+    else:
+        ctx.invoke(run, suite=suite, tasks=spec.tasks, trials=spec.trials, policy=v.policy,
+                   policy_args=tuple(f"{k}={json.dumps(val)}" for k, val in v.args.items()),
+                   policy_seed=v.seed if seed is None else seed, workers=workers, out=str(rdir.parent.parent),
+                   run_id=rdir.name, label=spec.label(v.name, seed), **v.settings)
 
 
 def _native_checkpoint(meta: dict[str, Any]) -> Path | None:
@@ -366,30 +394,36 @@ def native_provenance(run_dirs: list[Path]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _checked_perturbations(spec: Any, suites: tuple[str, ...], report_only: bool) -> Any:
-    """The spec with each variant's ``perturb`` in canonical order, every one checked (axis and level,
-    defined for each suite's family), and its latency model, before any variant runs (exit 2 naming the
-    variant)."""
+def _checked_variants(spec: Any, suites: tuple[str, ...], report_only: bool) -> Any:
+    """The spec with each variant's run settings checked by the request they become (forms, modes, a
+    measured latency run's times) and its ``perturb`` in canonical order, each perturbation defined for
+    every suite's family, before any variant runs (exit 2 naming the variant)."""
     from gdbench.families import family_of, load_suite
     from gdbench.suites.perturbations import check_family, keys, perturbation_set
 
     variants = []
     families: dict[str, str] = {}
     for v in spec.variants:
+        settings = dict(v.settings)
         try:
-            ps = perturbation_set(v.perturb)
+            if isinstance(settings.get("latency_ms"), int | float) and not isinstance(settings["latency_ms"], bool):
+                settings["latency_ms"] = str(settings["latency_ms"])  # latency_ms = 100 in TOML
+            EvalRequest(policy=v.policy, **settings)
+            if "latency_ms" in settings or "execution" in settings:
+                from gdbench.protocol.latency import parse_latency
+
+                parse_latency(settings.get("latency_ms"), settings.get("execution"), base=results_dir())
+            ps = perturbation_set(settings.get("perturb") or ())
             if ps and not report_only:
                 for suite in suites or spec.suites:
                     if suite not in families:
                         families[suite] = family_of(load_suite(suite)).name
                     check_family(ps, families[suite], suite)
-            if v.latency_ms is not None or v.execution is not None:
-                from gdbench.protocol.latency import parse_latency
-
-                parse_latency(v.latency_ms, v.execution, base=results_dir())  # the form and a measured run's times
-        except SettingError as e:
+        except (GdbenchError, TypeError) as e:
             raise click.BadParameter(f"{spec.path}: variant {v.name!r}: {e}", param_hint="--spec") from None
-        variants.append(dataclasses.replace(v, perturb=tuple(keys(ps))))
+        if "perturb" in settings:
+            settings["perturb"] = tuple(keys(ps))
+        variants.append(dataclasses.replace(v, settings=settings))
     return dataclasses.replace(spec, variants=tuple(variants))
 
 

@@ -93,9 +93,10 @@ def report_all(ctx: click.Context, runs: tuple[str, ...], out: str | None, ci: b
     ctx.invoke(report_tables, runs=run_args, out=str(root / "tables"), ci=ci, formats=FORMATS)
     ctx.invoke(report_plots, runs=run_args, out=str(root / "plots"))
     for spec in sorted(ablations_dir().glob("*.toml")):
+        from gdbench.protocol.request import EvalRequest
         from gdbench.report.ablation import load_spec
 
-        s = load_spec(spec)
+        s = load_spec(spec, EvalRequest.variant_settings())
         if any((root / "runs" / s.run_id(v.name, suite)).is_dir() for v in s.variants for suite in s.suites):
             ctx.invoke(ablate, spec_name=str(spec), out=str(root), report_only=True)
 

@@ -283,8 +283,7 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
     import torch
     from tqdm import tqdm
 
-    from gdbench.errors import GdbenchError
-    from gdbench.models.gaussiandream.train import VARIANTS, TrainConfig, read_meta, switches_for, variant_for
+    from gdbench.models.gaussiandream.train import VARIANTS
     from gdbench.models.gaussiandream.train import train as run_training
 
     device = check_device(device)
@@ -293,39 +292,8 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
     ckpt = root / "checkpoints" / spec / v.name
     if seed is not None:
         ckpt = ckpt / f"seed-{run_seed}"
-    overrides = dict(train_overrides or {})
-    fixed = {"variant", "steps", "seed", "switches"}
-    known = {f.name for f in dataclasses.fields(TrainConfig)} - fixed
-    bad = sorted(set(overrides) - known)
-    if bad:
-        raise GdbenchError(f"train_overrides {bad} are not TrainConfig fields one may set per grid; valid: "
-                           f"{', '.join(sorted(known))}")
-    name = str(getattr(v, "train", "") or "")
-    if name:
-        if name not in VARIANTS:
-            raise GdbenchError(f"ablation {spec!r}, variant {v.name!r}: train = {name!r} is not a training variant; "
-                               f"valid: {', '.join(VARIANTS)}")
-        cfg = TrainConfig(variant=name, steps=steps, seed=run_seed, **overrides)
-    else:
-        name = variant_for(tuple(v.on))
-        cfg = TrainConfig(variant=name, steps=steps, seed=run_seed,
-                          switches=switches_for(v.on) if name == "custom" else None, **overrides)
-    done = 0
-    if (ckpt / "checkpoint.json").is_file():
-        meta = read_meta(ckpt)
-        if int(meta["train"]["steps"]) != steps:
-            raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {steps}; pass "
-                               f"--steps {meta['train']['steps']} or delete it")
-        if str(meta["train"]["variant"]) != cfg.variant:
-            raise GdbenchError(f"{ckpt} holds variant {meta['train']['variant']!r}, this ablation trains "
-                               f"{cfg.variant!r} for {v.name!r}; delete it or choose another --out")
-        had = TrainConfig.from_dict(meta["train"]).to_dict()
-        differ = {k: (had[k], val) for k, val in cfg.to_dict().items() if had.get(k) != val}
-        if differ:
-            raise GdbenchError(f"{ckpt} was trained with " + ", ".join(f"{k}={a!r}" for k, (a, _) in differ.items())
-                               + ", this ablation asks for " + ", ".join(f"{k}={b!r}" for k, (_, b) in differ.items())
-                               + "; delete it or choose another --out")
-        done = int(meta["step"])
+    name, cfg = _variant_train_config(spec, v, steps, run_seed, dict(train_overrides or {}))
+    done = _steps_done(ckpt, cfg, v.name)
     if done < cfg.total_steps:
         what = VARIANTS[name].about if name in VARIANTS else ", ".join(v.on)
         click.echo(f"== {spec}: training variant {v.name} ({name}: {what}; seed {run_seed}, {steps} action steps"
@@ -335,6 +303,51 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
                      device=device, code_commit=_code_commit())
         bar.close()
     return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
+
+
+def _variant_train_config(spec: str, v: Any, steps: int, seed: int, overrides: dict[str, Any]) -> tuple[str, Any]:
+    """The training variant of an ablation variant (its ``train``, else its switches) and its TrainConfig."""
+    from gdbench.errors import GdbenchError
+    from gdbench.models.gaussiandream.train import VARIANTS, TrainConfig, switches_for, variant_for
+
+    fixed = {"variant", "steps", "seed", "switches"}
+    known = {f.name for f in dataclasses.fields(TrainConfig)} - fixed
+    bad = sorted(set(overrides) - known)
+    if bad:
+        raise GdbenchError(f"train_overrides {bad} are not TrainConfig fields one may set per grid; valid: "
+                           f"{', '.join(sorted(known))}")
+    name = str(v.train or "")
+    if name:
+        if name not in VARIANTS:
+            raise GdbenchError(f"ablation {spec!r}, variant {v.name!r}: train = {name!r} is not a training variant; "
+                               f"valid: {', '.join(VARIANTS)}")
+        return name, TrainConfig(variant=name, steps=steps, seed=seed, **overrides)
+    name = variant_for(tuple(v.on))
+    return name, TrainConfig(variant=name, steps=steps, seed=seed,
+                             switches=switches_for(v.on) if name == "custom" else None, **overrides)
+
+
+def _steps_done(ckpt: Path, cfg: Any, variant: str) -> int:
+    """The steps a checkpoint folder has trained (0 if none); one trained otherwise is refused, naming how."""
+    from gdbench.errors import GdbenchError
+    from gdbench.models.gaussiandream.train import TrainConfig, read_meta
+
+    if not (ckpt / "checkpoint.json").is_file():
+        return 0
+    meta = read_meta(ckpt)
+    if int(meta["train"]["steps"]) != cfg.steps:
+        raise GdbenchError(f"{ckpt} was trained for {meta['train']['steps']} steps, not {cfg.steps}; pass "
+                           f"--steps {meta['train']['steps']} or delete it")
+    if str(meta["train"]["variant"]) != cfg.variant:
+        raise GdbenchError(f"{ckpt} holds variant {meta['train']['variant']!r}, this ablation trains "
+                           f"{cfg.variant!r} for {variant!r}; delete it or choose another --out")
+    had = TrainConfig.from_dict(meta["train"]).to_dict()
+    differ = {k: (had[k], val) for k, val in cfg.to_dict().items() if had.get(k) != val}
+    if differ:
+        raise GdbenchError(f"{ckpt} was trained with " + ", ".join(f"{k}={a!r}" for k, (a, _) in differ.items())
+                           + ", this ablation asks for " + ", ".join(f"{k}={b!r}" for k, (_, b) in differ.items())
+                           + "; delete it or choose another --out")
+    return int(meta["step"])
 
 
 # ---------------------------------------------------------------------------- serve

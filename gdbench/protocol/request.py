@@ -27,6 +27,10 @@ from gdbench.protocol.latency import EXECUTIONS, FORMS, parse_latency
 EXECUTORS = ("pool", "ray")
 SERVER_PARAMS = ("host", "port")  # the policy parameters a resume may change: where a policy server lives
 RESUME_KEEPS = ("suite", "tasks", "trials", "batch", "shard", "label")  # a resumed run's own, never given again
+# what an ablation spec's variant may not set: the spec and ``gdbench ablate`` decide the suite, the trials and
+# the run (variants name their policy, parameters and seed with their own keys: policy, args, seed)
+NOT_PER_VARIANT = ("suite", "tasks", "trials", "policy", "policy_args", "policy_seed", "workers", "out", "resume",
+                   "executor", "ray_address", "shard", "until_decided", "stopping", "run_id", "label")
 STOPPING = {"alpha": float, "beta": float, "effect": float, "max_trials": int, "block": int}
 
 
@@ -192,6 +196,12 @@ class EvalRequest:
     @classmethod
     def settings(cls) -> tuple[dataclasses.Field[Any], ...]:
         return dataclasses.fields(cls)
+
+    @classmethod
+    def variant_settings(cls) -> tuple[str, ...]:
+        """The settings an ablation variant may set (``ablations/*.toml``: ``perturb = [...]``, ``latency_ms``,
+        ``execution``, ``batch``, ...): every setting but those the spec and ``gdbench ablate`` decide."""
+        return tuple(f.name for f in dataclasses.fields(cls) if f.name not in NOT_PER_VARIANT)
 
     @classmethod
     def of(cls, request: str | EvalRequest | None = None, policy: str | None = None, **settings: Any) -> EvalRequest:

@@ -192,6 +192,34 @@ def _scan(path: Path) -> _Scan:
 # ----------------------------------------------------------------------------- the store
 
 
+def _make_run_dir(run_dir: Path, run_json: str) -> None:
+    """Create a new run's folder with its ``run.json`` and an empty, fsynced ``episodes.jsonl``; a folder that
+    exists is refused, and one half made (a full disk, no permission) is removed again."""
+    try:
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        run_dir.mkdir()
+    except FileExistsError as exc:
+        raise StoreError(f"cannot create run directory {run_dir}: it already exists "
+                         "(use a new run id, or resume it)") from exc
+    except OSError as exc:
+        raise StoreError(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from exc
+    try:
+        atomic_write_text(run_dir / RUN_FILE, run_json)
+        with open(run_dir / EPISODES_FILE, "xb") as f:
+            os.fsync(f.fileno())
+    except OSError as exc:
+        for name in (RUN_FILE, EPISODES_FILE):
+            try:
+                (run_dir / name).unlink()
+            except OSError:
+                pass
+        try:
+            run_dir.rmdir()
+        except OSError:
+            pass
+        raise StoreError(f"cannot write to run directory {run_dir}: {exc.strerror or exc}") from exc
+
+
 class RunStore:
     """One run directory: its ``run.json`` metadata and its append-only ``episodes.jsonl``."""
 
@@ -242,29 +270,7 @@ class RunStore:
         except (TypeError, ValueError) as exc:
             raise StoreError(f"run config for {run_dir} is not JSON-serializable: {exc}") from exc
 
-        try:
-            run_dir.parent.mkdir(parents=True, exist_ok=True)
-            run_dir.mkdir()
-        except FileExistsError as exc:
-            raise StoreError(f"cannot create run directory {run_dir}: it already exists "
-                             "(use a new run id, or resume it)") from exc
-        except OSError as exc:
-            raise StoreError(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from exc
-        try:
-            atomic_write_text(run_dir / RUN_FILE, text)
-            with open(run_dir / EPISODES_FILE, "xb") as f:
-                os.fsync(f.fileno())
-        except OSError as exc:
-            for name in (RUN_FILE, EPISODES_FILE):
-                try:
-                    (run_dir / name).unlink()
-                except OSError:
-                    pass
-            try:
-                run_dir.rmdir()
-            except OSError:
-                pass
-            raise StoreError(f"cannot write to run directory {run_dir}: {exc.strerror or exc}") from exc
+        _make_run_dir(run_dir, text)
         _fsync_dir(run_dir.parent)
         store = cls(run_dir, meta)
         store._keys = set()

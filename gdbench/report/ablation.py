@@ -17,9 +17,13 @@ checkpoint, a local checkpoint, any policy) with parameter overrides and the swi
     on = ["Current Reconstruction"]
     train = "A"          # optional: what ``gdbench ablate --train`` trains (see TRAIN_KINDS)
 
-A variant may also carry perturbations, so that perturbation axes are grid dimensions
-(``ablations/robustness.toml``): ``perturb = ["camera=medium"]`` runs every trial of that variant
-perturbed (``gdbench run --perturb``; see :mod:`gdbench.suites.perturbations`).
+A variant may also set any run setting of :class:`gdbench.protocol.request.EvalRequest` that is not
+the spec's to decide (:meth:`~gdbench.protocol.request.EvalRequest.variant_settings`), with the
+setting's own name: ``perturb = ["camera=medium"]`` makes perturbation axes grid dimensions
+(``ablations/robustness.toml``), ``latency_ms = 100`` and ``execution = "async"`` latency ones
+(``ablations/latency.toml``), ``batch``, ``video``, ... The caller names the settings that exist
+(``settings=``; this layer does not import the runner) and ``gdbench ablate`` checks their values with
+the request itself before any variant runs.
 
 ``gdbench ablate`` runs (or resumes) the protocol of each variant on each suite into the run
 ``ablate-<name>-<variant>-<suite>`` (labelled ``<name>:<variant>``); with ``seeds`` each variant x
@@ -60,7 +64,7 @@ TRAIN_KINDS = ("base", "z", "A", "B", "C", "D", "full", "blind")
 ALPHA = 0.05  # two-sided family-wise level of the paired tests (Holm)
 POWER = 0.8  # the power the minimum detectable effect is computed for
 AVERAGE = "Average"  # the scope of the mean over every suite (the grid's Average row)
-VARIANT_KEYS = ("name", "policy", "args", "on", "seed", "perturb", "train", "latency_ms", "execution")
+VARIANT_KEYS = ("name", "policy", "args", "on", "seed", "train")  # a variant's own; its run settings besides
 HEAD_KEYS = ("name", "description", "suites", "switches", "trials", "tasks", "reference", "seeds")
 
 
@@ -71,11 +75,14 @@ class Variant:
     args: dict[str, Any] = field(default_factory=dict)
     on: tuple[str, ...] = ()
     seed: int = 0
-    perturb: tuple[str, ...] = ()  # "axis=level" perturbations of every trial of the variant's runs
     train: str = ""  # what --train trains (one of TRAIN_KINDS); "" derives it from ``on`` (none on: the base)
-    # the modelled latency and execution mode of its runs (gdbench run --latency-ms, --execution; None: sync)
-    latency_ms: str | None = None
-    execution: str | None = None
+    # the run settings of its runs by EvalRequest's names (perturb, latency_ms, execution, batch, ...), as written
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def perturb(self) -> tuple[str, ...]:
+        """The "axis=level" perturbations of every trial of the variant's runs (the ``perturb`` setting)."""
+        return tuple(self.settings.get("perturb") or ())
 
 
 @dataclass(frozen=True)
@@ -120,8 +127,10 @@ class AblationSpec:
                     next((v for v in self.variants if v.name == "base"), None))
 
 
-def load_spec(path: Path) -> AblationSpec:
-    """Read and validate an ablation spec; every mistake names the file and field."""
+def load_spec(path: Path, settings: tuple[str, ...] = ()) -> AblationSpec:
+    """Read and validate an ablation spec; every mistake names the file and field. ``settings``: the run
+    settings a variant may set besides its own keys (``gdbench ablate`` passes
+    :meth:`~gdbench.protocol.request.EvalRequest.variant_settings`); their values are the request's to check."""
     def err(msg: str, where: str) -> AblationSpecError:
         return AblationSpecError(f"{path}: field {where!r}: {msg}")
 
@@ -171,10 +180,10 @@ def load_spec(path: Path) -> AblationSpec:
         where = f"variants[{i}]"
         if not isinstance(v, dict):
             raise err("expected a table", where)
+        valid = (*VARIANT_KEYS, *settings)
         for k in v:
-            if k not in VARIANT_KEYS:
-                raise err(f"unknown key{did_you_mean(k, VARIANT_KEYS)}; valid keys: {choices_text(VARIANT_KEYS)}",
-                          f"{where}.{k}")
+            if k not in valid:
+                raise err(f"unknown key{did_you_mean(k, valid)}; valid keys: {choices_text(valid)}", f"{where}.{k}")
         vname, policy = v.get("name"), v.get("policy")
         if not isinstance(vname, str) or not vname or not vname.replace("_", "").replace("-", "").isalnum():
             raise err(f"expected a short name (letters, digits, - and _), got {vname!r}", f"{where}.name")
@@ -193,10 +202,6 @@ def load_spec(path: Path) -> AblationSpec:
             if sw not in switches:
                 raise err(f"unknown switch {sw!r}{did_you_mean(str(sw), switches)}; switches: {', '.join(switches)}",
                           f"{where}.on")
-        perturb = v.get("perturb", [])
-        if not isinstance(perturb, list) or not all(isinstance(p, str) and "=" in p for p in perturb):
-            raise err(f"expected a list of AXIS=LEVEL perturbations (\"camera=medium\"), got {perturb!r}",
-                      f"{where}.perturb")
         train = v.get("train", "")
         if "train" in v and (not isinstance(train, str) or train not in TRAIN_KINDS):
             shown = f"{train!r}{did_you_mean(train, TRAIN_KINDS) if isinstance(train, str) else ''}"
@@ -209,15 +214,11 @@ def load_spec(path: Path) -> AblationSpec:
         if seeds and "seed" in v:
             raise err(f"the spec's ablation.seeds {seeds} give every run its seed; drop this variant's seed",
                       f"{where}.seed")
-        latency = v.get("latency_ms")
-        if latency is not None and (isinstance(latency, bool) or not isinstance(latency, (int, float, str))):
-            raise err(f"expected a latency model (180, \"lognormal:mean=180,p95=300\", \"measured:RUN\"), got "
-                      f"{latency!r}", f"{where}.latency_ms")
-        execution = v.get("execution")
-        if execution is not None and not isinstance(execution, str):
-            raise err(f"expected sync, hold or async, got {execution!r}", f"{where}.execution")
-        variants.append(Variant(vname, policy, dict(args), tuple(on), seed, tuple(perturb), train,
-                                None if latency is None else str(latency), execution))
+        run_settings = {k: v[k] for k in settings if k in v}
+        if not isinstance(run_settings.get("perturb", []), list):
+            raise err(f"expected a list of AXIS=LEVEL perturbations (\"camera=medium\"), got {v['perturb']!r}",
+                      f"{where}.perturb")
+        variants.append(Variant(vname, policy, dict(args), tuple(on), seed, train, run_settings))
     return AblationSpec(name, str(head.get("description", "")), tuple(suites), tuple(switches), tuple(variants),
                         trials, tuple(tasks), str(head.get("reference", "")), str(path), tuple(seeds))
 

@@ -378,10 +378,11 @@ def test_an_axis_the_family_does_not_define_is_refused(tmp_path: Path) -> None:
 
 
 def test_ablation_variants_carry_perturbations(tmp_path: Path) -> None:
+    from gdbench.protocol.request import EvalRequest
     from gdbench.report.ablation import load_spec
     from gdbench.suites.perturbations import AXES
 
-    spec = load_spec(REPO_DIR / "ablations" / "robustness.toml")
+    spec = load_spec(REPO_DIR / "ablations" / "robustness.toml", EvalRequest.variant_settings())
     assert spec.variants[0].perturb == ()
     assert {v.perturb for v in spec.variants[1:]} == {(f"{a}={lv}",) for a in AXES for lv in AXES[a].levels}
     bad = tmp_path / "bad.toml"

@@ -115,3 +115,27 @@ def test_spec_mistakes_name_the_field(body: str, message: str, tmp_path: Path) -
 def test_unknown_spec_name() -> None:
     p = gdbench("ablate", "--spec", "example_nois")
     assert p.returncode == 2 and "did you mean 'example_noise'" in p.stderr
+
+
+def test_a_variant_sets_run_settings_by_the_requests_names(tmp_path: Path) -> None:
+    """A variant's run settings are EvalRequest's: a typo is named with the valid keys, a bad value with the
+    variant, and a good one reaches the run (run.json records it)."""
+    head = '[ablation]\nname = "x"\nsuites = ["libero_spatial"]\nswitches = ["D"]\n[[variants]]\nname = "a"\n' \
+           'policy = "scripted"\n'
+    for extra, message in (('latency_mss = 50\n', "unknown key (did you mean 'latency_ms'?)"),
+                           ('execution = "later"\n', "variant 'a'"), ('batch = 0\n', "batch must be a positive")):
+        path = tmp_path / "bad.toml"
+        path.write_text(head + extra)
+        p = gdbench("ablate", "--spec", str(path), "--out", str(tmp_path))
+        assert p.returncode == 2 and message in " ".join(p.stderr.split()) and "Traceback" not in p.stderr, p.stderr
+        assert not (tmp_path / "runs").exists()
+    path = tmp_path / "good.toml"
+    path.write_text(head + 'latency_ms = 60\nexecution = "hold"\nsave_actions = false\nperturb = ["camera=small"]\n')
+    p = gdbench("ablate", "--spec", str(path), "--suite", "libero_spatial", "--task", "on_stove", "--trials", "1",
+                "--workers", "1", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    import json
+
+    cfg = json.loads((tmp_path / "runs" / "ablate-x-a-libero_spatial" / "run.json").read_text())["config"]
+    assert cfg["save_actions"] is False and cfg["perturbations"] == ["camera=small"], cfg
+    assert cfg["latency"]["execution"] == "hold" and "60" in json.dumps(cfg["latency"]), cfg["latency"]

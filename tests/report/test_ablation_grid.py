@@ -445,9 +445,9 @@ def stub_ablate(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> dict[str, li
         if kw.get("resume"):
             return
         ckpt = json.loads(kw["policy_args"][0].partition("=")[2])
-        rdir = make_synthetic_run(Path(kw["out"]), kw["run_id"], kw["label"], kw["suite_name"],
-                                  episodes(below(8 + 4 * ("full" in kw["run_id"])), kw["suite_name"]),
-                                  policy_card=kw["policy_name"], policy_params={"checkpoint": ckpt},
+        rdir = make_synthetic_run(Path(kw["out"]), kw["run_id"], kw["label"], kw["suite"],
+                                  episodes(below(8 + 4 * ("full" in kw["run_id"])), kw["suite"]),
+                                  policy_card=kw["policy"], policy_params={"checkpoint": ckpt},
                                   policy_seed=kw["policy_seed"])
         evaluation.record_provenance(rdir)  # as gdbench run does once its episodes are stored
 
