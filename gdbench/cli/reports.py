@@ -1,4 +1,4 @@
-"""``gdbench report tables|plots|all|compare``: the report pipeline's commands."""
+"""``gdbench report tables|plots|all|compare|robustness|latency|site``: the report pipeline's commands."""
 
 from __future__ import annotations
 
@@ -176,5 +176,45 @@ def report_latency(runs: tuple[str, ...], out: str | None) -> None:
     click.echo(md, nl=False)
     click.echo(f"wrote {', '.join(str(p) for p in written)}")
 
+
+
+@report.command("site")
+@click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders searched for runs "
+              "(default: the results root, results/).")
+@click.option("--out", type=click.Path(file_okay=False), help="The site's folder (default: results/site).")
+@click.option("--reference", default="paper", show_default=True,
+              help="Published rows: 'paper' (results/reference/), 'none', or a folder of reference CSVs.")
+@click.option("--full", is_flag=True, help="Rebuild every page (default: only runs whose files changed).")
+@click.option("--workers", type=int, callback=positive, help="Processes writing episode pages (default: all cores).")
+def report_site(runs: tuple[str, ...], out: str | None, reference: str, full: bool, workers: int | None) -> None:
+    """A static results site (open OUT/index.html from disk or serve the folder): a leaderboard per benchmark,
+    a page per run (provenance, the task x trial grid) and per episode (video, actions, subgoals, error, seed,
+    init state), paired comparisons of runs on the same trials, robustness and ablation pages. Rebuilt
+    incrementally: runs whose files did not change keep their pages."""
+    from gdbench.errors import ReportError
+    from gdbench.paths import ablations_dir, reference_dir
+    from gdbench.protocol.request import EvalRequest
+    from gdbench.report.ablation import AblationSpec, load_spec
+    from gdbench.report.load import find_runs
+    from gdbench.report.site.build import build_site
+    from gdbench.suites.perturbations import AXES
+
+    ref_dir = None if reference == "none" else reference_dir() if reference == "paper" else Path(reference)
+    if ref_dir is not None and not ref_dir.is_dir():
+        raise click.BadParameter(f"{reference!r} is not a folder (use 'paper', 'none' or a folder of CSVs)",
+                                 param_hint="--reference")
+    root = results_dir()
+    site = Path(out) if out else root / "site"
+    run_dirs = [d for d in find_runs([Path(r) for r in runs] or [root])
+                if site.resolve() not in d.resolve().parents]
+    order = {name: list(axis.levels) for name, axis in AXES.items()}
+    specs: list[AblationSpec | str] = []
+    for path in sorted(ablations_dir().glob("*.toml")):
+        try:
+            specs.append(load_spec(path, EvalRequest.variant_settings()))
+        except ReportError as exc:  # one bad spec: a note on the ablations page, not a failed site
+            specs.append(f"{path.name} not shown: {exc}")
+    rep = build_site(run_dirs, site, ref_dir, order, specs, full=full, workers=workers)
+    click.echo(rep.text, nl=False)
 
 # ---------------------------------------------------------------------------- list
