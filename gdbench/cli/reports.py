@@ -177,7 +177,6 @@ def report_latency(runs: tuple[str, ...], out: str | None) -> None:
     click.echo(f"wrote {', '.join(str(p) for p in written)}")
 
 
-
 @report.command("site")
 @click.option("--runs", "runs", multiple=True, type=click.Path(), help="Run dirs or folders searched for runs "
               "(default: the results root, results/).")
