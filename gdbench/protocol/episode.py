@@ -157,27 +157,72 @@ def episode_steps(
     perturbations: tuple[Perturbation, ...] = (),
     latency: Latency | None = None,
 ) -> Generator[Query, Reply, EpisodeResult]:
-    """One episode as a generator of policy requests, so one driver can run many at once.
+    """One episode as a generator of policy queries, so one driver can run many at once.
 
-    It yields a :class:`Query`: ``reset`` (its TaskInfo) once and then ``act`` (the observation,
-    already encoded by the policy's convention) whenever the action chunk is used up; the driver
-    sends back a :class:`Reply` (the answer, the seconds it took, the model time a policy server
-    reported) or throws the policy's exception into it. It returns the episode's :class:`EpisodeResult`. The episode depends only on its own replies, never on the
-    other episodes a driver runs beside it. ``recorder`` (optional) sees the episode as it goes
-    (see the module docstring). ``perturbations``: the run's (the env, built with the scene ones,
-    applies those; the runner the language and sensor ones, see :mod:`gdbench.protocol.perturb`).
-    ``latency``: the run's modelled inference latency and execution mode (:mod:`gdbench.protocol.latency`;
-    None or sync: the world waits for every answer).
+    It yields a :class:`Query`, ``reset`` (its TaskInfo) once and then ``act`` (the observation encoded
+    by the policy's convention) whenever the action chunk is used up; the driver sends back a
+    :class:`Reply` or throws the policy's exception into it. It returns the :class:`EpisodeResult`,
+    which depends only on its own replies, never on the episodes a driver runs beside it. ``recorder``
+    sees the episode as it goes (module docstring); ``perturbations``: the run's (the env applies the
+    scene ones, the runner the language and sensor ones: :mod:`gdbench.protocol.perturb`); ``latency``:
+    modelled inference latency (:mod:`gdbench.protocol.latency`; None or sync: the world waits).
     """
     t_start = time.perf_counter()
     seed = policy_episode_seed(policy_seed, task.suite, task.name, trial)
-    progress = _Progress()
-    steps = 0
-    error: EpisodeError | None = None
-    success = False
-    init_hash = ""
+    progress, steps, success = _Progress(), 0, False
     record = _Guarded(recorder, f"{task.suite}/{task.name} trial {trial}")
     detail: dict[str, Any] = {}
+    init_hash, facts, error = _restore(env, req, task, trial, perturbations, progress, record, detail)
+    info = task_info(task, seed, trial, facts)
+    sensor = sensor_stream(task, trial, perturbations)
+    clock = _Clock(latency, family_of(task).robot.hold_action, family_of(task).robot.control_hz,
+                   trial_seed(task.suite, task.name, trial)) if latency is not None and latency.active else None
+    info, told = _instruction(task, trial, info, perturbations, detail)
+    if error is None:
+        try:
+            progress.policy_time += Reply(*(yield Query("reset", info))).seconds
+        except Exception as e:  # noqa: BLE001
+            error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
+    if error is None:
+        success, error = yield from _settle_and_act(env, req, task, progress, on_step, record, told, sensor, clock)
+        steps = env.steps
+    if sensor:
+        detail[sensor.perturbation.key] = json_safe(sensor.detail())
+    result = EpisodeResult(
+        suite=task.suite, suite_version=task.suite_version, task=task.name, trial=trial, seed=scene_seed,
+        init_state_hash=init_hash, policy=policy_name, policy_seed=policy_seed, success=success and error is None,
+        steps=steps, subgoals=progress.truth, subgoals_ever=progress.ever,
+        wall_time_s=time.perf_counter() - t_start, policy_time_s=progress.policy_time, policy_calls=progress.calls,
+        policy_server_time_s=progress.server_ms / 1000 if progress.server_calls else None,
+        policy_server_calls=progress.server_calls, final_state_hash=env.state_hash() if error is None else "",
+        error=error, instruction=info.instruction, perturbations=tuple(keys(perturbations)),
+        perturbation_detail=detail,
+        actions=np.array(progress.executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
+        query_ms=tuple(progress.query_ms), query_server_ms=tuple(progress.query_server_ms),
+        latency_ms=tuple(clock.ms) if clock is not None else (),
+        delay_steps=tuple(clock.steps) if clock is not None else ())
+    record("finish", env, result)
+    return result
+
+
+def _instruction(task: TaskSpec, trial: int, info: TaskInfo, perturbations: tuple[Perturbation, ...],
+                 detail: dict[str, Any]) -> tuple[TaskInfo, str | None]:
+    """The TaskInfo with the instruction the policy is told, and that instruction when a language perturbation
+    changed it (None: the task's own); what it applied goes into ``detail``."""
+    told, applied = perturbed_instruction(family_of(task).resolve(task, trial), trial, info.instruction,
+                                          perturbations)
+    if not applied:
+        return info, None
+    detail.update(applied)
+    return dataclasses.replace(info, instruction=told), told
+
+
+def _restore(env: TaskEnv, req: Requirements, task: TaskSpec, trial: int, perturbations: tuple[Perturbation, ...],
+             progress: _Progress, record: _Guarded, detail: dict[str, Any]) -> tuple[str, Any, EpisodeError | None]:
+    """Restore the trial's frozen scene: its init-state hash, the task facts the policy will be told, and the
+    simulator's error if it failed (recorded as an error, never a failure); a scene perturbation's detail goes
+    into ``detail``."""
+    init_hash = ""
     try:
         if task.settle_steps == 0 and req.cameras:
             env.will_observe(tuple(req.cameras))  # the first query reads the restored frame
@@ -187,58 +232,9 @@ def episode_steps(
         if scene_side(perturbations):
             detail.update(json_safe(env.perturbation_detail()))
         record("start", env, task, trial)
+        return init_hash, facts, None
     except Exception as e:  # noqa: BLE001 - recorded as an error, never a failure
-        error = EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
-        facts = None
-    info = task_info(task, seed, trial, facts)
-    sensor = sensor_stream(task, trial, perturbations)
-    clock = _Clock(latency, family_of(task).robot.hold_action, family_of(task).robot.control_hz,
-                   trial_seed(task.suite, task.name, trial)) if latency is not None and latency.active else None
-    told, applied = perturbed_instruction(family_of(task).resolve(task, trial), trial, info.instruction,
-                                          perturbations)
-    if applied:
-        info = dataclasses.replace(info, instruction=told)
-        detail.update(applied)
-    if error is None:
-        try:
-            progress.policy_time += Reply(*(yield Query("reset", info))).seconds
-        except Exception as e:  # noqa: BLE001
-            error = EpisodeError(type(e).__name__, str(e), "policy", traceback.format_exc(limit=8))
-    if error is None:
-        success, error = yield from _settle_and_act(env, req, task, progress, on_step, record,
-                                                    told if applied else None, sensor, clock)
-        steps = env.steps
-    result = EpisodeResult(
-        suite=task.suite,
-        suite_version=task.suite_version,
-        task=task.name,
-        trial=trial,
-        seed=scene_seed,
-        init_state_hash=init_hash,
-        policy=policy_name,
-        policy_seed=policy_seed,
-        success=success and error is None,
-        steps=steps,
-        subgoals=progress.truth,
-        subgoals_ever=progress.ever,
-        wall_time_s=time.perf_counter() - t_start,
-        policy_time_s=progress.policy_time,
-        policy_calls=progress.calls,
-        policy_server_time_s=progress.server_ms / 1000 if progress.server_calls else None,
-        policy_server_calls=progress.server_calls,
-        final_state_hash=env.state_hash() if error is None else "",
-        error=error,
-        instruction=info.instruction,
-        perturbations=tuple(keys(perturbations)),
-        perturbation_detail={**detail, **({sensor.perturbation.key: json_safe(sensor.detail())} if sensor else {})},
-        actions=np.array(progress.executed, dtype=np.float64).reshape(-1, env.action_space.shape[0]),
-        query_ms=tuple(progress.query_ms),
-        query_server_ms=tuple(progress.query_server_ms),
-        latency_ms=tuple(clock.ms) if clock is not None else (),
-        delay_steps=tuple(clock.steps) if clock is not None else (),
-    )
-    record("finish", env, result)
-    return result
+        return init_hash, None, EpisodeError(type(e).__name__, str(e), "simulator", traceback.format_exc(limit=8))
 
 
 @dataclass
@@ -493,49 +489,65 @@ def run_episodes_batched(
     assert len(envs) == len(trials)
     seeds = scene_seeds or [0] * len(trials)
     recs = recorders or [None] * len(trials)
-    gens = [episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s, recorder=r,
-                          perturbations=perturbations, latency=latency)
-            for env, trial, s, r in zip(envs, trials, seeds, recs, strict=True)]
-    results: list[EpisodeResult | None] = [None] * len(gens)
-    tasks: list[TaskInfo | None] = [None] * len(gens)
-    states: list[Any] = [None] * len(gens)
-    pending: dict[int, Query] = {}
+    batch = _Batch([episode_steps(env, policy.requirements, task, trial, policy_name, policy_seed, s, recorder=r,
+                                  perturbations=perturbations, latency=latency)
+                    for env, trial, s, r in zip(envs, trials, seeds, recs, strict=True)])
+    make_state = getattr(policy, "batch_state", None)  # optional: a policy without per-episode state has none
+    while batch.pending:
+        batch.answer_resets(make_state)
+        batch.answer_acts(policy)
+    return [r for r in batch.results if r is not None]
 
-    def advance(i: int, reply: Reply | None = None, exc: BaseException | None = None) -> None:
+
+class _Batch:
+    """The episodes of one batched call: each one's generator, its pending query, its TaskInfo and the
+    policy's per-episode state, and its result once it has ended."""
+
+    def __init__(self, gens: list[Generator[Query, Reply, EpisodeResult]]) -> None:
+        self.gens = gens
+        self.results: list[EpisodeResult | None] = [None] * len(gens)
+        self.tasks: list[TaskInfo | None] = [None] * len(gens)
+        self.states: list[Any] = [None] * len(gens)
+        self.pending: dict[int, Query] = {}
+        for i in range(len(gens)):
+            self.advance(i)
+
+    def advance(self, i: int, reply: Reply | None = None, exc: BaseException | None = None) -> None:
         try:
-            pending[i] = _resume(gens[i], reply, exc)
+            self.pending[i] = _resume(self.gens[i], reply, exc)
         except StopIteration as stop:
-            pending.pop(i, None)
-            results[i] = stop.value
+            self.pending.pop(i, None)
+            self.results[i] = stop.value
 
-    for i in range(len(gens)):
-        advance(i)
-    make_state = getattr(policy, "batch_state", None)
-    while pending:
-        for i, (kind, payload) in list(pending.items()):
-            if kind == "reset":
-                t0 = time.perf_counter()
-                try:
-                    tasks[i] = payload
-                    states[i] = make_state(payload) if make_state is not None else None
-                except Exception as e:  # noqa: BLE001
-                    advance(i, exc=e)
-                    continue
-                advance(i, Reply(None, time.perf_counter() - t0))
-        asking = [i for i, (kind, _) in pending.items() if kind == "act"]
+    def answer_resets(self, make_state: Callable[[TaskInfo], Any] | None) -> None:
+        for i, (kind, payload) in list(self.pending.items()):
+            if kind != "reset":
+                continue
+            t0 = time.perf_counter()
+            try:
+                self.tasks[i] = payload
+                self.states[i] = make_state(payload) if make_state is not None else None
+            except Exception as e:  # noqa: BLE001
+                self.advance(i, exc=e)
+                continue
+            self.advance(i, Reply(None, time.perf_counter() - t0))
+
+    def answer_acts(self, policy: Any) -> None:
+        """Every pending ``act`` in one ``act_batch`` call, its time shared alike; a failed call is each
+        episode's error."""
+        asking = [i for i, (kind, _) in self.pending.items() if kind == "act"]
         if not asking:
-            continue
+            return
         t0 = time.perf_counter()
         try:
-            replies = list(policy.act_batch([pending[i][1] for i in asking], [tasks[i] for i in asking],
-                                            [states[i] for i in asking]))
+            replies = list(policy.act_batch([self.pending[i].payload for i in asking], [self.tasks[i] for i in asking],
+                                            [self.states[i] for i in asking]))
             if len(replies) != len(asking):
                 raise PolicyError(f"act_batch returned {len(replies)} replies for {len(asking)} observations")
         except Exception as e:  # noqa: BLE001 - every episode in the call records the error
             for i in asking:
-                advance(i, exc=e)
-            continue
+                self.advance(i, exc=e)
+            return
         share = (time.perf_counter() - t0) / len(asking)
         for i, reply in zip(asking, replies, strict=True):
-            advance(i, Reply(reply, share))
-    return [r for r in results if r is not None]
+            self.advance(i, Reply(reply, share))
