@@ -100,6 +100,10 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     m = make_synthetic_run(root, "run-metaworld", "expert", "metaworld_mt10", mw, {"trials": 50, "tasks": ["reach"]})
     (m / "sources").mkdir(exist_ok=True)  # as `gdbench run` keeps it: the suite file the run started from
     shutil.copy(REPO_DIR / "suites" / "metaworld_mt10.toml", m / "sources" / "suite.toml")
+    groups = {"trials": 50, "tasks": ["pick", "door"], "groups": ["Pick&Place", "Doors/Drawers", "Others"],
+              "task_groups": {"pick": "Pick&Place", "door": "Doors/Drawers"}}
+    kitchen = [_ep("robocasa_h50", t, i, i == 0, "scripted") for t in ("pick", "door") for i in range(2)]
+    make_synthetic_run(root, "run-kitchen", "scripted", "robocasa_h50", kitchen, groups)
     pert = [dataclasses.replace(e, perturbations=("camera=small",), success=e.success and e.trial != 0)
             for e in alpha]
     make_synthetic_run(root, "run-alpha-camera", "alpha", "libero_spatial", pert, PROTO,
@@ -138,7 +142,7 @@ def test_pages_of_every_kind(site: Path) -> None:
     video = site / "runs/run-alpha/media/libero_spatial/t1/trial_002_failure.mp4"
     assert video.is_file() and video.read_bytes()[4:8] == b"ftyp"
     # a leaderboard of a benchmark that has no run is not written
-    assert not (site / "leaderboard-kitchens.html").exists()
+    assert not (site / "leaderboard-libero_pro.html").exists()
 
 
 def test_leaderboards_keep_benchmarks_apart(site: Path) -> None:
@@ -154,6 +158,12 @@ def test_leaderboards_keep_benchmarks_apart(site: Path) -> None:
     assert "4/6" in official and "66.7" in official and "[30.0, 90.3]" in official and "†" in official
     # Meta-World found by the family its suite file declares
     assert "run-metaworld" in _text(site / "leaderboard-metaworld.html")
+    # the procedural kitchens: the paper's Human-50 rows only in a table of their own, never a leaderboard row
+    kitchens = _text(site / "leaderboard-kitchens.html")
+    board, _, tables = kitchens.partition("In the paper's layout")
+    assert "run-kitchen" in board and 'data-kind="reported"' not in board and "pi0.5 (reported)" not in board
+    assert "Published RoboCasa results on RoboCasa&#x27;s own scenes" in tables and "pi0.5 (reported)" in tables
+    assert "not comparable with published RoboCasa numbers" in kitchens
 
 
 def test_run_grid_and_episode_pages(site: Path) -> None:
@@ -205,7 +215,8 @@ def test_incremental_rebuild(results: Path, tmp_path: Path) -> None:
     shutil.copytree(results, work)
     out = tmp_path / "site"
     first = _build(work, out)
-    assert sorted(first.rebuilt) == ["run-alpha", "run-alpha-camera", "run-beta", "run-metaworld", "run-official"]
+    assert sorted(first.rebuilt) == ["run-alpha", "run-alpha-camera", "run-beta", "run-kitchen", "run-metaworld",
+                                     "run-official"]
     before = _mtimes(out)
     again = _build(work, out)
     assert again.unchanged and _mtimes(out) == before
@@ -214,7 +225,7 @@ def test_incremental_rebuild(results: Path, tmp_path: Path) -> None:
     make_synthetic_run(work, "run-gamma", "gamma", "libero_spatial",
                        [dataclasses.replace(e, policy="gamma") for e in _outcomes_beta()], PROTO)
     third = _build(work, out)
-    assert third.rebuilt == ["run-gamma"] and len(third.kept) == 5
+    assert third.rebuilt == ["run-gamma"] and len(third.kept) == 6
     after = _mtimes(out)
     alpha_eps = [k for k in before if k.startswith("runs/run-alpha/episodes/")]
     assert alpha_eps and all(after[k] == before[k] for k in alpha_eps)
@@ -238,7 +249,7 @@ def test_incremental_rebuild(results: Path, tmp_path: Path) -> None:
 
     # --full rewrites everything
     full = _build(work, out, full=True)
-    assert len(full.rebuilt) == 5
+    assert len(full.rebuilt) == 6
 
 
 def test_forked_workers_write_the_same_site(results: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -152,6 +152,8 @@ def _prune(out: Path, old: set[str], new: set[str]) -> int:
     """Delete the files an earlier build wrote that this one did not (a removed run, a comparison gone)."""
     gone = 0
     for rel in sorted(old - new):
+        if rel.startswith("/") or ".." in Path(rel).parts:  # never outside the site, whatever the manifest says
+            continue
         path = out / rel
         try:
             path.unlink()
