@@ -272,6 +272,26 @@ def test_forked_workers_write_the_same_site(results: Path, tmp_path: Path, monke
     assert ma["files"] == mb["files"] and ma["runs"] == mb["runs"]
 
 
+def test_latency_curves_and_a_run_just_started(tmp_path: Path) -> None:
+    """Runs at latency 0 and 50 ms (hold) on the same trials make a curve on the ablations page; a run that has
+    no episode yet (just started) has no point on it, and the site is built all the same."""
+    from gdbench.protocol.latency import Latency
+
+    root = tmp_path / "results"
+    eps = [_ep("libero_spatial", "t1", i, True, "p") for i in range(4)]
+    make_synthetic_run(root, "run-sync", "p", "libero_spatial", eps, PROTO)
+    make_synthetic_run(root, "run-hold", "p", "libero_spatial", [dataclasses.replace(e, success=e.trial < 2)
+                                                                  for e in eps], PROTO,
+                       latency=Latency("50", "hold"))
+    make_synthetic_run(root, "run-hold-100", "p", "libero_spatial", [], PROTO, tasks=("t1",), trials=4,
+                       latency=Latency("100", "hold"))
+    _build(root, tmp_path / "site")
+    page = _text(tmp_path / "site" / "ablations.html")
+    assert 'src="plots/latency.svg"' in page and (tmp_path / "site/plots/latency.svg").is_file()
+    assert "run-hold</a>" in page and "50 ms" in page and "-50.0 [" in page  # paired with latency 0: 2 of 4 lost
+    assert "100 ms" not in page
+
+
 def test_refuses_a_folder_that_is_not_a_site(results: Path, tmp_path: Path) -> None:
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ReportError, match="not a site gdbench built"):

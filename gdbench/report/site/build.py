@@ -505,7 +505,8 @@ def _ablations(w: Writer, runs: list[SiteRun], specs: Sequence[AblationSpec | st
                       "of": len(spec.run_ids()), "table": to_html(grid_table(g)),
                       "tests": to_html(tests) if tests is not None else ""})
     pages = {r.info.run_id: run_page(r) for r in runs}
-    points = latency_points([r.info.run_dir for r in runs]) if runs else []
+    # a run with no episode yet (just started) has no point to draw
+    points = [p for p in (latency_points([r.info.run_dir for r in runs]) if runs else []) if p.trials]
     figure = _svg(latency_figure(points), w, "plots/latency.svg") if points else ""
     rows = [{"group": p.group, "execution": p.execution, "model": p.model, "rate": p.successes / p.trials
              if p.trials else None, "ci": p.interval, "trials": p.trials, "delta": p.delta, "p": p.p,
