@@ -22,9 +22,8 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -32,6 +31,7 @@ from gdbench.childproc import ChildProcess
 from gdbench.errors import BenchmarkWorkerError, FamilyError, InitStateError
 from gdbench.official import wire
 from gdbench.paths import REPO_DIR
+from gdbench.sim.contract import TaskEnv
 from gdbench.sim.gl import select_backend
 from gdbench.suites.official import OfficialTask
 from gdbench.suites.perturbations import check_family, perturbation_set
@@ -94,12 +94,11 @@ def benchmark_versions() -> dict[str, str]:
         proc.close()
 
 
-class OfficialLiberoEnv(gym.Env):
+class OfficialLiberoEnv(TaskEnv):
     """One official task's env (see the module docstring). ``init_states`` are the hashes of the
     task's init states as the suite's manifest records them; each trial's state is checked
     against its hash when it is restored."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
     noop_action = np.array(NOOP)
     view_cameras = CAMERAS
 
@@ -122,7 +121,7 @@ class OfficialLiberoEnv(gym.Env):
         self.init_states: np.ndarray | None = None
         self.cameras = tuple(cameras)
         self.privileged = privileged
-        self.render_mode = render_mode
+        self._set_render_mode(render_mode)
         self.image_size = int(image_size or task.image_size)
         self.max_episode_steps = task.settle_steps + task.max_steps
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float64)
@@ -272,33 +271,8 @@ class OfficialLiberoEnv(gym.Env):
         """How many frames each camera rendered since the trial started (for benchmarks and tests)."""
         return self._worker.call("render_counts")
 
-    @property
-    def steps(self) -> int:
-        return self._steps
-
-    def perturbation_detail(self) -> dict[str, dict[str, Any]]:
-        """Empty: no scene perturbation applies to the benchmark's own scenes."""
-        return {}
-
-    @property
-    def init_state_hash(self) -> str:
-        return self._init_hash
-
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        self.will_observe(self.cameras)
-        info = self.restore_trial(options)
-        return self.observe(), info
-
-    def step(self, action: np.ndarray):
-        self.will_observe(self.cameras)
-        reward, terminated, truncated, info = self.advance(action)
-        return self.observe(), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
+    # ------------------------------------------------------------------ gymnasium (TaskEnv's reset, step, render)
+    def _upright_frame(self) -> np.ndarray:
         # upright: the camera's picture (raw rows flipped; openpi's 180-degree rotation is its mirror image)
         return self.render_views(("agentview",))["agentview_image"][::-1].copy()
 
