@@ -51,7 +51,7 @@ def _outcomes(store: RunStore) -> dict[Key, bool]:
 
 def latency_points(paths: list[Path]) -> list[LatencyPoint]:
     """Every run under ``paths`` grouped by policy and suite, tasks and trials; a group without a run with
-    latency is left out (there is no curve to draw)."""
+    latency is left out (there is no curve to draw), and so is a run that has stored no episode yet."""
     groups: dict[tuple[str, ...], list[tuple[Latency, str, str, dict[Key, bool]]]] = defaultdict(list)
     for rdir in find_runs(paths):
         store = RunStore.open(rdir, repair=False)
@@ -60,7 +60,9 @@ def latency_points(paths: list[Path]) -> list[LatencyPoint]:
         # variant's runs apart)
         key = (cfg.suite, cfg.policy_card, json.dumps(cfg.policy_params, sort_keys=True, default=str),
                cfg.policy_identity, ",".join(cfg.tasks), str(cfg.trials), ",".join(cfg.perturbations))
-        groups[key].append((cfg.latency, store.run_id, cfg.policy, _outcomes(store)))
+        outcomes = _outcomes(store)
+        if outcomes:  # a run that has just started has no point yet
+            groups[key].append((cfg.latency, store.run_id, cfg.policy, outcomes))
     points: list[LatencyPoint] = []
     for key, runs in sorted(groups.items()):
         if not any(lat.active for lat, _, _, _ in runs):
