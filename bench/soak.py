@@ -4,9 +4,11 @@ equal to uninterrupted runs of the same trials.
 For ``--minutes`` (default 120) it runs, round after round, one ``gdbench run`` of each configuration below
 (procedural LIBERO-style in-process, the same against a served policy, Meta-World in-process, official
 LIBERO-Object in its own interpreter), each in a fresh results folder. While a run is going, at a moment drawn
-from the soak's seeded generator (within the length of the configuration's uninterrupted run), it SIGKILLs one of: the driver, one of its workers, the official benchmark's
-interpreter (official runs) or the policy server (served runs), restarts what it killed (a server on its port,
-a driver with ``--resume``) and goes on until the run is complete with no episode ending in an error. Every
+from the soak's seeded generator (within the length of the configuration's uninterrupted run, and never before
+the run has stored one more episode since the previous fault, so that a loaded machine still finishes its
+runs), it SIGKILLs one of: the driver, one of its workers, the official benchmark's interpreter (official
+runs) or the policy server (served runs), restarts what it killed (a server on its port, a driver with
+``--resume``) and goes on until the run is complete with no episode ending in an error. Every
 finished run is then compared with the uninterrupted reference run of its configuration (made first, once):
 the same episodes (task, trial), each once, with the same success, steps and final simulator state hash.
 
@@ -158,14 +160,19 @@ def faulted_run(cfg: Config, out: Path, workers: int, server: Server, rng: rando
     """One run of ``cfg`` under faults until it is complete; the number of resumes it took. ``span``: how long
     the uninterrupted run took, so that a fault falls inside a run, not after it."""
     resumes = 0
+    stored = 0  # episodes stored without an error when the last fault struck
     proc = subprocess.Popen(run_args(cfg, out, workers, server), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=_env(), cwd=REPO)
     while True:
         wait = rng.uniform(0.1, 0.9) * span  # the seeded moment of the next fault, within a run's length
         t0 = time.monotonic()
-        while proc.poll() is None and time.monotonic() - t0 < wait:
-            time.sleep(0.05)
+        # ... and not before the run has stored one more episode since the last fault: on a loaded machine an
+        # episode can outlast the draw, and faults that always strike first would never let a run finish
+        while proc.poll() is None and (time.monotonic() - t0 < wait
+                                       or time.monotonic() < deadline and valid_episodes(out) <= stored):
+            time.sleep(0.1)
         if proc.poll() is None and time.monotonic() < deadline:
+            stored = valid_episodes(out)
             kinds = ["driver"]
             kids = [p for p in children(proc.pid) if "python" in cmdline(p)
                     and not any(x in cmdline(p) for x in ("resource_tracker", "forkserver"))]
@@ -209,6 +216,24 @@ def faulted_run(cfg: Config, out: Path, workers: int, server: Server, rng: rando
         port = ("--policy-arg", f"port={server.port}") if cfg.served else ()
         proc = subprocess.Popen([*CLI, "run", "--resume", str(rdir), *port], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, env=_env(), cwd=REPO)
+
+
+def valid_episodes(out: Path) -> int:
+    """How many (task, trial) of the run under ``out`` have an episode stored without an error (0 before
+    the run exists)."""
+    rdir = run_dir_of(out)
+    path = rdir / "episodes.jsonl" if rdir is not None else None
+    if path is None or not path.is_file():
+        return 0
+    keys = set()
+    for line in path.read_text().splitlines():
+        try:
+            e = json.loads(line)
+        except ValueError:  # a line being written (or torn by a kill): not stored yet
+            continue
+        if e.get("error") is None:
+            keys.add((e["task"], e["trial"]))
+    return len(keys)
 
 
 def _planned(run_dir: Path) -> int:
