@@ -76,8 +76,8 @@ SHUT: Ladder[ShutStep] = Ladder(
 )
 
 
-def push_shut(hand: Hand, ph: Progress, pos: np.ndarray, handle: np.ndarray, u: np.ndarray, opened: float,
-              scene: Scene, goal: Goal) -> Step:
+def push_shut(scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, handle: np.ndarray,
+              u: np.ndarray, opened: float) -> Step:
     """Push a low drawer shut (too close to the table for the level handle grasp, whose fingers
     close vertically): the closed hand points down in front of the handle bar and pushes it along
     the slide until the drawer is shut (the bar must stand out further than anything above it)."""
@@ -189,7 +189,7 @@ class TableJoints:
         bottom = float(scene.priv[fixture][2]) + scene.objects[fixture]["bottom"]
         if spec["joint"] == "slide" and goal.pred == "Close" and handle[2] - bottom < 0.10:
             u = scene.rot(fixture) @ np.asarray(spec["axis"])
-            return push_shut(hand, ph, pos, handle, u, openness(spec, q), scene, goal)
+            return push_shut(scene, hand, ph, goal, pos, handle, u, openness(spec, q))
         c = JointStep(self, scene, hand, ph, goal, pos, rot)
         ph.steps += 1
         return JOINT.step(ph, c)
