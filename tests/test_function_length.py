@@ -42,4 +42,4 @@ def test_no_core_function_is_over_60_lines() -> None:
 def test_the_check_finds_a_long_function(tmp_path: Path) -> None:
     long = tmp_path / "long.py"
     long.write_text("def f():\n" + "    x = 1\n" * 59 + "\n\ndef g():\n" + "    x = 1\n" * 60)
-    assert long_functions([long]) == ["long.py:64 g (61 lines)"]
+    assert long_functions([long]) == ["long.py:63 g (61 lines)"]
