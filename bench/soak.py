@@ -4,9 +4,9 @@ equal to uninterrupted runs of the same trials.
 For ``--minutes`` (default 120) it runs, round after round, one ``gdbench run`` of each configuration below
 (procedural LIBERO-style in-process, the same against a served policy, Meta-World in-process, official
 LIBERO-Object in its own interpreter), each in a fresh results folder. While a run is going, at a moment drawn
-from the soak's seeded generator (within the length of the configuration's uninterrupted run, and never before
-the run has stored one more episode since the previous fault, so that a loaded machine still finishes its
-runs), it SIGKILLs one of: the driver, one of its workers, the official benchmark's interpreter (official
+from the soak's seeded generator (once the run has stored one or two more episodes since the previous fault,
+within one episode's length after that: the same pace on an idle and on a loaded machine, and every run
+finishes), it SIGKILLs one of: the driver, one of its workers, the official benchmark's interpreter (official
 runs) or the policy server (served runs), restarts what it killed (a server on its port, a driver with
 ``--resume``) and goes on until the run is complete with no episode ending in an error. Every
 finished run is then compared with the uninterrupted reference run of its configuration (made first, once):
@@ -156,21 +156,22 @@ def run_dir_of(out: Path) -> Path | None:
 
 
 def faulted_run(cfg: Config, out: Path, workers: int, server: Server, rng: random.Random, faults: Counter,
-                deadline: float, span: float) -> int:
-    """One run of ``cfg`` under faults until it is complete; the number of resumes it took. ``span``: how long
-    the uninterrupted run took, so that a fault falls inside a run, not after it."""
+                deadline: float, episode_s: float) -> int:
+    """One run of ``cfg`` under faults until it is complete; the number of resumes it took. A fault strikes
+    once the run has stored one or two more episodes (without an error) since the previous fault, at a seeded
+    moment within one episode's length after that (``episode_s``: the reference run's time per episode and
+    worker): faults come at the same pace on an idle and a loaded machine, and every run still finishes."""
     resumes = 0
     stored = 0  # episodes stored without an error when the last fault struck
     proc = subprocess.Popen(run_args(cfg, out, workers, server), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=_env(), cwd=REPO)
     while True:
-        wait = rng.uniform(0.1, 0.9) * span  # the seeded moment of the next fault, within a run's length
-        t0 = time.monotonic()
-        # ... and not before the run has stored one more episode since the last fault: on a loaded machine an
-        # episode can outlast the draw, and faults that always strike first would never let a run finish
-        while proc.poll() is None and (time.monotonic() - t0 < wait
-                                       or time.monotonic() < deadline and valid_episodes(out) <= stored):
+        more, delay = rng.randint(1, 2), rng.uniform(0.0, 1.0) * episode_s  # the seeded moment of the next fault
+        while proc.poll() is None and time.monotonic() < deadline and valid_episodes(out) < stored + more:
             time.sleep(0.1)
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < delay:
+            time.sleep(0.05)
         if proc.poll() is None and time.monotonic() < deadline:
             stored = valid_episodes(out)
             kinds = ["driver"]
@@ -279,7 +280,8 @@ def main() -> None:
             rounds += 1
             for cfg in chosen:
                 out = root / f"round{rounds:03d}" / cfg.name
-                resumes += faulted_run(cfg, out, args.workers, server, rng, faults, deadline, spans[cfg.name])
+                episode_s = spans[cfg.name] * args.workers / max(1, len(refs[cfg.name]))
+                resumes += faulted_run(cfg, out, args.workers, server, rng, faults, deadline, episode_s)
                 final, dupes = episodes(out)
                 bad = dupes + sum(final.get(k) != v for k, v in refs[cfg.name].items()) + len(set(final) -
                                                                                               set(refs[cfg.name]))
