@@ -153,16 +153,21 @@ def _perturbations(store: RunStore) -> tuple[str, ...]:
     return tuple(raw)
 
 
+def open_run(run_dir: Path) -> tuple[RunStore, list[EpisodeResult]]:
+    """A run's store (read-only, never repaired) and its episodes; a damaged run is a ReportError. A partial
+    last line (a run still being written, or killed) is skipped with a warning."""
+    try:
+        store = RunStore.open(run_dir, repair=False)
+        return store, store.load()
+    except StoreError as exc:
+        raise ReportError(str(exc)) from exc
+
+
 def load_runs(run_dirs: list[Path]) -> list[Run]:
-    """Read every run (read-only). A partial last line of a run (a run still being written, or
-    killed) is skipped with a warning."""
+    """Read every run (read-only; see :func:`open_run`)."""
     out = []
     for run_dir in run_dirs:
-        try:
-            store = RunStore.open(run_dir, repair=False)
-            results = store.load()
-        except StoreError as exc:
-            raise ReportError(str(exc)) from exc
+        store, results = open_run(run_dir)
         out.append(Run(run_info(store), results))
     return out
 

@@ -20,7 +20,6 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-from gdbench.errors import ReportError, StoreError
 from gdbench.protocol.results import EpisodeResult
 from gdbench.protocol.store import EPISODES_FILE, RUN_FILE, RunStore
 from gdbench.report.aggregate import Stats
@@ -34,7 +33,7 @@ from gdbench.report.benchmarks import (
     suite_order,
     suite_title,
 )
-from gdbench.report.load import Reference, Run, RunInfo, load_reference, row_labels, run_info
+from gdbench.report.load import Reference, Run, RunInfo, load_reference, open_run, row_labels, run_info
 
 Key = tuple[str, str, int]
 
@@ -210,11 +209,7 @@ def read_runs(run_dirs: list[Path]) -> list[SiteRun]:
     """Every run (read-only), with its row label, its site folder name and its files."""
     loaded: list[tuple[RunStore, RunInfo, list[EpisodeResult]]] = []
     for run_dir in run_dirs:
-        try:
-            store = RunStore.open(run_dir, repair=False)
-            results = store.load()
-        except StoreError as exc:
-            raise ReportError(str(exc)) from exc
+        store, results = open_run(run_dir)
         loaded.append((store, run_info(store), results))
     labels = row_labels([info for _, info, _ in loaded])
     out: list[SiteRun] = []
