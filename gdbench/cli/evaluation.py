@@ -14,7 +14,7 @@ from typing import Any
 import click
 
 from gdbench.cli.base import cli, positive
-from gdbench.cli.training import model_config, train_ablation_variant
+from gdbench.cli.training import DEFAULT_BATCH, model_config, train_ablation_variant
 from gdbench.errors import GdbenchError, SettingError, count
 from gdbench.paths import results_dir
 from gdbench.protocol.request import RESUME_KEEPS, EvalRequest, cli_options, flag_of, resume_conflicts
@@ -116,7 +116,7 @@ def _run_with_progress(prepared: Any) -> dict[str, int]:
     finally:
         signal.signal(signal.SIGTERM, previous)
         store.release()
-        record_provenance(store.run_dir)  # a native checkpoint's: what was evaluated, even when stopped
+        record_provenance(store.run_dir)  # a checkpoint trained here: what was evaluated, even when stopped
     bar.close()
     return counts
 
@@ -219,14 +219,19 @@ def repair(run_ref: str, out: str | None) -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Results root (default: results/).")
 @click.option("--report-only", is_flag=True, help="Only build the grid from the runs that exist.")
 @click.option("--train", "train_variants", is_flag=True,
-              help="Train every variant (and, with the spec's seeds, every seed) natively first (gdbench train on "
-                   "--data, the same steps; the variant's train kind, else its switches, picks the objective), then "
-                   "evaluate its checkpoint in-process.")
-@click.option("--data", "data_dir", type=click.Path(exists=True), help="With --train: the demos folder.")
+              help="Train every variant (and, with the spec's seeds, every seed) first on --data, the same steps "
+                   "and batch, then evaluate its checkpoint: natively (gdbench train; the variant's train kind, else "
+                   "its switches, picks the objective), or with lerobot-train for train = \"lerobot:act\" / "
+                   "\"lerobot:diffusion\" (through the lerobot card).")
+@click.option("--data", "data_dir", type=click.Path(exists=True),
+              help="With --train: the demos folder (gdbench demos; + gdbench sidecars for GaussianDream variants).")
 @click.option("--steps", type=int, default=3000, show_default=True, callback=positive,
               help="With --train: action-loss steps per variant, the same for all (Stage I comes on top).")
 @click.option("--threads", type=int, default=1, show_default=True, callback=positive,
               help="With --train: torch CPU threads.")
+@click.option("--batch", "train_batch", type=int, default=DEFAULT_BATCH, show_default=True, callback=positive,
+              help="With --train: samples per step, the same for every variant (native and lerobot-train), so "
+                   "equal steps are equal samples seen.")
 @click.option("--device", help="With --train: where to train (cpu, cuda, cuda:N, mps; default cpu); checked before "
               "anything runs.")
 @click.option("--set", "model_sets", multiple=True, metavar="FIELD=VALUE",
@@ -234,7 +239,8 @@ def repair(run_ref: str, out: str | None) -> None:
 @click.pass_context
 def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: tuple[str, ...], trials: int | None,
            workers: int | None, out: str | None, report_only: bool, train_variants: bool, data_dir: str | None,
-           steps: int, threads: int, model_sets: tuple[str, ...], device: str | None = None) -> None:
+           steps: int, threads: int, model_sets: tuple[str, ...], device: str | None = None,
+           train_batch: int = DEFAULT_BATCH) -> None:
     """Run (or resume) every variant of an ablation spec and print the grid as the paper does.
 
     With ``seeds = [...]`` in the spec each variant runs once per seed (trained per seed with --train):
@@ -259,7 +265,8 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
     model_cfg = None
     if training:
         if not data_dir:
-            raise click.BadParameter("--train needs --data DIR (demos from gdbench demos + gdbench sidecars)",
+            raise click.BadParameter("--train needs --data DIR (demos from gdbench demos, + gdbench sidecars for "
+                                     "GaussianDream variants)",
                                      param_hint="--data")
         from gdbench.cli.training import check_device
 
@@ -271,7 +278,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
             v = v0
             if training:
                 v = train_ablation_variant(spec.name, v0, Path(data_dir or "."), root, steps, threads, model_cfg,
-                                           device=device or "cpu", seed=seed)
+                                           device=device or "cpu", seed=seed, train_overrides={"batch": train_batch})
             for suite in spec.suites:
                 rdir = root / "runs" / spec.run_id(v.name, suite, seed)
                 if not report_only:
@@ -282,7 +289,7 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
         raise GdbenchError(f"no runs of ablation {spec.name!r} under {root / 'runs'}; run `gdbench ablate --spec "
                            f"{spec_name}` first")
     click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir(),
-                               provenance=native_provenance(run_dirs)).output, nl=False)
+                               provenance=trained_provenance(run_dirs)).output, nl=False)
 
 
 def _spec_path(spec_name: str) -> Path:
@@ -322,40 +329,38 @@ def _run_variant(ctx: click.Context, spec: Any, v: Any, seed: int | None, suite:
                    run_id=rdir.name, label=spec.label(v.name, seed), **v.settings)
 
 
-def _native_checkpoint(meta: dict[str, Any]) -> Path | None:
-    """The checkpoint a run of the gaussiandream-native card evaluated (None for any other run)."""
-    from gdbench.report.ablation import NATIVE_CARD
-
-    cfg = meta.get("config", {})
-    ckpt = (cfg.get("policy_params") or {}).get("checkpoint")
-    return Path(str(ckpt)) if ckpt and Path(str(cfg.get("policy_card", ""))).stem == NATIVE_CARD else None
-
-
-def _provenance_of(ckpt: Path) -> dict[str, Any] | None:
-    """The checkpoint's provenance (gdbench.models.gaussiandream.provenance), or None when it cannot be
-    read here (the module missing, the folder gone or not a checkpoint), with a warning."""
-    try:
-        from gdbench.models.gaussiandream.provenance import provenance
-    except ImportError:
-        click.echo(f"warning: no provenance for {ckpt}: gdbench.models.gaussiandream.provenance is not available",
-                   err=True)
-        return None
+def _provenance_of(card: str, ckpt: Path) -> dict[str, Any] | None:
+    """The provenance of a checkpoint trained here (a native one: gdbench.models.gaussiandream.provenance;
+    a LeRobot one: gdbench.policies.lerobot_train, of its training folder), or None when it cannot be read
+    here (the module missing, the folder gone or not a checkpoint), with a warning."""
     from gdbench.errors import GdbenchError
+    from gdbench.report.ablation import LEROBOT_CARD
 
     try:
-        return provenance(ckpt)
+        if card == LEROBOT_CARD:
+            from gdbench.policies.lerobot_train import provenance, training_of
+
+            training = training_of(ckpt)  # None: a LeRobot checkpoint from elsewhere, no record to read
+            return provenance(training) if training is not None else None
+        from gdbench.models.gaussiandream.provenance import provenance as native
+
+        return native(ckpt)
+    except ImportError as e:
+        click.echo(f"warning: no provenance for {ckpt}: {e}", err=True)
     except (GdbenchError, OSError, ValueError) as e:
         click.echo(f"warning: no provenance for {ckpt}: {e}", err=True)
-        return None
+    return None
 
 
 def record_provenance(rdir: Path) -> None:
-    """Record in a native run's ``run.json`` (``provenance``) the provenance of the checkpoint it evaluated:
-    its hash, the code and data that trained it, its budget and final losses (the per-step history stays
-    in the checkpoint's checkpoint.json). Under the run's writer lock; a run another process is writing,
+    """Record in the ``run.json`` (``provenance``) of a run of a checkpoint trained here (natively, or by
+    lerobot-train through ``gdbench ablate --train``) the provenance of the checkpoint it evaluated: its
+    hash, the code and data that trained it, its budget and final losses (the per-step history stays
+    with the checkpoint). Under the run's writer lock; a run another process is writing,
     or any other run, is left alone."""
     from gdbench.errors import RunLockedError, StoreError
     from gdbench.protocol.store import RUN_FILE, RunStore, atomic_write_text
+    from gdbench.report.ablation import trained_checkpoint
 
     if not (rdir / RUN_FILE).is_file():
         return
@@ -367,8 +372,8 @@ def record_provenance(rdir: Path) -> None:
         click.echo(f"warning: cannot record provenance in {rdir}: {e}", err=True)
         return
     try:
-        ckpt = _native_checkpoint(store.meta)
-        prov = _provenance_of(ckpt) if ckpt is not None else None
+        trained = trained_checkpoint(store.meta)
+        prov = _provenance_of(trained[0], Path(trained[1])) if trained is not None else None
         record = None if prov is None else {k: v for k, v in prov.items() if k != "history"}  # curves: in the checkpoint
         if record is not None and store.meta.get("provenance") != record:
             store.meta["provenance"] = record
@@ -377,20 +382,21 @@ def record_provenance(rdir: Path) -> None:
         store.release()
 
 
-def native_provenance(run_dirs: list[Path]) -> dict[str, dict[str, Any]]:
-    """Per checkpoint path, the provenance of the checkpoint each native run evaluated, read now: for runs
-    whose run.json does not record it (made before ablate recorded it, or by ``gdbench run``), and for the
-    loss curves (run.json holds none)."""
+def trained_provenance(run_dirs: list[Path]) -> dict[str, dict[str, Any]]:
+    """Per checkpoint path, the provenance of the checkpoint each run of a trained card evaluated, read
+    now: for runs whose run.json does not record it (made before ablate recorded it, or by ``gdbench
+    run``), and for the loss curves (run.json holds none)."""
     from gdbench.protocol.store import RunStore
+    from gdbench.report.ablation import trained_checkpoint
 
     out: dict[str, dict[str, Any]] = {}
     for rdir in run_dirs:
-        ckpt = _native_checkpoint(RunStore.open(rdir, repair=False).meta)
-        if ckpt is None or str(ckpt) in out:
+        trained = trained_checkpoint(RunStore.open(rdir, repair=False).meta)
+        if trained is None or trained[1] in out:
             continue
-        prov = _provenance_of(ckpt)
+        prov = _provenance_of(trained[0], Path(trained[1]))
         if prov is not None:
-            out[str(ckpt)] = prov
+            out[trained[1]] = prov
     return out
 
 

@@ -13,6 +13,10 @@ import click
 
 from gdbench.cli.base import cli, positive
 
+# samples a training step sees, for every variant of a grid alike: the native trainer's TrainConfig.batch
+# (its CPU recipe), and so lerobot-train's --batch_size (tests/test_ablate_lerobot.py checks they agree)
+DEFAULT_BATCH = 32
+
 
 @cli.command()
 @click.option("--suite", "suite_name", required=True, help="Suite whose tasks to demonstrate.")
@@ -278,20 +282,25 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
     recipe: ``frame_stride``, ``batch``, ``lr``, ``warmup``, ...); a checkpoint trained with another
     configuration is refused rather than resumed or reused."""
     from gdbench.errors import require_extra
+    from gdbench.policies.lerobot_train import recipe_of
 
     require_extra("gdbench ablate --train", "torch", "safetensors")
+    device = check_device(device)
+    run_seed = int(seed if seed is not None else v.seed)
+    ckpt = root / "checkpoints" / spec / v.name
+    if seed is not None:
+        ckpt = ckpt / f"seed-{run_seed}"
+    recipe = recipe_of(v.train)
+    if recipe is not None:
+        batch = int((train_overrides or {}).get("batch") or DEFAULT_BATCH)
+        return _train_lerobot_variant(spec, v, recipe, data_dir, root, ckpt, steps, batch, run_seed, threads, device)
     import torch
     from tqdm import tqdm
 
     from gdbench.models.gaussiandream.train import VARIANTS
     from gdbench.models.gaussiandream.train import train as run_training
 
-    device = check_device(device)
     torch.set_num_threads(threads)
-    run_seed = int(seed if seed is not None else v.seed)
-    ckpt = root / "checkpoints" / spec / v.name
-    if seed is not None:
-        ckpt = ckpt / f"seed-{run_seed}"
     name, cfg = _variant_train_config(spec, v, steps, run_seed, dict(train_overrides or {}))
     done = _steps_done(ckpt, cfg, v.name)
     if done < cfg.total_steps:
@@ -303,6 +312,50 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
                      device=device, code_commit=_code_commit())
         bar.close()
     return dataclasses.replace(v, policy="gaussiandream-native", args={"checkpoint": str(ckpt)})
+
+
+def _train_lerobot_variant(spec: str, v: Any, recipe: str, data_dir: Path, root: Path, ckpt: Path, steps: int,
+                           batch: int, seed: int, threads: int, device: str) -> Any:
+    """A LeRobot baseline (``train = "lerobot:<recipe>"``): the demos exported once to a LeRobot dataset
+    (``<root>/datasets/<spec>/<digest of the demo files>``), ``lerobot-train`` on it for ``steps`` at
+    ``batch`` (the native variants' budget), then the variant runs the checkpoint through the lerobot card."""
+    from gdbench.policies.lerobot_train import LeRobotTraining, steps_done, train_lerobot
+
+    dataset, data = _lerobot_dataset(spec, data_dir, root)
+    training = LeRobotTraining(recipe, steps=steps, batch=batch, seed=seed, device=device, threads=threads)
+    if steps_done(ckpt) < steps:
+        click.echo(f"== {spec}: training variant {v.name} (LeRobot {recipe} by lerobot-train; seed {seed}, {steps} "
+                   f"steps x batch {batch}, {device}) -> {ckpt}")
+    folder = train_lerobot(training, dataset, ckpt.resolve(), data, code_commit=_code_commit(), echo=click.echo)
+    return dataclasses.replace(v, policy="lerobot", args={**v.args, "path": str(folder)})
+
+
+def _lerobot_dataset(spec: str, data_dir: Path, root: Path) -> tuple[Path, list[dict[str, Any]]]:
+    """The LeRobot export of the demo files under ``data_dir`` (made once, reused while they are the same
+    files) and the files' records (hash, demos, who recorded them) for the provenance."""
+    import hashlib
+    import shutil
+
+    from gdbench.demos.lerobot import demo_file_info, demo_files, export_lerobot
+    from gdbench.models.gaussiandream.provenance import demo_file_record
+
+    files = demo_files([data_dir])
+    if not files:
+        from gdbench.errors import DataError
+
+        raise DataError(f"no demo files (*.hdf5) under {data_dir}; record some with `gdbench demos`")
+    data = [demo_file_record(f, int(demo_file_info(f)["demos"]), with_sidecars=False) for f in files]
+    digest = hashlib.sha256("\n".join(d["sha256"] for d in data).encode()).hexdigest()[:12]
+    dataset = (root / "datasets" / spec / digest).resolve()
+    if not dataset.is_dir():
+        part = dataset.with_name(dataset.name + ".part")
+        if part.exists():
+            shutil.rmtree(part)  # an export cut short
+        part.parent.mkdir(parents=True, exist_ok=True)
+        click.echo(f"== {spec}: exporting {len(files)} demo file(s) to a LeRobot dataset -> {dataset}")
+        export_lerobot(files, part)
+        part.rename(dataset)
+    return dataset, data
 
 
 def _variant_train_config(spec: str, v: Any, steps: int, seed: int, overrides: dict[str, Any]) -> tuple[str, Any]:

@@ -60,7 +60,11 @@ from gdbench.report.stats import (
 # what ``gdbench ablate --train`` trains (gdbench.models.gaussiandream.train's variants): base = the policy
 # without Z (the paper's pi0.5 row), z = Z tokens without an auxiliary loss, A-D = the paper's partial
 # objectives, full = the whole objective, blind = state and language only (the floor)
-TRAIN_KINDS = ("base", "z", "A", "B", "C", "D", "full", "blind")
+NATIVE_TRAIN_KINDS = ("base", "z", "A", "B", "C", "D", "full", "blind")
+# LeRobot baselines trained by lerobot-train (gdbench.policies.lerobot_train.RECIPES), evaluated through the
+# lerobot card
+LEROBOT_TRAIN_KINDS = ("lerobot:act", "lerobot:diffusion")
+TRAIN_KINDS = (*NATIVE_TRAIN_KINDS, *LEROBOT_TRAIN_KINDS)
 ALPHA = 0.05  # two-sided family-wise level of the paired tests (Holm)
 POWER = 0.8  # the power the minimum detectable effect is computed for
 AVERAGE = "Average"  # the scope of the mean over every suite (the grid's Average row)
@@ -206,7 +210,8 @@ def load_spec(path: Path, settings: tuple[str, ...] = ()) -> AblationSpec:
         if "train" in v and (not isinstance(train, str) or train not in TRAIN_KINDS):
             shown = f"{train!r}{did_you_mean(train, TRAIN_KINDS) if isinstance(train, str) else ''}"
             raise err(f"unknown training variant {shown}; valid: {', '.join(TRAIN_KINDS)} (base: no Z; z: Z without "
-                      f"an auxiliary loss; A-D: the paper's partial objectives; full; blind: state and language only)",
+                      f"an auxiliary loss; A-D: the paper's partial objectives; full; blind: state and language only; "
+                      f"lerobot:act, lerobot:diffusion: LeRobot's ACT and Diffusion Policy by lerobot-train)",
                       f"{where}.train")
         seed = v.get("seed", 0)
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
@@ -449,12 +454,24 @@ def grid(spec: AblationSpec, episodes: list[RunEpisode], reference_dir: Path | N
 # ----------------------------------------------------------------------------- provenance of trained variants
 
 NATIVE_CARD = "gaussiandream-native"
+LEROBOT_CARD = "lerobot"
+# the cards whose runs evaluate a checkpoint trained here, and the parameter naming it
+TRAINED_CARDS = {NATIVE_CARD: "checkpoint", LEROBOT_CARD: "path"}
+
+
+def trained_checkpoint(meta: dict[str, Any]) -> tuple[str, str] | None:
+    """The (card, checkpoint path) a run of a trained card evaluated (None for any other run)."""
+    cfg = meta.get("config", {})
+    card = Path(str(cfg.get("policy_card", ""))).stem
+    ckpt = (cfg.get("policy_params") or {}).get(TRAINED_CARDS.get(card, ""))
+    return (card, str(ckpt)) if card in TRAINED_CARDS and ckpt else None
 
 
 @dataclass(frozen=True)
 class TrainedRun:
-    """One natively trained variant x seed: its checkpoint and what trained it (the provenance dict of
-    ``gdbench.models.gaussiandream.provenance``: ``checkpoint``, ``checkpoint_sha256``, ``code_commit``,
+    """One variant x seed trained here (natively, or by lerobot-train): its checkpoint and what trained it
+    (the provenance dict of ``gdbench.models.gaussiandream.provenance`` or of
+    ``gdbench.policies.lerobot_train``: ``checkpoint``, ``checkpoint_sha256``, ``code_commit``,
     ``data``, ``final_losses``, ``history``, ...; values may be ``"unknown"``; ``{}`` when none was recorded)."""
 
     variant: str
@@ -497,8 +514,9 @@ def run_metas(run_dirs: list[Path]) -> list[tuple[Path, dict[str, Any]]]:
 
 def trained_runs(spec: AblationSpec, runs: list[tuple[Path, dict[str, Any]]],
                  given: dict[str, dict[str, Any]] | None = None) -> list[TrainedRun]:
-    """The natively trained variant x seeds among ``runs`` (each run's directory and its ``run.json``):
-    runs of the ``gaussiandream-native`` card with a ``checkpoint`` parameter, one entry per checkpoint
+    """The trained variant x seeds among ``runs`` (each run's directory and its ``run.json``): runs of the
+    ``gaussiandream-native`` card with a ``checkpoint`` parameter or of the ``lerobot`` card with a ``path``
+    (:data:`TRAINED_CARDS`), one entry per checkpoint
     (its suites share it), in the spec's variant and seed order.
 
     The provenance is the one recorded in ``run.json`` (``provenance``: what was evaluated), else the
@@ -510,11 +528,11 @@ def trained_runs(spec: AblationSpec, runs: list[tuple[Path, dict[str, Any]]],
     order = {key: i for i, key in enumerate(labels.values())}
     found: dict[tuple[str, int | None], TrainedRun] = {}
     for _, meta in runs:
-        cfg = meta.get("config", {})
-        ckpt = (cfg.get("policy_params") or {}).get("checkpoint")
-        key = labels.get(str(cfg.get("policy", "")))
-        if key is None or not ckpt or Path(str(cfg.get("policy_card", ""))).stem != NATIVE_CARD:
+        trained = trained_checkpoint(meta)
+        key = labels.get(str(meta.get("config", {}).get("policy", "")))
+        if key is None or trained is None:
             continue
+        ckpt = trained[1]
         recorded, fresh = meta.get("provenance") or {}, (given or {}).get(str(ckpt)) or {}
         prov, changed = dict(recorded or fresh), False
         if recorded and fresh:

@@ -529,8 +529,8 @@ def _noise(data: Any) -> str:
     return "; ".join(dict.fromkeys(_number(d.get("action_noise", "unknown"), "g") for d in data if isinstance(d, dict)))
 
 
-PROVENANCE_COLUMNS = ["seed", "checkpoint_sha256", "code_commit", "data", "demos", "recorded_by", "action_noise",
-                      "action_steps", "stage1_steps", "wall_time_s", "device", "eval_weights", "final_losses",
+PROVENANCE_COLUMNS = ["seed", "trained_as", "checkpoint_sha256", "code_commit", "data", "demos", "recorded_by",
+                      "action_noise", "action_steps", "samples", "stage1_steps", "wall_time_s", "device", "eval_weights", "final_losses",
                       "checkpoint"]
 
 
@@ -547,10 +547,10 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
         data = t.get("data")
         demos = sum(int(d.get("demos", 0)) for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int)) \
             if isinstance(data, list) else "unknown"
-        cells = ["-" if t.seed is None else str(t.seed), _short(t.get("checkpoint_sha256")),
+        cells = ["-" if t.seed is None else str(t.seed), str(t.get("variant")), _short(t.get("checkpoint_sha256")),
                  _short(t.get("code_commit")),
                  f"{data_digest(data)} ({len(data)} files)" if isinstance(data, list) else "unknown", str(demos),
-                 _recorded_by(data), _noise(data), _number(t.get("action_steps"), "d"),
+                 _recorded_by(data), _noise(data), _number(t.get("action_steps"), "d"), _number(t.get("samples"), "d"),
                  _number(t.get("stage1_steps"), "d"), _number(t.get("wall_time_s"), ".1f"), str(t.get("device")),
                  str(t.get("eval_weights")), _losses(t.get("final_losses")), t.checkpoint]
         rows.append(Row(t.variant, [Cell(text=c) for c in cells]))
@@ -574,10 +574,15 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
             return repr(sorted((k, v) for k, v in value.items() if k not in ("use_prefix", "use_images")))  # blind no images
         return repr(value)
 
-    for key, what in (("action_steps", "action-loss steps (unequal budgets)"), ("data", "training demos"),
-                      ("eval_weights", "evaluation weights"), ("code_commit", "code commits"),
-                      ("model_config", "model sizes"), ("device", "devices")):
-        values = {compared(t, key) for t in trained if t.provenance}
+    native = [t for t in trained if t.provenance and not str(t.get("variant")).startswith("lerobot:")]
+    for key, what, among in (("action_steps", "action-loss steps (unequal budgets)", trained),
+                             ("samples", "samples seen (steps x batch: unequal budgets)", trained),
+                             ("data", "training demos", trained), ("code_commit", "code commits", trained),
+                             ("device", "devices", trained),
+                             # a LeRobot policy has its own model and weights by definition: compared among
+                             # the native variants only
+                             ("eval_weights", "evaluation weights", native), ("model_config", "model sizes", native)):
+        values = {compared(t, key) for t in among if t.provenance}
         if len(values) > 1:
             notes.append(f"the variants differ in {what}: compare them with care")
     return Table("provenance", "Provenance of the trained checkpoints", "variant", PROVENANCE_COLUMNS, rows, notes,

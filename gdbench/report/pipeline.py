@@ -187,7 +187,8 @@ def ablation_report(spec: AblationSpec, run_dirs: list[Path], out_dir: Path, ref
 def provenance_json(trained: list[TrainedRun]) -> list[dict[str, Any]]:
     """Each trained variant x seed's provenance without its loss history (``losses.csv`` holds that)."""
     return [{"variant": t.variant, "seed": t.seed, "checkpoint": t.checkpoint,
-             **{k: v for k, v in t.provenance.items() if k != "history"}} for t in trained]
+             **{k: v for k, v in t.provenance.items() if k not in ("history", "variant")},
+             "trained_as": t.get("variant")} for t in trained]
 
 
 LOSS_COLUMNS = ("step", "loss", "action", "gd", "lr")

@@ -433,8 +433,9 @@ def stub_ablate(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> dict[str, li
         return device
 
     def train(spec: str, v: Any, data_dir: Path, root: Path, steps: int, threads: int, model_cfg: Any,
-              device: str = "cpu", seed: int | None = None) -> Any:
+              device: str = "cpu", seed: int | None = None, train_overrides: dict[str, Any] | None = None) -> Any:
         calls["train"].append((v.name, seed, device, steps))
+        assert train_overrides == {"batch": 32}  # --batch's default: every variant alike
         ckpt = root / "checkpoints" / spec / v.name / f"seed-{seed}"
         if not ckpt.exists():
             checkpoint(ckpt, seed or 0)

@@ -113,6 +113,12 @@ def final_losses(history: list[dict[str, float]], window: int = FINAL_WINDOW) ->
     return out
 
 
+def _samples(steps: Any, batch: Any) -> Any:
+    """Action-loss samples seen (steps x batch; Stage I's samples come on top), the budget a grid holds
+    equal across policies."""
+    return int(steps) * int(batch) if isinstance(steps, int) and isinstance(batch, int) else UNKNOWN
+
+
 def provenance(ckpt: Path) -> dict[str, Any]:
     """A checkpoint's provenance (keys as this module's docstring lists them; ``"unknown"`` where the
     checkpoint predates the record)."""
@@ -131,6 +137,8 @@ def provenance(ckpt: Path) -> dict[str, Any]:
         "action_steps": meta.get("action_steps", UNKNOWN),
         "stage1_steps": meta.get("stage1_steps", UNKNOWN),
         "steps": meta.get("step", UNKNOWN),
+        "batch": train.get("batch", UNKNOWN),
+        "samples": _samples(meta.get("action_steps"), train.get("batch")),
         "wall_time_s": meta.get("wall_time_s", UNKNOWN),
         "data_load_s": meta.get("data_load_s", UNKNOWN),
         "device": meta.get("device", UNKNOWN),
