@@ -67,10 +67,13 @@ class Aggregates:
     notes: list[str] = field(default_factory=list)
     # a row label told apart from others of its run label -> the note saying which runs each of them holds
     label_notes: dict[str, str] = field(default_factory=dict)
+    # a row label of checkpoints trained here -> the note saying how (trainer, budget, wall time, device)
+    trained_notes: dict[str, str] = field(default_factory=dict)
 
     def notes_for(self, policies: list[str]) -> list[str]:
-        """The label notes of a table showing ``policies`` (each once)."""
-        return list(dict.fromkeys(self.label_notes[p] for p in policies if p in self.label_notes))
+        """The label notes and trained-here notes of a table showing ``policies`` (each once)."""
+        return list(dict.fromkeys([*(self.label_notes[p] for p in policies if p in self.label_notes),
+                                   *(self.trained_notes[p] for p in policies if p in self.trained_notes)]))
 
     @property
     def has_average(self) -> bool:
@@ -122,7 +125,12 @@ def aggregate(episodes: list[RunEpisode]) -> Aggregates:
         if len(vs) > 1:
             notes.append(f"suite '{suite}' mixes versions {', '.join(sorted(vs))}; results are pooled")
 
-    agg = Aggregates(notes=notes, label_notes=label_notes)
+    trained: dict[str, list[str]] = defaultdict(list)  # row label -> how each of its checkpoints was trained
+    for ep in episodes:
+        if ep.trained and ep.trained not in trained[ep.policy]:
+            trained[ep.policy].append(ep.trained)
+    agg = Aggregates(notes=notes, label_notes=label_notes,
+                     trained_notes={p: f"{p}: " + "; ".join(ts) for p, ts in trained.items() if ts})
     by_suite: dict[tuple[str, str], list[Stats]] = defaultdict(list)
     for (policy, suite, task), results in sorted(groups.items()):
         stats = Stats(

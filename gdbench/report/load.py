@@ -25,6 +25,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from gdbench.errors import ReportError, StoreError
 from gdbench.fingerprint import served_fingerprint
@@ -50,6 +51,8 @@ class RunInfo:
     perturbations: tuple[str, ...] = ()
     # a served policy whose server named nothing it serves: its numbers cannot be tied to a checkpoint
     unverifiable: bool = False
+    # a checkpoint trained here (gdbench ablate --train): what trained it and its budget ("" otherwise)
+    trained: str = ""
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,7 @@ class RunEpisode:
     run_dir: Path
     created: float  # POSIX time of the run
     run_label: str = ""  # the run's own label when ``policy`` adds what tells it apart ("": the same)
+    trained: str = ""  # RunInfo.trained of its run
 
 
 # ----------------------------------------------------------------------------- finding runs
@@ -141,7 +145,32 @@ def run_info(store: RunStore) -> RunInfo:
     server = cfg.policy_server
     unverifiable = bool(server.get("url")) and not served_fingerprint(server.get("metadata") or {})
     return RunInfo(store.run_id, store.run_dir, _run_time(store), cfg.policy or None, cfg.suite, cfg.protocol,
-                   policy_distinctions(cfg), perturbations, unverifiable)
+                   policy_distinctions(cfg), perturbations, unverifiable, trained_here(store.meta.get("provenance")))
+
+
+def trained_here(prov: Any) -> str:
+    """What a run's ``provenance`` (recorded by ``gdbench ablate --train`` for a checkpoint it trained)
+    says of how the checkpoint was made, for a table's note: who trained it, the budget, the wall time
+    and device, the data digest; "" for a run of a checkpoint not trained here."""
+    if not isinstance(prov, dict) or not prov:
+        return ""
+    kind = str(prov.get("variant", "unknown"))
+    how = f"LeRobot's lerobot-train ({kind})" if kind.startswith("lerobot:") else f"gdbench's native trainer ({kind})"
+    steps, batch, samples = prov.get("action_steps"), prov.get("batch"), prov.get("samples")
+    budget = f"{steps:,} steps" if isinstance(steps, int) else "unknown steps"
+    if isinstance(batch, int) and isinstance(samples, int):
+        budget += f" x batch {batch} ({samples:,} samples)"
+    stage1 = prov.get("stage1_steps")
+    if isinstance(stage1, int) and stage1:
+        budget += f" + {stage1:,} Stage I steps"
+    wall = prov.get("wall_time_s")
+    cost = f"{wall / 3600:.1f} h" if isinstance(wall, int | float) and wall >= 360 else (
+        f"{wall:.0f} s" if isinstance(wall, int | float) else "unknown time")
+    data = prov.get("data")
+    demos = sum(d.get("demos", 0) for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int)) \
+        if isinstance(data, list) else 0
+    return (f"trained here by {how}: {budget}, {cost} on {prov.get('device', 'unknown')}"
+            + (f", {demos} demos" if demos else "") + f", seed {prov.get('seed', 'unknown')}")
 
 
 def _perturbations(store: RunStore) -> tuple[str, ...]:
@@ -206,7 +235,7 @@ def episodes_of(runs: list[Run]) -> list[RunEpisode]:
         i = run.info
         row = rows.get(i.run_dir)
         out += [RunEpisode(r, row or i.policy or r.policy, i.run_id, i.run_dir, i.created,
-                           (i.policy or r.policy) if row else "") for r in run.results]
+                           (i.policy or r.policy) if row else "", i.trained) for r in run.results]
     return out
 
 
