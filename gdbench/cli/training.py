@@ -14,7 +14,7 @@ import click
 from gdbench.cli.base import cli, positive
 
 # samples a training step sees, for every variant of a grid alike: the native trainer's TrainConfig.batch
-# (its CPU recipe), and so lerobot-train's --batch_size (tests/test_ablate_lerobot.py checks they agree)
+# (its CPU recipe), and so lerobot-train's --batch_size (tests/lerobot/test_ablate_lerobot.py checks they agree)
 DEFAULT_BATCH = 32
 
 
@@ -270,17 +270,19 @@ def train_ablation_variant(spec: str, v: Any, data_dir: Path, root: Path, steps:
                            model_cfg: Any, device: str = "cpu", seed: int | None = None,
                            train_overrides: dict[str, Any] | None = None) -> Any:
     """Train (or resume, or reuse a finished) checkpoint of one ablation variant; the variant then
-    runs that checkpoint through the gaussiandream-native card.
+    runs that checkpoint through the gaussiandream-native card (through the lerobot card for a
+    ``train = "lerobot:<recipe>"`` variant, trained by lerobot-train: :func:`_train_lerobot_variant`).
 
     The training variant is the ablation variant's ``train`` field when it has one (base, z, A-D,
-    full, blind), else the one its ``on`` switches name (none: ``base``, the policy without Z).
+    full, blind, lerobot:act, lerobot:diffusion), else the one its ``on`` switches name (none:
+    ``base``, the policy without Z).
     ``seed`` (default the variant's): passed explicitly, the checkpoint is
     ``<root>/checkpoints/<spec>/<variant>/seed-<seed>`` (one per training seed), else
     ``<root>/checkpoints/<spec>/<variant>``. ``steps`` are action-loss steps, equal for every
     variant. ``device``: checked by :func:`check_device`. ``train_overrides``: other
     :class:`~gdbench.models.gaussiandream.train.TrainConfig` fields for every variant alike (the
-    recipe: ``frame_stride``, ``batch``, ``lr``, ``warmup``, ...); a checkpoint trained with another
-    configuration is refused rather than resumed or reused."""
+    recipe: ``frame_stride``, ``batch``, ``lr``, ``warmup``, ...; a LeRobot variant reads ``batch``
+    alone); a checkpoint trained with another configuration is refused rather than resumed or reused."""
     from gdbench.errors import require_extra
     from gdbench.policies.lerobot_train import recipe_of
 
