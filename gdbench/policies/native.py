@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from gdbench.models.gaussiandream.config import GDConfig
+from gdbench.models.gaussiandream.data import resize_frames
 from gdbench.models.gaussiandream.policy import GaussianDreamPolicyNet, tokenize
 from gdbench.models.gaussiandream.provenance import read_meta
 from gdbench.policies.base import Requirements, TaskInfo
@@ -76,8 +77,11 @@ class NativeGaussianDream:
         self.s_std = torch.tensor(norm["state_std"], dtype=torch.float32)
         if not 1 <= replan_every <= self.cfg.chunk:
             raise ValueError(f"replan_every must be in 1..{self.cfg.chunk} (the chunk), got {replan_every}")
+        # frames as the demos held them (a suite's own size, e.g. the official 256), resized to the model's
+        # image_size by the loader's own resize (gdbench.models.gaussiandream.data.resize_frames)
+        self.input_size = int(meta.get("input_size") or self.cfg.image_size)
         blind = not self.cfg.use_images  # the blind floor asks for no camera (nothing is rendered for it)
-        self.requirements = Requirements(cameras=() if blind else CAMERAS, image_size=self.cfg.image_size,
+        self.requirements = Requirements(cameras=() if blind else CAMERAS, image_size=self.input_size,
                                          history=(0,) if blind else self.cfg.history, convention="gdbench",
                                          replan_every=int(replan_every))
         self.generator = torch.Generator().manual_seed(seed)
@@ -107,10 +111,10 @@ class NativeGaussianDream:
             agent, hand = np.asarray(o["agentview_image"]), np.asarray(o["robot0_eye_in_hand_image"])
             if agent.ndim == 3:
                 agent = agent[None]
-            if agent.shape[0] != t or agent.shape[1] != self.cfg.image_size:
-                raise ValueError(f"expected the agent view as {t} frames of {self.cfg.image_size} px, got {agent.shape}")
-            frames.append(img(agent))
-            wrist.append(img(hand[-1] if hand.ndim == 4 else hand))
+            if agent.shape[0] != t or agent.shape[1] != self.input_size:
+                raise ValueError(f"expected the agent view as {t} frames of {self.input_size} px, got {agent.shape}")
+            frames.append(img(resize_frames(agent, self.cfg.image_size)))
+            wrist.append(img(resize_frames(hand[-1] if hand.ndim == 4 else hand, self.cfg.image_size)))
         return torch.stack(frames), torch.stack(wrist), state, prompt
 
     @torch.no_grad()

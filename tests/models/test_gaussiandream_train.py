@@ -101,6 +101,33 @@ def test_training_inputs_are_the_inference_observations(demos: Path) -> None:
         assert obs["instruction"] == s["prompt"]
 
 
+def test_demos_recorded_larger_are_resized_alike_in_training_and_inference(demos: Path, tmp_path: Path) -> None:
+    """A model smaller than the demos' frames (an official suite's 256 px into a 96 px model): the loader
+    resizes the frames once, the checkpoint records their size, the policy asks the suite for that size
+    and resizes what it gets the same way, so its input is the training input, pixel for pixel."""
+    small = replace(TINY, image_size=16)
+    train(demos, tmp_path / "ck", small, replace(FAST, steps=2, stage1_fraction=0.0))
+    assert json.loads((tmp_path / "ck" / "checkpoint.json").read_text())["input_size"] == 32
+    policy = NativeGaussianDream(str(tmp_path / "ck"))
+    assert policy.requirements.image_size == 32  # the suite renders what the demos held
+    big, little = (DemoData(demos, size, TINY.map_size, 8, with_targets=False) for size in (32, 16))
+    rng = np.random.default_rng(0)
+    for t in (0, 7, 20):
+        s32 = big.sample(big.demos[0], t, TINY.chunk, TINY.history, TINY.horizons, rng)
+        s16 = little.sample(little.demos[0], t, TINY.chunk, TINY.history, TINY.horizons, rng)
+        assert s16["frames"].shape[1:] == (16, 16, 3)
+        obs = {"agentview_image": s32["frames"], "robot0_eye_in_hand_image": s32["wrist"], "state": s32["state"],
+               "instruction": s32["prompt"]}
+        frames, wrist, _, _ = policy._inputs([obs])
+        expect = torch.from_numpy(np.ascontiguousarray(s16["frames"])).movedim(-1, -3).float() / 255.0
+        assert torch.equal(frames[0], expect)
+        assert torch.equal(wrist[0], torch.from_numpy(np.ascontiguousarray(s16["wrist"])).movedim(-1, -3).float() / 255.0)
+    with pytest.raises(ValueError, match="expected the agent view as 3 frames of 32 px"):
+        policy._inputs([{**obs, "agentview_image": s16["frames"]}])  # frames of another size are refused
+    with pytest.raises(Exception, match="resized down from the demos' frames, never up"):
+        DemoData(demos, 48, TINY.map_size, 8, with_targets=False)
+
+
 def test_chained_scene_flow_on_a_known_motion() -> None:
     """A plane at 1 m moving 1 pixel right per step: the 3-step flow is 3 pixels of motion at 1 m."""
     m, t = 16, 5

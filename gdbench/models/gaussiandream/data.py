@@ -3,14 +3,16 @@
 A sample is one step ``t`` of one demo:
 
 - **policy inputs**, exactly as the episode runner hands them to the native policy at a query
-  step ``t`` (``gdbench`` convention, robosuite's raw orientation, the demo's render size): the
-  agent view at ``t - 10, t - 5, t`` (clamped to the first frame, as the runner pads), the wrist
-  view at ``t``, the 8-D state, the instruction; and the action chunk ``t .. t + chunk - 1``
+  step ``t`` (``gdbench`` convention, robosuite's raw orientation, the demo's render size, resized
+  to the model's ``image_size`` by :func:`resize_frames` when the demos were recorded larger, e.g.
+  at an official suite's 256 px: the checkpoint records that size, and the native policy asks the
+  suite for it and resizes the same way): the agent view at ``t - 10, t - 5, t`` (clamped to the
+  first frame, as the runner pads), the wrist view at ``t``, the 8-D state, the instruction; and the action chunk ``t .. t + chunk - 1``
   (the last action repeated past the end). The actions are the file's ``actions``: the executed
   ones, or with ``gdbench demos --noise`` the expert's clean labels (DART), never
   ``executed_actions``;
-- **Gaussian targets** for the agent view (whose camera is static), flipped to the upright image
-  the intrinsics describe: the current frame and depth at the render size, the depth at the
+- **Gaussian targets** for the agent view (whose camera is static), from the frames as recorded,
+  flipped to the upright image the intrinsics describe: the current frame and depth at the render size, the depth at the
   decoder's map size, and for each horizon ``D`` the future frame and depth and the pseudo scene
   flow ``t -> t + D`` with its validity mask. The ``D``-step flow chains the sidecars' one-step
   Farneback flows (bilinear at the moving pixel, masks and-ed), samples the depth of ``t + D``
@@ -54,6 +56,16 @@ def scaled_intrinsics(K: np.ndarray, src: int, dst: int) -> np.ndarray:
     out[0, 2] = (K[0, 2] + 0.5) * s - 0.5
     out[1, 2] = (K[1, 2] + 0.5) * s - 0.5
     return out
+
+
+def resize_frames(frames: np.ndarray, size: int) -> np.ndarray:
+    """Frames (..., S, S, 3) uint8 resized to ``size`` px (OpenCV's area average): the one resize of a
+    model's input, in training (demos recorded at another size) and at inference alike."""
+    a = np.asarray(frames)
+    if a.shape[-2] == size and a.shape[-3] == size:
+        return a
+    flat = a.reshape(-1, *a.shape[-3:])
+    return _resize(flat, size).reshape(*a.shape[:-3], size, size, a.shape[-1])
 
 
 def _resize(a: np.ndarray, size: int, interp: str = "area") -> np.ndarray:
@@ -120,6 +132,7 @@ class DemoData:
         self.with_targets, self.frame_stride, self.horizons, self.max_flow = with_targets, frame_stride, horizons, max_flow
         self.K_map: np.ndarray | None = None
         self.K_render: np.ndarray | None = None
+        self.input_size: int | None = None  # the demos' frame size (resized to image_size when it differs)
         # the demos each file contributes and their lengths: one array per field, filled demo by demo
         plan: list[tuple[Path, list[str]]] = []
         lengths: list[int] = []
@@ -174,14 +187,21 @@ class DemoData:
         g = data[name]
         orientation = str(data.attrs.get("image_orientation", "raw"))  # official demos: as openpi's client sees them
         agent = raw_view(g["obs/agentview_rgb"][()], orientation)
-        if agent.shape[1] != self.image_size:
-            raise DataError(f"{f}:{name}: images are {agent.shape[1]} px, the model's image_size is "
-                            f"{self.image_size}; record demos with --image-size {self.image_size} (inference "
-                            f"renders at the model's size, so training must see the same pixels)")
+        size = int(agent.shape[1])
+        if size < self.image_size:
+            raise DataError(f"{f}:{name}: images are {size} px, the model's image_size is {self.image_size}: its "
+                            f"input is resized down from the demos' frames, never up; record demos with "
+                            f"--image-size {self.image_size} (or larger, e.g. the suite's own size)")
+        if self.input_size is None:
+            self.input_size = size
+        elif size != self.input_size:
+            raise DataError(f"{f}:{name}: images are {size} px, the demos before it {self.input_size} px; one "
+                            f"training reads demos of one image size (record them with the same --image-size)")
         n = len(agent)
         sl = slice(start, start + n)
-        self.agent[sl] = agent
-        self.wrist[sl] = raw_view(g["obs/eye_in_hand_rgb"][()], orientation)
+        # the model's input: the frames as recorded, resized once to image_size (inference resizes the same way)
+        self.agent[sl] = resize_frames(agent, self.image_size)
+        self.wrist[sl] = resize_frames(raw_view(g["obs/eye_in_hand_rgb"][()], orientation), self.image_size)
         self.state[sl] = np.concatenate([g["obs/ee_pos"][()], g["obs/ee_ori"][()], g["obs/gripper_states"][()]],
                                         axis=1)
         self.actions[sl] = g["actions"][()]  # clean labels in DART demos (never executed_actions)
@@ -193,7 +213,7 @@ class DemoData:
             return d
         if name not in sc:
             raise DataError(f"{f}: {name} has no sidecars yet; run `gdbench sidecars {f.parent}` to finish them")
-        s, m, r = self.image_size, self.map_size, self.render_size
+        s, m, r = size, self.map_size, self.render_size  # the targets come from the frames as recorded
         K = g["cameras/agentview/intrinsics"][()]
         if self.K_map is None:
             self.K_map, self.K_render = scaled_intrinsics(K, s, m), scaled_intrinsics(K, s, r)

@@ -379,6 +379,8 @@ class Trainer:
                 "generators": {"torch": base64.b64encode(self.torch_gen.get_state().numpy().tobytes()).decode(),
                                "numpy": self.np_gen.bit_generator.state},
                 "optimizer_steps": steps, "samples": len(self.data), "history": self.history,
+                # the frame size of the demos (resized to the model's image_size): what inference asks for
+                "input_size": self.data.input_size or self.model_cfg.image_size,
                 "saved": time.strftime("%Y-%m-%dT%H:%M:%S")}
         (tmp / "checkpoint.json").write_text(json.dumps(meta, indent=1, default=_jsonable))
         for name in (*WEIGHT_FILES, "checkpoint.json"):  # each file whole, the step last
