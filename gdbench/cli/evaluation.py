@@ -345,9 +345,7 @@ def _provenance_of(card: str, ckpt: Path) -> dict[str, Any] | None:
         from gdbench.models.gaussiandream.provenance import provenance as native
 
         return native(ckpt)
-    except ImportError as e:
-        click.echo(f"warning: no provenance for {ckpt}: {e}", err=True)
-    except (GdbenchError, OSError, ValueError) as e:
+    except (ImportError, GdbenchError, OSError, ValueError) as e:
         click.echo(f"warning: no provenance for {ckpt}: {e}", err=True)
     return None
 
