@@ -262,6 +262,8 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                                trials=trials or spec.trials)
     root = Path(out) if out else results_dir()
     training = train_variants and not report_only
+    if not train_variants and not report_only:
+        _check_checkpoints_named(spec)
     model_cfg = None
     if training:
         if not data_dir:
@@ -290,6 +292,19 @@ def ablate(ctx: click.Context, spec_name: str, suites: tuple[str, ...], tasks: t
                            f"{spec_name}` first")
     click.echo(ablation_report(spec, run_dirs, root / "ablations" / spec.name, reference_dir(),
                                provenance=trained_provenance(run_dirs)).output, nl=False)
+
+
+def _check_checkpoints_named(spec: Any) -> None:
+    """Without --train, a variant of a card that evaluates a checkpoint trained here (gaussiandream-native,
+    lerobot) must name its checkpoint in its args: else a usage error saying that --train makes it."""
+    from gdbench.report.ablation import TRAINED_CARDS
+
+    missing = [(v.name, TRAINED_CARDS[Path(v.policy).stem]) for v in spec.variants
+               if Path(v.policy).stem in TRAINED_CARDS and not v.args.get(TRAINED_CARDS[Path(v.policy).stem])]
+    if missing:
+        named = ", ".join(f"{name!r} (args.{param})" for name, param in missing)
+        raise click.UsageError(f"{spec.path}: variant(s) {named} evaluate a checkpoint trained here and name none; "
+                               f"train them with --train --data DEMOS (or set the checkpoint in the variant's args)")
 
 
 def _spec_path(spec_name: str) -> Path:

@@ -73,6 +73,19 @@ def test_an_unknown_recipe_names_the_valid_ones(tmp_path: Path) -> None:
         lt.LeRobotTraining("act", steps=0, batch=2, seed=0)
 
 
+def test_without_train_a_variant_with_no_checkpoint_is_a_usage_error(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from gdbench.cli import cli
+
+    (tmp_path / "spec.toml").write_text(SPEC)
+    res = CliRunner().invoke(cli, ["ablate", "--spec", str(tmp_path / "spec.toml"), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2, res.output
+    text = " ".join(res.output.split())
+    assert "variant(s) 'act' (args.path), 'base' (args.checkpoint) evaluate a checkpoint trained here" in text
+    assert "--train --data DEMOS" in text and not (tmp_path / "out").exists()  # before anything runs
+
+
 def test_losses_are_read_at_their_steps_across_resumed_segments() -> None:
     log = ("\n# gdbench: lerobot-train ... --steps=20\nINFO step:10 smpl:40 loss:1.500 grdn:3\n"
            "INFO step:20 smpl:80 loss:1.250 grdn:2\n"
