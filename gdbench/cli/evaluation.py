@@ -353,7 +353,8 @@ def _provenance_of(card: str, ckpt: Path) -> dict[str, Any] | None:
 
     try:
         if card == LEROBOT_CARD:
-            from gdbench.policies.lerobot_train import provenance, training_of
+            from gdbench.policies.lerobot import training_of
+            from gdbench.policies.lerobot_train import provenance
 
             training = training_of(ckpt)  # None: a LeRobot checkpoint from elsewhere, no record to read
             return provenance(training) if training is not None else None

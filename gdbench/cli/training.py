@@ -72,7 +72,7 @@ def demos(suite_name: str, tasks: tuple[str, ...], episodes: int, image_size: in
         _export_lerobot(paths, dataset, "h264")
 
 
-def _export_lerobot(paths: list[Path], dataset: Path, codec: str) -> None:
+def _export_lerobot(paths: list[Path], dataset: Path, codec: str, image_size: int | None = None) -> None:
     from tqdm import tqdm
 
     from gdbench.demos.lerobot import demo_file_info, demo_files, export_lerobot
@@ -80,7 +80,7 @@ def _export_lerobot(paths: list[Path], dataset: Path, codec: str) -> None:
     files = demo_files(paths)
     bar = tqdm(total=sum(demo_file_info(f)["demos"] for f in files), unit="episode", dynamic_ncols=True,
                file=sys.stderr, desc="LeRobot export")
-    export_lerobot(files, dataset, codec=codec, progress=bar.update)
+    export_lerobot(files, dataset, codec=codec, progress=bar.update, image_size=image_size)
     bar.close()
     click.echo(f"LeRobot dataset: {dataset} (LeRobotDataset(repo_id=..., root={str(dataset)!r}))")
 
@@ -91,7 +91,10 @@ def _export_lerobot(paths: list[Path], dataset: Path, codec: str) -> None:
 @click.option("--codec", type=click.Choice(["h264", "av1"]), default="h264", show_default=True,
               help="Video codec: H.264 decodes everywhere; AV1 (libsvtav1) is LeRobot's default and needs an "
                    "AV1 decoder where the dataset is read.")
-def export_lerobot_cmd(demo_paths: tuple[str, ...], out: str, codec: str) -> None:
+@click.option("--image-size", type=int, callback=positive,
+              help="Resize the frames down to this size (area average; default: the demos' own). Recorded in "
+                   "meta/gdbench.json; a checkpoint gdbench ablate --train trains on it is fed alike.")
+def export_lerobot_cmd(demo_paths: tuple[str, ...], out: str, codec: str, image_size: int | None = None) -> None:
     """Convert `gdbench demos` HDF5 files (or folders of them) into one LeRobot v3.0 dataset with the
     features of LeRobot's own env for them: LIBERO demos as its LIBERO datasets hold them (the two cameras
     as mp4 videos rotated 180 degrees, 8-D state, 7-D actions), Meta-World demos as its Meta-World env
@@ -100,7 +103,7 @@ def export_lerobot_cmd(demo_paths: tuple[str, ...], out: str, codec: str) -> Non
 
     check_export_deps(codec)
     check_new_dataset(Path(out))
-    _export_lerobot([Path(p) for p in demo_paths], Path(out), codec)
+    _export_lerobot([Path(p) for p in demo_paths], Path(out), codec, image_size)
 
 
 @cli.command()
@@ -321,9 +324,9 @@ def _train_lerobot_variant(spec: str, v: Any, recipe: str, data_dir: Path, root:
     """A LeRobot baseline (``train = "lerobot:<recipe>"``): the demos exported once to a LeRobot dataset
     (``<root>/datasets/<spec>/<digest of the demo files>``), ``lerobot-train`` on it for ``steps`` at
     ``batch`` (the native variants' budget), then the variant runs the checkpoint through the lerobot card."""
-    from gdbench.policies.lerobot_train import LeRobotTraining, steps_done, train_lerobot
+    from gdbench.policies.lerobot_train import IMAGE_SIZE, LeRobotTraining, steps_done, train_lerobot
 
-    dataset, data = _lerobot_dataset(spec, data_dir, root)
+    dataset, data = _lerobot_dataset(spec, data_dir, root, IMAGE_SIZE.get(recipe))
     training = LeRobotTraining(recipe, steps=steps, batch=batch, seed=seed, device=device, threads=threads)
     if steps_done(ckpt) < steps:
         click.echo(f"== {spec}: training variant {v.name} (LeRobot {recipe} by lerobot-train; seed {seed}, {steps} "
@@ -332,9 +335,11 @@ def _train_lerobot_variant(spec: str, v: Any, recipe: str, data_dir: Path, root:
     return dataclasses.replace(v, policy="lerobot", args={**v.args, "path": str(folder)})
 
 
-def _lerobot_dataset(spec: str, data_dir: Path, root: Path) -> tuple[Path, list[dict[str, Any]]]:
+def _lerobot_dataset(spec: str, data_dir: Path, root: Path, size: int | None = None
+                     ) -> tuple[Path, list[dict[str, Any]]]:
     """The LeRobot export of the demo files under ``data_dir`` (made once, reused while they are the same
-    files) and the files' records (hash, demos, who recorded them) for the provenance."""
+    files; with ``size``, its frames resized down to it) and the files' records (hash, demos, who recorded
+    them) for the provenance."""
     import hashlib
     import shutil
 
@@ -348,14 +353,14 @@ def _lerobot_dataset(spec: str, data_dir: Path, root: Path) -> tuple[Path, list[
         raise DataError(f"no demo files (*.hdf5) under {data_dir}; record some with `gdbench demos`")
     data = [demo_file_record(f, int(demo_file_info(f)["demos"]), with_sidecars=False) for f in files]
     digest = hashlib.sha256("\n".join(d["sha256"] for d in data).encode()).hexdigest()[:12]
-    dataset = (root / "datasets" / spec / digest).resolve()
+    dataset = (root / "datasets" / spec / (digest + (f"-{size}px" if size else ""))).resolve()
     if not dataset.is_dir():
         part = dataset.with_name(dataset.name + ".part")
         if part.exists():
             shutil.rmtree(part)  # an export cut short
         part.parent.mkdir(parents=True, exist_ok=True)
         click.echo(f"== {spec}: exporting {len(files)} demo file(s) to a LeRobot dataset -> {dataset}")
-        export_lerobot(files, part)
+        export_lerobot(files, part, image_size=size)
         part.rename(dataset)
     return dataset, data
 

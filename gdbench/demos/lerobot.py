@@ -292,11 +292,14 @@ class LeRobotWriter:
 
     def __init__(self, root: Path, fps: int, image_size: tuple[int, int], robot_type: str | None = None,
                  codec: str = "h264", crf: int | None = None, provenance: dict[str, Any] | None = None,
-                 layout: str = "libero") -> None:
+                 layout: str = "libero", source_size: tuple[int, int] | None = None) -> None:
         check_export_deps(codec)
         check_new_dataset(root)
         if fps <= 0:
             raise GdbenchError(f"fps must be positive, got {fps}")
+        if source_size and source_size[0] < image_size[0]:
+            raise DataError(f"frames of {source_size[0]} px cannot be exported at {image_size[0]} px: frames are "
+                            f"resized down, never up")
         self.root = Path(root)
         self.tmp = self.root.with_name(self.root.name + ".partial")
         if self.tmp.exists():
@@ -304,6 +307,9 @@ class LeRobotWriter:
         self.tmp.mkdir(parents=True)
         self.layout = get_layout(layout)
         self.fps, self.image_size, self.codec = int(fps), tuple(image_size), codec
+        # the episodes' frame size when it differs: each frame resized (area average) to image_size, the
+        # resize the lerobot card repeats at inference for a checkpoint trained on it
+        self.source_size = tuple(source_size) if source_size else self.image_size
         self.robot_type = robot_type or self.layout.robot_type
         crf = CRF[codec] if crf is None else crf
         self.videos = {cam: _VideoStream(self.tmp, key, self.fps, self.image_size, codec, crf)
@@ -317,6 +323,8 @@ class LeRobotWriter:
         self.image_stats: dict[str, list[dict[str, np.ndarray]]] = {cam: [] for cam in self.layout.cameras}
         self.provenance = {"layout": self.layout.name, "orientation": self.layout.orientation,
                            "cameras": dict(self.layout.cameras), **(provenance or {}), "episodes": []}
+        if self.source_size != self.image_size:
+            self.provenance.update(resized_from=int(self.source_size[0]), resize="area")
 
     @property
     def total_frames(self) -> int:
@@ -328,9 +336,9 @@ class LeRobotWriter:
         if ep.layout != self.layout.name:
             raise DataError(f"a {ep.layout} episode in a {self.layout.name} dataset; one dataset holds one layout")
         for cam in self.layout.cameras:
-            if ep.images[cam].shape[1:3] != self.image_size:
+            if ep.images[cam].shape[1:3] != self.source_size:
                 raise DataError(f"camera {cam}: frames of {ep.images[cam].shape[1:3]} px in a dataset of "
-                                f"{self.image_size} px")
+                                f"{self.source_size} px")
         task = self.tasks.setdefault(ep.task, len(self.tasks))
         cols = {ACTION_KEY: np.asarray(ep.actions, dtype=np.float32), STATE_KEY: np.asarray(ep.state, dtype=np.float32),
                 "timestamp": (np.arange(t) / self.fps).astype(np.float32), "frame_index": np.arange(t),
@@ -345,6 +353,10 @@ class LeRobotWriter:
         stats = {}
         for cam, video in self.videos.items():
             frames = ep.frames(cam)
+            if self.source_size != self.image_size:
+                from gdbench.models.gaussiandream.data import resize_frames
+
+                frames = resize_frames(frames, self.image_size[0])
             row.update(video.add(frames))
             stats[self.layout.cameras[cam]] = _image_stats(frames)
             self.image_stats[cam].append(stats[self.layout.cameras[cam]])
@@ -519,9 +531,11 @@ def demo_files(paths: Sequence[Path]) -> list[Path]:
 
 
 def export_lerobot(paths: Sequence[Path], root: Path, codec: str = "h264",
-                   progress: Callable[[int], None] | None = None) -> Path:
+                   progress: Callable[[int], None] | None = None, image_size: int | None = None) -> Path:
     """Write the demos of the ``gdbench demos`` files (or folders of them) ``paths`` as one LeRobot
-    dataset at ``root`` (which must not exist): one task per instruction, episodes file by file."""
+    dataset at ``root`` (which must not exist): one task per instruction, episodes file by file.
+    ``image_size``: frames resized down to it (area average; recorded in ``meta/gdbench.json`` as
+    ``resized_from``, which the lerobot card reads to resize alike at inference)."""
     check_export_deps(codec)
     check_new_dataset(root)
     files = demo_files(paths)
@@ -539,8 +553,9 @@ def export_lerobot(paths: Sequence[Path], root: Path, codec: str = "h264",
     first = next(iter(infos.values()))
     size = first["image_size"]
     provenance = {"source": "gdbench demos", "suites": sorted({i["suite"] for i in infos.values()})}
-    with LeRobotWriter(root, first["fps"], (size, size), codec=codec, provenance=provenance,
-                       layout=first["layout"]) as w:
+    out = int(image_size or size)
+    with LeRobotWriter(root, first["fps"], (out, out), codec=codec, provenance=provenance,
+                       layout=first["layout"], source_size=(size, size)) as w:
         for f in files:
             for ep in read_demo_episodes(f):
                 w.add(ep)

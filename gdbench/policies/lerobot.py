@@ -35,6 +35,7 @@ versions) in ``run.json`` (``config.policy_checkpoint``); the row label shows ty
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,32 @@ from gdbench.policies.conventions import get_convention
 SETUP_HINT = "run `make setup` (it creates .venv-lerobot with lerobot 0.6.1 and gdbench's plugin)"
 LAYOUTS = {"libero": "lerobot_libero", "metaworld": "lerobot_metaworld"}
 STATE = "state"  # the name `features` gives the state in a rename
+
+
+# a training made by gdbench ablate --train (gdbench.policies.lerobot_train): its record beside lerobot-train's
+# output, whose last checkpoint is the folder the card loads
+TRAINING_RECORD = "gdbench_training.json"
+LAST_CHECKPOINT = ("lerobot", "checkpoints", "last", "pretrained_model")
+
+
+def training_of(folder: Path) -> Path | None:
+    """The training folder whose last checkpoint ``folder`` is, None when ``folder`` is not the checkpoint
+    of a training made here (a LeRobot checkpoint from elsewhere)."""
+    folder = Path(folder)
+    if folder.name != LAST_CHECKPOINT[-1] or len(folder.parents) < len(LAST_CHECKPOINT):
+        return None
+    root = folder.parents[len(LAST_CHECKPOINT) - 1]
+    return root if (root / TRAINING_RECORD).is_file() and root.joinpath(*LAST_CHECKPOINT) == folder else None
+
+
+def recorded_input_size(folder: Path) -> int | None:
+    """The frame size a checkpoint trained here was trained from when its dataset was resized down
+    (``export_lerobot(image_size=)``): the suite renders that size and the card resizes alike."""
+    root = training_of(folder)
+    if root is None:
+        return None
+    size = json.loads((root / TRAINING_RECORD).read_text()).get("input_size")
+    return int(size) if size else None
 
 
 def lerobot_python() -> Path:
@@ -159,6 +186,10 @@ class LeRobotPolicy:
                 raise PolicySetupError(f"the policy's images have sizes {sorted(sizes)}; gdbench renders every "
                                        f"camera of a policy square at one size")
             size = int(next(iter(sizes))[0]) if sizes else 256
+            # trained here on frames resized down: render what the demos held, resize as the export did
+            source = recorded_input_size(folder.resolve()) if sizes else None
+            self.resize_to = size if source and source != size else None
+            size = source or size
             state = wanted.get(self.keys.get(STATE, ""), None)
             conv = get_convention(LAYOUTS[self.layout])
             if state is not None and conv.state_dim is not None and list(state["shape"]) != [conv.state_dim]:
@@ -177,12 +208,18 @@ class LeRobotPolicy:
                            "steps_per_query": self.steps, "versions": self.meta["versions"]}
         # the convention's key of each feature sent -> the checkpoint's name for it
         self._renamed = {conv.camera_keys.get(k, conv.state_key): v for k, v in self.keys.items()}
+        self._images = [self.keys[c] for c in cameras]  # the checkpoint's names of the frames sent
 
     def reset(self, task: TaskInfo) -> None:
         self.worker.call("reset", seed=int(task.seed))
 
     def act(self, obs: dict[str, Any]) -> np.ndarray:
         sent = {self._renamed[k]: v for k, v in obs.items() if k in self._renamed}
+        if self.resize_to is not None:
+            from gdbench.models.gaussiandream.data import resize_frames
+
+            for k in self._images:
+                sent[k] = resize_frames(sent[k], self.resize_to)
         sent["task"] = obs["task"]
         return np.asarray(self.worker.call("act", obs=sent, steps=self.steps), dtype=np.float64)
 

@@ -31,13 +31,13 @@ from pathlib import Path
 from typing import Any
 
 from gdbench.errors import GdbenchError, PolicySetupError
-from gdbench.policies.lerobot import SETUP_HINT, child_env, lerobot_python
+from gdbench.policies.lerobot import LAST_CHECKPOINT, SETUP_HINT, TRAINING_RECORD, child_env, lerobot_python
 
 FORMAT = "gdbench-lerobot-training/1"
-RECORD = "gdbench_training.json"
+RECORD = TRAINING_RECORD
 # lerobot-train's policy options of each recipe, for a CPU budget (the field's defaults need a GPU):
 # ACT at LeRobot's defaults took 20 s a batch-8 step here (a 512-wide transformer over two ResNet-18
-# maps of 256 px views); this one is 256 wide with a 20-step chunk. The Diffusion Policy resizes inside
+# maps of 256 px views); this one is 256 wide with a 20-step chunk, on frames exported at 96 px (IMAGE_SIZE). The Diffusion Policy resizes inside
 # the model (96 px) with a small U-Net and 10 DDIM steps: about 1 s a batch-16 step on an idle core.
 RECIPES: dict[str, tuple[str, ...]] = {
     "act": ("--policy.type=act", "--policy.dim_model=256", "--policy.dim_feedforward=1024",
@@ -49,6 +49,9 @@ RECIPES: dict[str, tuple[str, ...]] = {
                   "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
                   "--policy.optimizer_lr=3e-4", "--policy.scheduler_warmup_steps=100"),
 }
+# the size a recipe's dataset is exported at (frames resized down, the card resizing alike at inference;
+# None: the demos' own size): ACT's ResNet-18 over two 256 px views cost about 48 s a batch-32 step here
+IMAGE_SIZE: dict[str, int | None] = {"act": 96, "diffusion": None}
 PREFIX = "lerobot:"
 LOG_EVERY = 10
 _LOSS = re.compile(r"\bloss:([-+0-9.eE]+|nan|inf)")
@@ -104,17 +107,7 @@ def log_every(steps: int) -> int:
 
 def checkpoint_folder(ckpt: Path) -> Path:
     """The folder the ``lerobot`` card loads: the last checkpoint's ``pretrained_model``."""
-    return Path(ckpt) / "lerobot" / "checkpoints" / "last" / "pretrained_model"
-
-
-def training_of(folder: Path) -> Path | None:
-    """The training folder whose checkpoint ``folder`` is (:func:`checkpoint_folder`), None when
-    ``folder`` is not the checkpoint of a training made here (a LeRobot checkpoint from elsewhere)."""
-    folder = Path(folder)
-    if folder.name != "pretrained_model" or len(folder.parents) < 4:
-        return None
-    root = folder.parents[3]
-    return root if (root / RECORD).is_file() and checkpoint_folder(root) == folder else None
+    return Path(ckpt).joinpath(*LAST_CHECKPOINT)
 
 
 def steps_done(ckpt: Path) -> int:
@@ -134,6 +127,13 @@ def dataset_digest(dataset: Path) -> str:
         h.update(str(f.relative_to(meta)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()
+
+
+def resized_from(dataset: Path) -> int | None:
+    """The frame size a gdbench export resized its frames down from (None: stored as recorded)."""
+    f = Path(dataset) / "meta" / "gdbench.json"
+    size = json.loads(f.read_text()).get("resized_from") if f.is_file() else None
+    return int(size) if size else None
 
 
 def read_record(ckpt: Path) -> dict[str, Any] | None:
@@ -165,7 +165,7 @@ def train_lerobot(training: LeRobotTraining, dataset: Path, ckpt: Path, data: li
         shutil.rmtree(out)  # a start that saved no checkpoint: nothing to resume
     ckpt.mkdir(parents=True, exist_ok=True)
     record = record or {"format": FORMAT, **training.fixed(), "dataset": str(dataset), "dataset_sha256": digest,
-                        "data": data, "segments": []}
+                        "input_size": resized_from(dataset), "data": data, "segments": []}
     cmd = _command(training, dataset, out, resume=done > 0)
     echo(f"  lerobot-train {training.recipe}: steps {done} -> {training.steps}, batch {training.batch}, "
          f"seed {training.seed}, {training.device}; log: {ckpt / 'train.log'}")
@@ -263,7 +263,7 @@ def provenance(ckpt: Path) -> dict[str, Any]:
         "device": segments[-1].get("device", "unknown") if segments else "unknown",
         "threads": segments[-1].get("threads", "unknown") if segments else "unknown",
         "eval_weights": "model.safetensors", "data": record.get("data", []),
-        "dataset_sha256": record.get("dataset_sha256"),
+        "dataset_sha256": record.get("dataset_sha256"), "input_size": record.get("input_size"),
         "final_losses": {"loss": sum(h["loss"] for h in tail) / len(tail)} if tail else {},
         "history": history,
     }

@@ -196,6 +196,16 @@ def test_export_command_and_its_usage_errors(recorded: Path, dataset: Path, tmp_
     empty = invoke("export-lerobot", str(tmp_path / "again"), "--out", str(tmp_path / "z"))
     assert empty.exit_code == 2 and "no demo files" in empty.stderr, empty.stderr
     assert not any((tmp_path / n).exists() for n in ("x", "y", "z", "y.partial"))
+    small = invoke("export-lerobot", str(one), "--out", str(tmp_path / "small"), "--image-size", "16")
+    assert small.exit_code == 0, small.output + small.stderr
+    shapes = [f["shape"] for k, f in json.loads((tmp_path / "small/meta/info.json").read_text())["features"].items()
+              if k.startswith("observation.images.")]
+    assert shapes and all(16 in s and 3 in s and len(s) == 3 and s.count(16) == 2 for s in shapes)
+    size = json.loads((tmp_path / "small/meta/gdbench.json").read_text())["resized_from"]
+    assert size > 16  # recorded, for the lerobot card to resize alike
+    up = invoke("export-lerobot", str(one), "--out", str(tmp_path / "up"), "--image-size", str(size * 2))
+    assert up.exit_code == 2 and "resized down, never up" in up.stderr, up.stderr
+    assert not (tmp_path / "up").exists() and not (tmp_path / "up.partial").exists()
 
 
 def synthetic(t: int = 5, size: int = 16, task: str = "stack the blocks", **kw) -> lr.Episode:

@@ -21,6 +21,7 @@ import pytest
 
 from gdbench.errors import GdbenchError
 from gdbench.paths import REPO_DIR
+from gdbench.policies import lerobot as lerobot_card
 from gdbench.policies import lerobot_train as lt
 from gdbench.report.ablation import LEROBOT_TRAIN_KINDS, TRAIN_KINDS, load_spec
 
@@ -98,16 +99,17 @@ def test_losses_are_read_at_their_steps_across_resumed_segments() -> None:
 def test_a_checkpoint_from_elsewhere_is_not_a_training(tmp_path: Path) -> None:
     folder = tmp_path / "x" / "lerobot" / "checkpoints" / "last" / "pretrained_model"
     folder.mkdir(parents=True)
-    assert lt.training_of(folder) is None  # no record beside it: run.json gets no provenance, and no warning
+    assert lerobot_card.training_of(folder) is None  # no record beside it: run.json gets no provenance, and no warning
     (tmp_path / "x" / lt.RECORD).write_text("{}")
-    assert lt.training_of(folder) == tmp_path / "x"
+    assert lerobot_card.training_of(folder) == tmp_path / "x"
 
 
 @pytest.mark.slow
 def test_ablate_trains_a_lerobot_baseline_beside_a_native_one(tmp_path: Path) -> None:
     demos = tmp_path / "demos"
-    p = gdbench("demos", "--suite", "libero_object", "--task", TASK, "--episodes", "2", "--out", str(demos),
-                cwd=tmp_path)
+    # demos at 128 px: ACT's export and the native model (96 px) both resize them, and their policies alike
+    p = gdbench("demos", "--suite", "libero_object", "--task", TASK, "--episodes", "2", "--image-size", "128",
+                "--out", str(demos), cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-3000:]
     (tmp_path / "spec.toml").write_text(SPEC)
     args = ("ablate", "--spec", str(tmp_path / "spec.toml"), "--train", "--data", str(demos), "--steps", "2",
@@ -117,11 +119,16 @@ def test_ablate_trains_a_lerobot_baseline_beside_a_native_one(tmp_path: Path) ->
     assert "training variant act (LeRobot act by lerobot-train" in p.stdout
     assert "training variant base" in p.stdout
     out = tmp_path / "out"
-    assert len(list((out / "datasets" / "tiny_baselines").iterdir())) == 1  # exported once, by the demos' digest
+    exported = list((out / "datasets" / "tiny_baselines").iterdir())
+    assert len(exported) == 1 and exported[0].name.endswith("-96px")  # once, by the demos' digest and ACT's size
+    assert json.loads((exported[0] / "meta" / "gdbench.json").read_text())["resized_from"] == 128
+    info = json.loads((exported[0] / "meta" / "info.json").read_text())
+    assert all(96 in f["shape"] and 128 not in f["shape"] for k, f in info["features"].items() if "images" in k)
     prov = {e["variant"]: e for e in json.loads((out / "ablations" / "tiny_baselines" / "provenance.json").read_text())}
     act = prov["act"]
     assert act["trained_as"] == "lerobot:act" and act["action_steps"] == 2 and act["batch"] == 2
     assert act["samples"] == 4 == prov["base"]["samples"]  # the same budget
+    assert act["input_size"] == 128  # trained on 96 px frames resized from the demos' 128: the card resizes alike
     assert [d["sha256"] for d in act["data"]] == [d["sha256"] for d in prov["base"]["data"]]  # the same demos
     weights = Path(act["checkpoint"]) / "model.safetensors"
     run = json.loads((out / "runs" / "ablate-tiny_baselines-act-libero_object" / "run.json").read_text())
