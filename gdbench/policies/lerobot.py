@@ -187,7 +187,7 @@ class LeRobotPolicy:
                                        f"camera of a policy square at one size")
             size = int(next(iter(sizes))[0]) if sizes else 256
             # trained here on frames resized down: render what the demos held, resize as the export did
-            source = recorded_input_size(folder.resolve()) if sizes else None
+            source = recorded_input_size(folder.absolute()) if sizes else None  # (checkpoints/last: a link)
             self.resize_to = size if source and source != size else None
             size = source or size
             state = wanted.get(self.keys.get(STATE, ""), None)

@@ -135,6 +135,13 @@ def test_ablate_trains_a_lerobot_baseline_beside_a_native_one(tmp_path: Path) ->
     assert run["config"]["policy_checkpoint"]["weights_sha256"] == act["checkpoint_sha256"] \
         == hashlib.sha256(weights.read_bytes()).hexdigest()  # the evaluated checkpoint is the trained one
     assert run["provenance"]["checkpoint_sha256"] == act["checkpoint_sha256"]
+    from gdbench.policies.lerobot import LeRobotPolicy
+
+    card = LeRobotPolicy(path=run["config"]["policy_params"]["path"])
+    try:  # the suite renders the demos' 128 px, the card resizes to the checkpoint's 96 as the export did
+        assert card.requirements.image_size == 128 and card.resize_to == 96
+    finally:
+        card.close()
     assert "lerobot:act" in (out / "ablations" / "tiny_baselines" / "grid.md").read_text()
 
     again = gdbench(*args, cwd=tmp_path)  # nothing trained again, the runs already complete
