@@ -7,13 +7,13 @@ A sample is one step ``t`` of one demo:
   to the model's ``image_size`` by :func:`resize_frames` when the demos were recorded larger, e.g.
   at an official suite's 256 px: the checkpoint records that size, and the native policy asks the
   suite for it and resizes the same way): the agent view at ``t - 10, t - 5, t`` (clamped to the
-  first frame, as the runner pads), the wrist view at ``t``, the 8-D state, the instruction; and the action chunk ``t .. t + chunk - 1``
-  (the last action repeated past the end). The actions are the file's ``actions``: the executed
+  first frame, as the runner pads), the wrist view at ``t``, the 8-D state, the instruction; and
+  the action chunk ``t .. t + chunk - 1`` (the last action repeated past the end). The actions are the file's ``actions``: the executed
   ones, or with ``gdbench demos --noise`` the expert's clean labels (DART), never
   ``executed_actions``;
 - **Gaussian targets** for the agent view (whose camera is static), from the frames as recorded,
-  flipped to the upright image the intrinsics describe: the current frame and depth at the render size, the depth at the
-  decoder's map size, and for each horizon ``D`` the future frame and depth and the pseudo scene
+  flipped to the upright image the intrinsics describe: the current frame and depth at the render
+  size, the depth at the decoder's map size, and for each horizon ``D`` the future frame and depth and the pseudo scene
   flow ``t -> t + D`` with its validity mask. The ``D``-step flow chains the sidecars' one-step
   Farneback flows (bilinear at the moving pixel, masks and-ed), samples the depth of ``t + D``
   at the end pixel and back-projects both ends with the intrinsics (camera frame, metres).
