@@ -346,11 +346,7 @@ def _lerobot_dataset(spec: str, data_dir: Path, root: Path, size: int | None = N
     from gdbench.demos.lerobot import demo_file_info, demo_files, export_lerobot
     from gdbench.models.gaussiandream.provenance import demo_file_record
 
-    files = demo_files([data_dir])
-    if not files:
-        from gdbench.errors import DataError
-
-        raise DataError(f"no demo files (*.hdf5) under {data_dir}; record some with `gdbench demos`")
+    files = demo_files([data_dir])  # none: export_lerobot's own error names the folder
     data = [demo_file_record(f, int(demo_file_info(f)["demos"]), with_sidecars=False) for f in files]
     digest = hashlib.sha256("\n".join(d["sha256"] for d in data).encode()).hexdigest()[:12]
     dataset = (root / "datasets" / spec / (digest + (f"-{size}px" if size else ""))).resolve()

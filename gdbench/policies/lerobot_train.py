@@ -31,14 +31,16 @@ from pathlib import Path
 from typing import Any
 
 from gdbench.errors import GdbenchError, PolicySetupError
+from gdbench.models.gaussiandream.provenance import sha256_files
 from gdbench.policies.lerobot import LAST_CHECKPOINT, SETUP_HINT, TRAINING_RECORD, child_env, lerobot_python
 
 FORMAT = "gdbench-lerobot-training/1"
 RECORD = TRAINING_RECORD
 # lerobot-train's policy options of each recipe, for a CPU budget (the field's defaults need a GPU):
 # ACT at LeRobot's defaults took 20 s a batch-8 step here (a 512-wide transformer over two ResNet-18
-# maps of 256 px views); this one is 256 wide with a 20-step chunk, on frames exported at 96 px (IMAGE_SIZE). The Diffusion Policy resizes inside
-# the model (96 px) with a small U-Net and 10 DDIM steps: about 1 s a batch-16 step on an idle core.
+# maps of 256 px views); this one is 256 wide with a 20-step chunk, on frames exported at 96 px
+# (IMAGE_SIZE). The Diffusion Policy resizes inside the model (96 px) with a small U-Net and 10 DDIM
+# steps: about 1 s a batch-16 step on an idle core.
 RECIPES: dict[str, tuple[str, ...]] = {
     "act": ("--policy.type=act", "--policy.dim_model=256", "--policy.dim_feedforward=1024",
             "--policy.n_encoder_layers=2", "--policy.chunk_size=20", "--policy.n_action_steps=10",
@@ -71,8 +73,7 @@ def recipe_of(train: str) -> str | None:
 
 @dataclasses.dataclass(frozen=True)
 class LeRobotTraining:
-    """What one ``lerobot-train`` run is asked for; ``options`` are more lerobot-train options (the
-    spec's ``train_args``), after the recipe's."""
+    """What one ``lerobot-train`` run is asked for (its options: the recipe's, :data:`RECIPES`)."""
 
     recipe: str
     steps: int
@@ -80,7 +81,6 @@ class LeRobotTraining:
     seed: int
     device: str = "cpu"
     threads: int = 1
-    options: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.recipe not in RECIPES:
@@ -91,7 +91,7 @@ class LeRobotTraining:
 
     def fixed(self) -> dict[str, Any]:
         """What a resumed or reused training must share with this one (steps may grow)."""
-        return {"recipe": self.recipe, "batch": self.batch, "seed": self.seed, "options": list(self.options),
+        return {"recipe": self.recipe, "batch": self.batch, "seed": self.seed,
                 "recipe_options": list(RECIPES[self.recipe])}
 
 
@@ -112,7 +112,7 @@ def checkpoint_folder(ckpt: Path) -> Path:
 
 def steps_done(ckpt: Path) -> int:
     """The step of the training's last saved checkpoint (0 when none was saved)."""
-    f = Path(ckpt) / "lerobot" / "checkpoints" / "last" / "training_state" / "training_step.json"
+    f = checkpoint_folder(ckpt).parent / "training_state" / "training_step.json"
     if not f.is_file():
         return 0
     return int(json.loads(f.read_text())["step"])
@@ -203,10 +203,10 @@ def _command(training: LeRobotTraining, dataset: Path, out: Path, resume: bool) 
               f"--log_freq={log_every(training.steps)}",
               "--wandb.enable=false", "--num_workers=0"]
     if resume:  # the checkpoint's own configuration; the steps may grow
-        return [str(train_bin), f"--config_path={out / 'checkpoints' / 'last' / 'pretrained_model'}",
+        return [str(train_bin), f"--config_path={out.parent.joinpath(*LAST_CHECKPOINT)}",
                 "--resume=true", *common]
     return [str(train_bin), f"--dataset.repo_id=gdbench/{Path(dataset).name}", f"--dataset.root={dataset}",
-            "--dataset.video_backend=pyav", *RECIPES[training.recipe], *training.options,
+            "--dataset.video_backend=pyav", *RECIPES[training.recipe],
             f"--policy.device={training.device}", "--policy.push_to_hub=false",
             "--policy.pretrained_backbone_weights=null", f"--batch_size={training.batch}", f"--seed={training.seed}",
             f"--output_dir={out}", *common]
@@ -245,7 +245,7 @@ def provenance(ckpt: Path) -> dict[str, Any]:
         raise GdbenchError(f"{ckpt}: not a gdbench LeRobot training (no {RECORD})")
     folder = checkpoint_folder(ckpt)
     weights = folder / "model.safetensors"
-    sha = hashlib.sha256(weights.read_bytes()).hexdigest() if weights.is_file() else "unknown"
+    sha = sha256_files([weights]) if weights.is_file() else "unknown"  # the lerobot card's identity
     cfg_file = folder / "train_config.json"
     segments = list(record.get("segments", []))
     log = ckpt / "train.log"

@@ -45,7 +45,7 @@ from gdbench.report.benchmarks import (
     table1_suites,
 )
 from gdbench.report.compare import Comparison
-from gdbench.report.load import Protocol, Reference, RunEpisode, load_reference
+from gdbench.report.load import Protocol, Reference, RunEpisode, demos_in, load_reference
 from gdbench.report.stats import wilson_interval
 from gdbench.report.table import Cell, Row, Table, mark_best, pct, points
 
@@ -545,11 +545,10 @@ def provenance_table(trained: list[TrainedRun]) -> Table | None:
     rows = []
     for t in trained:
         data = t.get("data")
-        demos = sum(int(d.get("demos", 0)) for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int)) \
-            if isinstance(data, list) else "unknown"
+        demos = demos_in(data)
         cells = ["-" if t.seed is None else str(t.seed), str(t.get("variant")), _short(t.get("checkpoint_sha256")),
                  _short(t.get("code_commit")),
-                 f"{data_digest(data)} ({len(data)} files)" if isinstance(data, list) else "unknown", str(demos),
+                 f"{data_digest(data)} ({len(data)} files)" if isinstance(data, list) else "unknown", "unknown" if demos is None else str(demos),
                  _recorded_by(data), _noise(data), _number(t.get("action_steps"), "d"), _number(t.get("samples"), "d"),
                  _number(t.get("stage1_steps"), "d"), _number(t.get("wall_time_s"), ".1f"), str(t.get("device")),
                  str(t.get("eval_weights")), _losses(t.get("final_losses")), t.checkpoint]

@@ -148,6 +148,13 @@ def run_info(store: RunStore) -> RunInfo:
                    policy_distinctions(cfg), perturbations, unverifiable, trained_here(store.meta.get("provenance")))
 
 
+def demos_in(data: Any) -> int | None:
+    """The demos a checkpoint's provenance ``data`` (its demo files' records) counts; None unrecorded."""
+    if not isinstance(data, list):
+        return None
+    return sum(d["demos"] for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int))
+
+
 def trained_here(prov: Any) -> str:
     """What a run's ``provenance`` (recorded by ``gdbench ablate --train`` for a checkpoint it trained)
     says of how the checkpoint was made, for a table's note: who trained it, the budget, the wall time
@@ -166,9 +173,7 @@ def trained_here(prov: Any) -> str:
     wall = prov.get("wall_time_s")
     cost = f"{wall / 3600:.1f} h" if isinstance(wall, int | float) and wall >= 360 else (
         f"{wall:.0f} s" if isinstance(wall, int | float) else "unknown time")
-    data = prov.get("data")
-    demos = sum(d.get("demos", 0) for d in data if isinstance(d, dict) and isinstance(d.get("demos"), int)) \
-        if isinstance(data, list) else 0
+    demos = demos_in(prov.get("data"))
     return (f"trained here by {how}: {budget}, {cost} on {prov.get('device', 'unknown')}"
             + (f", {demos} demos" if demos else "") + f", seed {prov.get('seed', 'unknown')}")
 
