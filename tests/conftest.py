@@ -18,7 +18,7 @@ SLOW_MODULES = {
     "test_ablate", "test_api", "test_articulated", "test_baselines", "test_cli_run", "test_demos", "test_official_demos",
     "test_determinism", "test_env", "test_expert", "test_faults", "test_gaussiandream_train", "test_goal_scene", "test_kitchen",
     "test_full_disk", "test_lerobot_eval", "test_long_fixtures", "test_metaworld_demos", "test_official", "test_official_expert", "test_official_fidelity",
-    "test_official_remote", "test_official_reset",
+    "test_official_remote", "test_official_reset", "test_official_shift",
     "test_install", "test_perturb_scene_slow", "test_ray", "test_record", "test_remote", "test_shards", "test_until_decided",
     "test_workers",
 }

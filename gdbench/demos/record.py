@@ -91,8 +91,11 @@ class DemoRecorder:
 
     def start(self, env: Any, task: Any, trial: int) -> None:
         self.frames, self.actions, self.executed, self.result = {}, [], [], None
-        scene = getattr(env, "scene", None)  # the restored (and perturbed) scene, before the settle steps
-        self.start_state = scene.get_state() if scene is not None and hasattr(scene, "get_state") else None
+        # the restored (and perturbed) scene, before the settle steps: gdbench's own scene, or the
+        # simulator state an official env's worker holds
+        scene = getattr(env, "scene", None)
+        self.start_state = (scene.get_state() if scene is not None and hasattr(scene, "get_state")
+                            else np.asarray(env.sim_state(), dtype=np.float64) if hasattr(env, "sim_state") else None)
 
     def _frame(self, env: Any) -> None:
         f = env.demo_frame(tuple(CAMERAS), self.size)

@@ -20,6 +20,7 @@ runner records it on the episode, which names the task and trial.
 
 from __future__ import annotations
 
+import copy
 import os
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from gdbench.paths import REPO_DIR
 from gdbench.sim.contract import TaskEnv
 from gdbench.sim.gl import select_backend
 from gdbench.suites.official import OfficialTask
-from gdbench.suites.perturbations import check_family, perturbation_set
+from gdbench.suites.perturbations import check_family, perturbation_seed, perturbation_set
 
 WORKER = Path(__file__).resolve().parent / "worker"  # a program, run by path (never imported here)
 CAMERAS = ("agentview", "robot0_eye_in_hand")
@@ -106,9 +107,13 @@ class OfficialLiberoEnv(TaskEnv):
                  image_size: int | None = None, depth: bool = False, privileged: bool = False,
                  render_mode: str | None = None, always_render: bool = False,
                  perturbations: tuple[Any, ...] | list[Any] = ()) -> None:
-        # the official scenes live in the benchmark's interpreter: no scene axis applies here (the
-        # observation and language kinds are the runner's)
-        check_family(perturbation_set(perturbations), task.family, task.suite)
+        # the one scene axis of the official scenes, object_shift, is applied in the benchmark's
+        # interpreter (worker/layout.py); the observation and language kinds are the runner's
+        perts = perturbation_set(perturbations)
+        check_family(perts, task.family, task.suite)
+        self.perturbations = tuple(p for p in perts if p.kind == "scene")
+        self._perturb_key = (task.suite, task.name)
+        self._detail: dict[str, dict[str, Any]] = {}
         if depth:
             raise ValueError("the official LIBERO envs give no depth images (openpi's client reads none)")
         unknown = [c for c in cameras if c not in CAMERAS]
@@ -195,15 +200,36 @@ class OfficialLiberoEnv(TaskEnv):
             self._start_worker()
         given = None if self.init_states is None else self.init_states[trial]
         self._obs = None
-        out = self._worker.call("restore", trial=trial, read=self._read, state=given, privileged=self.privileged)
+        suite, name = self._perturb_key
+        shift = tuple({"key": p.key, "params": dict(p.params),
+                       "seed": perturbation_seed(suite, name, trial, p.axis, p.level)} for p in self.perturbations)
+        out = self._worker.call("restore", trial=trial, read=self._read, state=given, privileged=self.privileged,
+                                **({"shift": shift} if shift else {}))
         self._read, self._obs = (), out["obs"]
         init_hash = wire.state_digest(out["init_state"])
+        self._detail = out.get("perturbation_detail") or {}
+        if shift:
+            moved = wire.state_digest(out["shifted_state"])
+            for detail in self._detail.values():
+                detail["perturbed_state_hash"] = moved
+                detail["changed"] = moved != init_hash
         if given is None and self.hashes is not None and init_hash != self.hashes[trial]:
             raise InitStateError(f"{self.task.suite}/{self.task.name} trial {trial}: the installed benchmark's init "
                                  f"state {init_hash} differs from the suite's manifest ({self.hashes[trial]}); "
                                  f"`gdbench plan --suite {self.task.suite} --verify` lists every difference")
         self._trial, self._init_hash, self._steps = trial, init_hash, 0
         return self._info(out)
+
+    def draw_perturbations_as(self, task_key: str) -> None:
+        """Draw the scene perturbations of the trials restored from now on under ``task_key`` in place
+        of the task's name (``gdbench demos --perturb``: a demo's draws are its own)."""
+        self._perturb_key = (self.task.suite, str(task_key))
+
+    def perturbation_detail(self) -> dict[str, dict[str, Any]]:
+        """What ``object_shift`` did on the current trial (see the worker's ``layout``): the objects
+        moved and by how much, the ones that stay, and ``perturbed_state_hash`` (the episode's
+        ``init_state_hash`` stays the benchmark's init state's, so clean and shifted trials pair)."""
+        return copy.deepcopy(self._detail)
 
     def advance(self, action: np.ndarray) -> tuple[float, bool, bool, dict[str, Any]]:
         """One control step (the observation after it comes in the same reply when :meth:`will_observe`

@@ -74,7 +74,8 @@ AXES: Mapping[str, Axis] = MappingProxyType({a.name: a for a in (
           {"small": {"joint_std_rad": 0.05}, "medium": {"joint_std_rad": 0.1}, "large": {"joint_std_rad": 0.2}}),
     _axis("object_shift", "scene", "the task's movable objects shifted on the table beyond the frozen placement "
           "(metres, direction drawn per trial), kept collision-free and reachable",
-          {"small": {"shift_m": 0.03}, "medium": {"shift_m": 0.06}, "swap": {"swap": True}}),
+          {"small": {"shift_m": 0.03}, "medium": {"shift_m": 0.06}, "swap": {"swap": True}},
+          ("libero", "robocasa", "metaworld", "official_libero")),
     _axis("language", "language", "the instruction replaced: a paraphrase listed in the suite file (drawn per "
           "trial), or templated noise (filler words, a typo, case changes)",
           {"paraphrase": {"source": "paraphrases"}, "noise": {"source": "template"}},

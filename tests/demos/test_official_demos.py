@@ -73,3 +73,36 @@ def test_official_demos_record_replay_and_load(tmp_path: Path) -> None:
     loaded = DemoData(tmp_path, image_size=256, map_size=16, render_size=32, with_targets=True)
     assert len(loaded.demos) == 1 and len(loaded.demos[0]) == t
     np.testing.assert_array_equal(loaded.demos[0].agent, rgb[:, ::-1, ::-1])
+
+
+def test_layout_randomised_official_demos_start_from_their_shifted_scene(tmp_path: Path) -> None:
+    import json
+
+    from gdbench.official import wire
+
+    r = cli("demos", "--suite", SUITE, "--task", TASK, "--episodes", "1", "--out", str(tmp_path),
+            "--perturb", "object_shift=swap")
+    assert r.returncode == 0, r.stderr[-3000:]
+    task, hashes = open_task(SUITE, TASK)
+    with h5py.File(tmp_path / SUITE / f"{TASK}.hdf5") as f:
+        assert json.loads(f["data"].attrs["perturbations"]) == ["object_shift=swap"]
+        d = f["data/demo_0"]
+        detail = json.loads(d.attrs["perturbation_detail"])["object_shift=swap"]
+        init, actions = d["init_state"][()], d["actions"][()]
+        first = d["states"][0]
+        sampled = d.attrs["init_state_hash"]
+    assert len(detail["swapped"]) == 2 and detail["changed"]
+    assert sampled not in set(load_task_hashes(task))  # the scene before the swap: never an evaluation one
+    assert wire.state_digest(init) == detail["perturbed_state_hash"]  # the demo starts where the swap put it
+    assert not np.array_equal(init, first)  # (the first frame is after the settle steps)
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), always_render=False)
+    try:  # and replays to success from there
+        env.init_states = init[None]
+        env.restore_trial({"trial": 0})
+        for _ in range(task.settle_steps):
+            env.advance(env.noop_action)
+        for a in actions:
+            *_, info = env.advance(a)
+        assert info["success"]
+    finally:
+        env.close()

@@ -373,7 +373,7 @@ def test_bad_perturb_exits_2_naming_the_choices(tmp_path: Path, args: list[str],
 
 def test_an_axis_the_family_does_not_define_is_refused(tmp_path: Path) -> None:
     with pytest.raises(SettingError, match=r"not defined for suite 'official_libero_spatial'.*valid axes there: "
-                                           r"language, sensor"):
+                                           r"object_shift, language, sensor"):
         prepare_run("official_libero_spatial", "noop", trials=1, workers=1, out=tmp_path, perturb=["camera=small"])
 
 

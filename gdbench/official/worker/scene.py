@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .benchmark import benchmark
+from .layout import shift_objects
 from .replay import OpenpiTrials
 from .robosuite14 import CameraGates, ModelCache, copy_compiled_models, keep_render_context
 
@@ -60,11 +61,13 @@ class LiberoScene:
 
     # -- episode
     def restore(self, trial: int, read: tuple[str, ...] = (), state: np.ndarray | None = None,
-                privileged: bool = False) -> dict[str, Any]:
+                privileged: bool = False, shift: tuple[dict[str, Any], ...] = ()) -> dict[str, Any]:
         """Trial ``trial`` as openpi's loop starts it; with ``state``, that init state instead of the
         benchmark's (a demonstration scene from :meth:`sample_init_state`), restored as trial 0 is.
         With ``read``, the reply holds the restored observation (``obs``: :meth:`observe` of those
-        cameras)."""
+        cameras). With ``shift`` (gdbench's ``object_shift`` perturbations, see :mod:`.layout`), the
+        init state is restored, its objects moved, and the moved state restored whole in its place;
+        the reply's ``shifted_state`` is that state and ``perturbation_detail`` what moved."""
         if state is not None:
             state = np.asarray(state, dtype=np.float64)
             if state.shape != self.init_states.shape[1:]:
@@ -82,10 +85,16 @@ class LiberoScene:
             raise RuntimeError("robosuite's reset made no camera sensors to gate (was hard_reset turned off?)")
         self.gates.clock[0] = 0
         self.trial = trial
+        out: dict[str, Any] = {"init_state": start.copy()}
+        if shift:
+            self.gates.arm(())
+            self.env.set_init_state(start)
+            out["perturbation_detail"] = shift_objects(self.env.env, list(shift))
+            start = out["shifted_state"] = self.sim_state()
         self.gates.arm(tuple(read))  # a frame read right after restoring (a suite without settle steps)
         self.last_obs = self.env.set_init_state(start)
         self.gates.arm(())
-        out = {"init_state": start.copy(), **self._status(done=bool(self.env.check_success()))}
+        out.update(self._status(done=bool(self.env.check_success())))
         return self._with_observation(out, tuple(read), privileged)
 
     def sample_init_state(self, seed: int) -> np.ndarray:
