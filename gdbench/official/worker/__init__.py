@@ -12,7 +12,8 @@ it (an import-linter contract).
 * ``replay``: openpi's generator before each trial's reset, reproduced in any order;
 * ``robosuite14``: what is patched into robosuite 1.4's env to render only read frames and to
   reset from a model compiled once;
-* ``scene_facts``: the scene's geometry and poses a privileged policy reads.
+* ``scene_facts``: the scene's geometry and poses a privileged policy reads;
+* ``layout``: gdbench's ``object_shift`` perturbation, moving a restored scene's objects.
 
 The episode protocol is openpi's LIBERO client's (``examples/libero/main.py``): one env per task
 built with ``OffScreenRenderEnv``, ``env.seed(seed)`` once, then per episode ``env.reset()`` and
