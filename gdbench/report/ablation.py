@@ -69,7 +69,7 @@ ALPHA = 0.05  # two-sided family-wise level of the paired tests (Holm)
 POWER = 0.8  # the power the minimum detectable effect is computed for
 AVERAGE = "Average"  # the scope of the mean over every suite (the grid's Average row)
 VARIANT_KEYS = ("name", "policy", "args", "on", "seed", "train")  # a variant's own; its run settings besides
-HEAD_KEYS = ("name", "description", "suites", "switches", "trials", "tasks", "reference", "seeds")
+HEAD_KEYS = ("name", "description", "suites", "switches", "trials", "tasks", "reference", "seeds", "baselines")
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,7 @@ class AblationSpec:
     reference: str = ""
     path: str = ""
     seeds: tuple[int, ...] = ()  # training (and evaluation) seeds; () one run per variant, as before seeds
+    baselines: tuple[str, ...] = ()  # variants the others are tested against: the best of them (see grid)
 
     def run_seeds(self) -> tuple[int | None, ...]:
         """The seeds each variant runs with: the spec's, or ``(None,)`` (one run, the variant's own seed)."""
@@ -224,8 +225,18 @@ def load_spec(path: Path, settings: tuple[str, ...] = ()) -> AblationSpec:
             raise err(f"expected a list of AXIS=LEVEL perturbations (\"camera=medium\"), got {v['perturb']!r}",
                       f"{where}.perturb")
         variants.append(Variant(vname, policy, dict(args), tuple(on), seed, train, run_settings))
+    baselines = head.get("baselines", [])
+    names = [v.name for v in variants]
+    if (not isinstance(baselines, list) or "baselines" in head and not baselines
+            or not all(isinstance(b, str) for b in baselines)):
+        raise err(f"expected a non-empty list of variant names, got {baselines!r}", "ablation.baselines")
+    for b in baselines:
+        if b not in names:
+            raise err(f"unknown variant {b!r}{did_you_mean(b, names)}; variants: {', '.join(names)}",
+                      "ablation.baselines")
     return AblationSpec(name, str(head.get("description", "")), tuple(suites), tuple(switches), tuple(variants),
-                        trials, tuple(tasks), str(head.get("reference", "")), str(path), tuple(seeds))
+                        trials, tuple(tasks), str(head.get("reference", "")), str(path), tuple(seeds),
+                        tuple(baselines))
 
 
 # ----------------------------------------------------------------------------- the grid
@@ -438,6 +449,8 @@ def grid(spec: AblationSpec, episodes: list[RunEpisode], reference_dir: Path | N
             if left:
                 g.notes.append(f"{v.name} on {scope}: seed(s) {', '.join(map(str, left))} left out of the mean "
                                f"(no results on some of the tasks the other seeds ran)")
+    if spec.baselines:
+        g.base = best_baseline(g, spec.baselines, scopes[-1][0])
     if g.base is not None:
         for scope, suites in scopes:
             found = [t for v in spec.variants if v.name != g.base
@@ -449,6 +462,19 @@ def grid(spec: AblationSpec, episodes: list[RunEpisode], reference_dir: Path | N
         refs = load_reference(reference_dir / f"{spec.reference}.csv", key="variant", columns=("average",))
         g.reported = {r.method: r.values["average"] for r in refs if "average" in r.values}
     return g
+
+
+def best_baseline(g: Grid, baselines: tuple[str, ...], scope: str) -> str | None:
+    """The spec's baseline with the highest measured mean on ``scope`` (the Average over the suites,
+    or the one suite): the variant the others are tested against, named in the grid's notes. Chosen
+    after measuring, the strongest of the baselines: a variant significantly above it is above each."""
+    measured = [(g.cells[(b, scope)].mean, -i, b) for i, b in enumerate(baselines) if (b, scope) in g.cells]
+    if not measured:
+        return None
+    best = max(measured)[2]
+    others = ", ".join(f"{b} {g.cells[(b, scope)].mean * 100:.1f}%" for b in baselines if (b, scope) in g.cells)
+    g.notes.append(f"tested against the best baseline: {best} (highest mean on {scope} of {others})")
+    return best
 
 
 # ----------------------------------------------------------------------------- provenance of trained variants

@@ -59,7 +59,7 @@ def test_the_grid_knows_every_lerobot_recipe_and_the_native_batch() -> None:
     assert DEFAULT_BATCH == TrainConfig().batch  # equal steps are equal samples for both kinds of variant
     spec = load_spec(REPO_DIR / "ablations" / "baselines_official.toml")
     assert [v.train for v in spec.variants] == ["lerobot:act", "lerobot:diffusion", "base", "full"]
-    assert spec.seeds == (0, 1)
+    assert spec.seeds == (0, 1) and spec.baselines == ("act", "diffusion")  # tested against the better of the two
 
 
 def test_an_unknown_recipe_names_the_valid_ones(tmp_path: Path) -> None:

@@ -510,3 +510,27 @@ def test_device_is_checked_before_anything_runs(tmp_path: Path, monkeypatch: pyt
     assert calls["train"] == [] and calls["run"] == [] and not (tmp_path / "res").exists()
     res = CliRunner().invoke(cli, ["ablate", "--spec", "native_small", "--device", "cpu", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "--device chooses where --train trains" in res.output
+
+
+def test_baselines_test_every_other_variant_against_the_best_of_them(tmp_path: Path) -> None:
+    # good and meh are the baselines: good (16/20) is the better, so base and meh are tested against it
+    spec = load_spec(spec_file(tmp_path, head='seeds = [0, 1]\nbaselines = ["meh", "good"]'))
+    assert spec.baselines == ("meh", "good")
+    rules = {(v, s): below(k) for v, k in (("base", 8), ("good", 16), ("meh", 10)) for s in (0, 1)}
+    g = grid(spec, episodes_of(load_runs(make_runs(tmp_path / "res", spec, rules))), None)
+    assert g.base == "good" and set(g.tests) == {("base", SUITE), ("meh", SUITE)}
+    assert g.tests[("base", SUITE)].difference == pytest.approx(-0.4) and g.tests[("base", SUITE)].significant
+    assert any(n.startswith("tested against the best baseline: good (highest mean on libero_object of meh 50.0%, "
+                            "good 80.0%)") for n in g.notes), g.notes
+    assert "vs good" in to_text(grid_table(g))
+
+
+@pytest.mark.parametrize("head, message", [
+    ('baselines = ["gud"]', "field 'ablation.baselines': unknown variant 'gud' (did you mean 'good'?); variants: "
+                            "base, good, meh"),
+    ("baselines = []", "field 'ablation.baselines': expected a non-empty list of variant names"),
+    ('baselines = "good"', "field 'ablation.baselines': expected a non-empty list of variant names"),
+])
+def test_baselines_must_name_variants(tmp_path: Path, head: str, message: str) -> None:
+    with pytest.raises(AblationSpecError, match=re.escape(message)):
+        load_spec(spec_file(tmp_path, head=head))
