@@ -526,8 +526,8 @@ def test_baselines_test_every_other_variant_against_the_best_of_them(tmp_path: P
 
 
 @pytest.mark.parametrize("head, message", [
-    ('baselines = ["gud"]', "field 'ablation.baselines': unknown variant 'gud' (did you mean 'good'?); variants: "
-                            "base, good, meh"),
+    ('baselines = ["gud"]', ("field 'ablation.baselines': unknown variant 'gud' (did you mean 'good'?); "
+                             "variants: base, good, meh")),
     ("baselines = []", "field 'ablation.baselines': expected a non-empty list of variant names"),
     ('baselines = "good"', "field 'ablation.baselines': expected a non-empty list of variant names"),
 ])
