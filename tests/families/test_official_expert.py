@@ -99,3 +99,34 @@ def test_an_objects_facts_do_not_depend_on_the_scene_it_is_measured_in() -> None
         env.close()
     assert objects["akita_black_bowl_1"]["grasp"]["kind"] == "rim"
     assert objects["plate_1"]["grasp"] is None  # a plate is still pushed
+
+
+LONG = "official_libero_10"
+BOTTOM_DRAWER_TASK = "kitchen_scene4_put_the_black_bowl_in_the_bottom_drawer_of_the_cabinet_and_close_it"
+
+
+def test_a_fixture_is_closed_after_what_goes_into_it() -> None:
+    from gdbench.policies.expert import closing_last
+
+    goal, _, _ = facts_after(LONG, BOTTOM_DRAWER_TASK, 0)
+    # the BDDL lists the Close first; closed first, the drawer holds nothing and the bowl cannot go in
+    assert goal[0][0] == "Close" and closing_last(goal) == (goal[1], goal[0])
+    kept = (("In", "a", "b", "r"), ("Close", "b", "", "d"), ("On", "x", "y", "top"))
+    assert closing_last(kept) == kept
+
+
+def test_a_low_drawer_under_another_is_filled_and_pushed_shut_level() -> None:
+    """The LIBERO-10 bottom drawer (open at the start, two drawers above it): the bowl taken by the rim
+    across the slide (the hand clear of the drawer fronts above), set down in front of the carcass,
+    and the drawer pushed shut by the hand pointing in and down (pushed from above, the hand met the
+    middle drawer's handle and the forearm the carcass, 6 cm short of shut: 0/50 before)."""
+    from gdbench.policies.expert import ScriptedExpert
+    from gdbench.protocol.episode import run_episode
+
+    task, hashes = open_task(LONG, BOTTOM_DRAWER_TASK)
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        result = run_episode(env, ScriptedExpert(), task, 3, "scripted")
+    finally:
+        env.close()
+    assert result.error is None and result.success, (result.error, result.steps, result.subgoals)

@@ -87,6 +87,21 @@ def with_drawers_opened(goals: tuple[tuple[str, str, str, str], ...], objects: d
     return tuple(out)
 
 
+def closing_last(goals: tuple[tuple[str, str, str, str], ...]) -> tuple[tuple[str, str, str, str], ...]:
+    """The goals with each ``Close`` of a fixture's part moved after the last goal that puts something
+    in or on that fixture (a BDDL goal lists its predicates in no order: the official LIBERO-10's "put
+    the black bowl in the bottom drawer of the cabinet and close it" has the ``Close`` first)."""
+    out = list(goals)
+    for g in goals:
+        if g[0] != "Close":
+            continue
+        fills = [i for i, h in enumerate(out) if h[0] in RELATION_GOALS and h[2] == g[1]]
+        if fills and out.index(g) < fills[-1]:
+            out.remove(g)
+            out.insert(fills[-1], g)  # (after the removal, fills[-1] is just past that goal)
+    return tuple(out)
+
+
 class ExpertTaskError(PolicySetupError, ValueError):
     """A task the scripted expert cannot serve (its family, action size or a goal predicate)."""
 
@@ -155,7 +170,7 @@ class ScriptedExpert:
         if self.hand is None:
             # hand pointing straight down, fingers closing along its local x (= world y at yaw 0)
             self.hand = Hand(pos.copy() if self.robot.home_at_start else np.asarray(HOME, dtype=np.float64))
-            self.goals = with_drawers_opened(self.goals, self.task.objects, priv)
+            self.goals = with_drawers_opened(closing_last(self.goals), self.task.objects, priv)
             self.task = dataclasses.replace(self.task, goal=self.goals)
         hand = self.hand
         hand.rot = rot
@@ -193,4 +208,4 @@ class ScriptedExpert:
         return target, yaw if isinstance(yaw, np.ndarray) else rot_z(yaw) @ hand.r0, grip
 
 
-__all__ = ["ROBOTS", "ExpertTaskError", "RobotSkills", "ScriptedExpert", "with_drawers_opened"]
+__all__ = ["ROBOTS", "ExpertTaskError", "RobotSkills", "ScriptedExpert", "closing_last", "with_drawers_opened"]

@@ -1,7 +1,8 @@
 """Joint goals on the table's fixtures (and the kitchen's drawers and knobs): drawers are taken by
 the handle from the front and pulled/pushed along the slide, a low drawer is pushed shut with the
 closed hand, knobs are taken by their bar from above and turned with the wrist, doors on a
-vertical hinge are pushed shut (:mod:`.doors`)."""
+vertical hinge are pushed shut (:mod:`.doors`); a low drawer under another one is pushed shut by
+the closed hand held level (:data:`LEVEL_SHUT`)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from gdbench.geometry import rotation_angle as angle_of
 from gdbench.policies.expert.doors import DoorClose, is_door
 from gdbench.policies.expert.motion import CLOSE, JOINT_SKILLS, OPEN, Goal, Hand, Scene, Step
 from gdbench.policies.expert.phases import Ladder, Phase, Progress, SkillStep, held
+from gdbench.policies.expert.regions import part_below_another
 from gdbench.suites.goals import JOINT_STATES
 
 
@@ -84,6 +86,53 @@ def push_shut(scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarra
     c = ShutStep(scene, hand, ph, goal, pos, handle, u, opened)
     ph.steps += 1
     return SHUT.step(ph, c)
+
+
+LEVEL_TILT_DEG = 35.0  # the level push's hand points this far below the horizontal
+
+
+class LevelShutStep(SkillStep):
+    """Pushing a low drawer shut under another part: the closed hand pointing into the fixture and
+    :data:`LEVEL_TILT_DEG` down, its fingers side by side along the bar, so that the fingertips reach
+    the bar above the table while the hand rises away from the drawer above and the arm stays clear of
+    the carcass (pushed from above, the hand meets the upper drawer's handle and the forearm the
+    carcass: the official LIBERO-10 bottom drawer stalled 6 cm short of shut)."""
+
+    def __init__(self, scene: Scene, hand: Hand, ph: Progress, goal: Goal, pos: np.ndarray, rot: np.ndarray,
+                 handle: np.ndarray, u: np.ndarray, opened: float) -> None:
+        super().__init__(scene, hand, ph, goal, pos)
+        self.rot, self.handle, self.opened = rot, handle, opened
+        self.u = u = u / np.linalg.norm(u)
+        up = np.array([0.0, 0.0, 1.0])
+        tilt = math.radians(LEVEL_TILT_DEG)
+        z_h = -u * math.cos(tilt) - up * math.sin(tilt)  # pointing into the fixture, and down
+        x_h = np.cross(up, -u)  # the fingers' travel: level, along the bar
+        x_h /= np.linalg.norm(x_h)
+        self.r_des = np.column_stack([x_h, np.cross(z_h, x_h), z_h])
+        self.pre = handle - 0.10 * z_h
+        self.front = handle + 0.015 * u  # the closed fingertips against the bar
+
+    @property
+    def turning(self) -> bool:
+        """A big turn of the wrist first (see the pick's approach)."""
+        return bool(self.steps <= 45 and angle_of(self.r_des @ self.rot.T) > 0.6)
+
+
+def _level_approach(c: LevelShutStep) -> Step:
+    if c.turning:
+        return (c.hand.toward_home(c.pos), c.rot, CLOSE) if c.hand.far_from_home(c.pos) else (c.pos, c.r_des, CLOSE)
+    return c.pre, c.r_des, CLOSE
+
+
+LEVEL_SHUT: Ladder[LevelShutStep] = Ladder(
+    Phase("approach", _level_approach, speed=1.0, timeout=80, then="reach",
+          exit=lambda c: not c.turning and np.linalg.norm(c.pre - c.pos) < 0.02),
+    Phase("reach", lambda c: (c.front, c.r_des, CLOSE), speed=0.6,
+          exit=lambda c: np.linalg.norm(c.front - c.pos) < 0.01, timeout=30, then="move"),
+    Phase("move", lambda c: (c.handle - 0.05 * c.u, c.r_des, CLOSE), speed=0.5,
+          exit=lambda c: c.opened <= JOINT_SKILLS["Close"][1], timeout=120, then="retreat_joint"),
+    Phase("retreat_joint", lambda c: (c.pos + 0.06 * c.u, c.r_des, CLOSE), exit=held(10)),
+)
 
 
 class JointStep(SkillStep):
@@ -189,6 +238,9 @@ class TableJoints:
         bottom = float(scene.priv[fixture][2]) + scene.objects[fixture]["bottom"]
         if spec["joint"] == "slide" and goal.pred == "Close" and handle[2] - bottom < 0.10:
             u = scene.rot(fixture) @ np.asarray(spec["axis"])
+            if part_below_another(scene.objects, fixture, part):  # a drawer above: pushed level, from the front
+                ph.steps += 1
+                return LEVEL_SHUT.step(ph, LevelShutStep(scene, hand, ph, goal, pos, rot, handle, u, openness(spec, q)))
             return push_shut(scene, hand, ph, goal, pos, handle, u, openness(spec, q))
         c = JointStep(self, scene, hand, ph, goal, pos, rot)
         ph.steps += 1

@@ -54,17 +54,19 @@ class PickStep(SkillStep):
 def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = True) -> Grasp:
     """The grasp of the goal's subject (a fresh attempt for the pick-and-place skill: grasp point, hand
     yaw, the point's offset from the object's centre, the grasp kind, the object's bottom height).
-    A rim is pinched on the side facing the robot, or (``rim_facing_robot`` off) on either side across
-    the line the hand closes along at its start, which needs no turn of the wrist, unless the object
-    stands far from the hand's home (then on the side facing home, where the arm reaches down)."""
+    A rim is pinched across the slide of a low drawer it goes into (:func:`rim_across_slide`), else on
+    the side facing the robot, or (``rim_facing_robot`` off) on either side across the line the hand
+    closes along at its start, which needs no turn of the wrist, unless the object stands far from the
+    hand's home (then on the side facing home, where the arm reaches down)."""
     subject = goal.subject
     info = scene.objects[subject]
     c, r = scene.pose(subject)
     g = info["grasp"]
     bottom = c[2] + info["bottom"]
     if g["kind"] == "rim":
-        if rim_facing_robot:
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], rim_preference(scene, goal))
+        across = rim_across_slide(scene, goal)
+        if rim_facing_robot or across is not None:
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.pi if across is None else across)
         elif np.linalg.norm(hand.home[:2] - c[:2]) < NEAR_HOME:
             u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], hand.axis0, period=math.pi)
         else:  # far out, where the arm barely reaches down: the side facing the hand's home
@@ -84,15 +86,39 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = Tr
     return Grasp(point, yaw, point - c, g["kind"], bottom)
 
 
+def drawer_fronts(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The fronts of the fixtures' drawers where they stand now (xy segments along each handle's bar,
+    as wide as the carcass): what an outer finger can meet beside a drawer pulled out."""
+    out = []
+    for name, info in scene.objects.items():
+        for part, spec in (info.get("parts") or {}).items():
+            key = f"{name}.{part}"
+            if spec.get("joint") != "slide" or key not in scene.priv:
+                continue
+            ppos, prot, _ = scene.part(name, part)
+            handle = ppos + prot @ np.asarray(spec["handle"], dtype=np.float64)
+            bar = prot[:, spec["handle_axis"]]
+            half = float(np.abs(np.asarray(info["half_size"], dtype=np.float64)) @ np.abs(scene.rot(name).T @ bar))
+            out.append((handle[:2] - half * bar[:2], handle[:2] + half * bar[:2]))
+    return out
+
+
+def _segment_gap(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    s = min(1.0, max(0.0, float((p - a) @ ab) / (float(ab @ ab) or 1e-12)))
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
 def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi,
                        period: float = 2 * math.pi) -> float:
     """Side of the rim to pinch: ``prefer`` (facing the robot; with ``period`` pi, either end of that
-    line) unless a neighbour sits there."""
+    line) unless a neighbour or a drawer's front (:func:`drawer_fronts`) is there."""
     best, best_score = math.pi, -1e9
+    fronts = drawer_fronts(scene)
     for k in range(16):
         a = prefer + 2 * math.pi * k / 16
         finger = c + (radius + 0.03) * np.array([math.cos(a), math.sin(a)])
-        clearance = 1.0
+        clearance = min((_segment_gap(finger, p, q) - 0.01 for p, q in fronts), default=1.0)
         for name, info in scene.objects.items():
             if name == subject or info["fixture"]:
                 continue
@@ -104,15 +130,16 @@ def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float,
     return best
 
 
-def rim_preference(scene: Scene, goal: Goal) -> float:
-    """Preferred rim side to pinch (world angle from the centre): facing the robot (pi), but across
-    a drawer's slide when the object goes into a drawer with drawers above it, so the hand (long
-    along the pinch) stays clear of the drawer fronts above."""
+def rim_across_slide(scene: Scene, goal: Goal) -> float | None:
+    """The rim side to pinch (world angle from the centre) when the object goes into a drawer with
+    drawers above it: across the drawer's slide, on the side away from the drawer, so the hand (long
+    along the pinch) stays clear of the drawer fronts above; None for any other goal."""
     target, region = goal.target, goal.region
     part = scene.objects[target].get("parts", {}).get(region) if target else None
     if part is None or part["joint"] != "slide" or not part_below_another(scene.objects, target, region):
-        return math.pi
+        return None
     u = scene.pose(target)[1] @ np.asarray(part["axis"])
     a = math.atan2(u[1], u[0]) - math.pi / 2
     away = np.asarray(scene.priv[goal.subject][:2]) - np.asarray(scene.priv[target][:2])
     return a if math.cos(a) * away[0] + math.sin(a) * away[1] >= 0 else a + math.pi  # the side away from the drawer
+

@@ -302,13 +302,16 @@ def _spot_candidates(scene: Scene, goal: Goal, center: np.ndarray, r: np.ndarray
                  for fy in np.linspace(-1, 1, 7)]
     if part_below_another(scene.objects, target, region):
         # a drawer pulled out: only the part in front of the carcass (and of the handles of the
-        # drawers above, 4 cm out) is open from above
+        # drawers above, 4 cm out) is open from above; none there, the outermost row
+        info = scene.objects[target]
         fpos, fr = scene.pose(target)
-        front = fpos[:2] - fr[:2, 0] * scene.objects[target]["half_size"][0]
-        outside = [v for v in cands
-                   if float((front - (center[:2] + (r @ np.array([v[0], v[1], 0.0]))[:2])) @ fr[:2, 0])
-                   >= r_s + 0.05]
-        cands = outside or cands
+        u = fr @ np.asarray(info["parts"][region]["axis"], dtype=np.float64)  # the way the drawer opens
+        u = u[:2] / (np.linalg.norm(u[:2]) or 1.0)
+        reach = float(np.abs(np.asarray(info["half_size"][:2])) @ np.abs((fr[:2, :2]).T @ u))
+        front = float((fpos[:2] + fr[:2, :2] @ np.asarray(info.get("center", (0.0, 0.0))[:2])) @ u) + reach
+        out = {i: float((center[:2] + (r @ np.array([v[0], v[1], 0.0]))[:2]) @ u) - front for i, v in enumerate(cands)}
+        outside = [cands[i] for i, d in out.items() if d >= r_s + 0.05]
+        cands = outside or [cands[i] for i, d in out.items() if d >= max(out.values()) - 1e-6]
     return cands
 
 

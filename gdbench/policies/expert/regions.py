@@ -40,12 +40,18 @@ def region_frame(scene: Scene, target: str, region: str, pred: str) -> tuple[np.
 
 
 def part_below_another(objects: dict[str, Any], fixture: str, part: str) -> bool:
-    """``part`` is a moving part of ``fixture`` with another part above it (a lower drawer)."""
+    """``part`` is a moving part of ``fixture`` with another part above it (a lower drawer), by the
+    heights of their handles in the fixture (the official cabinets' drawers all have their frames at
+    the fixture's origin, so the frames' heights alone tell them apart nowhere)."""
     parts = objects[fixture].get("parts", {})
     if part not in parts:
         return False
-    z = parts[part]["pos"][2]
-    return any(q["pos"][2] > z + 0.02 for name, q in parts.items() if name != part)
+
+    def height(q: dict[str, Any]) -> float:
+        return float(q["pos"][2]) + float(q["handle"][2])
+
+    z = height(parts[part])
+    return any(height(q) > z + 0.02 for name, q in parts.items() if name != part)
 
 
 def enclosed(objects: dict[str, Any], target: str, region: str, kitchen_fixtures: bool) -> bool:
