@@ -130,3 +130,20 @@ def test_a_low_drawer_under_another_is_filled_and_pushed_shut_level() -> None:
     finally:
         env.close()
     assert result.error is None and result.success, (result.error, result.steps, result.subgoals)
+
+
+def test_drawer_fronts_below_the_pinch_or_around_the_subject_are_not_in_the_way() -> None:
+    """Spatial's bowl in the pulled-out top drawer: the closed drawers' fronts under it and its own
+    drawer's front leave its rim side as it was (counted as obstacles, they sent the hand to a side
+    it could not take the bowl from: trial 9 failed)."""
+    from gdbench.policies.expert import ScriptedExpert
+    from gdbench.protocol.episode import run_episode
+
+    task, hashes = open_task(SPATIAL, "pick_up_the_black_bowl_in_the_top_drawer_of_the_wooden_cabinet_and_place_it_"
+                                      "on_the_plate")
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        result = run_episode(env, ScriptedExpert(), task, 9, "scripted")
+    finally:
+        env.close()
+    assert result.error is None and result.success, (result.error, result.steps)

@@ -15,6 +15,8 @@ from gdbench.policies.expert.phases import Progress, SkillStep
 from gdbench.policies.expert.regions import part_below_another
 
 NEAR_HOME = 0.25  # metres (horizontal) from the hand's home within which a rim's side is the wrist's choice
+FRONT_ABOVE_HANDLE = 0.035  # metres a drawer's front reaches above its handle
+FINGER_BELOW_GRASP = 0.02  # metres a pinching finger reaches below the grasp point
 
 
 @dataclass
@@ -65,13 +67,16 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = Tr
     bottom = c[2] + info["bottom"]
     if g["kind"] == "rim":
         across = rim_across_slide(scene, goal)
+        low = bottom + g["z"] - FINGER_BELOW_GRASP
         if rim_facing_robot or across is not None:
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.pi if across is None else across)
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.pi if across is None else across,
+                                         finger_z=low)
         elif np.linalg.norm(hand.home[:2] - c[:2]) < NEAR_HOME:
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], hand.axis0, period=math.pi)
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], hand.axis0, period=math.pi, finger_z=low)
         else:  # far out, where the arm barely reaches down: the side facing the hand's home
             to_home = hand.home[:2] - c[:2]
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.atan2(to_home[1], to_home[0]))
+            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.atan2(to_home[1], to_home[0]),
+                                         finger_z=low)
         u = np.array([math.cos(u_angle), math.sin(u_angle)])
         point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
         closing = u_angle
@@ -86,10 +91,13 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = Tr
     return Grasp(point, yaw, point - c, g["kind"], bottom)
 
 
-def drawer_fronts(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
+def drawer_fronts(scene: Scene, subject: str, finger_z: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """The fronts of the fixtures' drawers where they stand now (xy segments along each handle's bar,
-    as wide as the carcass): what an outer finger can meet beside a drawer pulled out."""
+    as wide as the carcass) that reach above ``finger_z``, where a finger pinching the subject goes
+    down to: what an outer finger can meet beside a drawer pulled out. The front of a drawer the
+    subject stands in is its container's wall, not in the way of a pinch from inside."""
     out = []
+    at = np.asarray(scene.priv[subject][:2], dtype=np.float64)
     for name, info in scene.objects.items():
         for part, spec in (info.get("parts") or {}).items():
             key = f"{name}.{part}"
@@ -97,8 +105,14 @@ def drawer_fronts(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
                 continue
             ppos, prot, _ = scene.part(name, part)
             handle = ppos + prot @ np.asarray(spec["handle"], dtype=np.float64)
+            if handle[2] + FRONT_ABOVE_HANDLE < finger_z:
+                continue  # below the finger (a lower drawer under the subject's)
             bar = prot[:, spec["handle_axis"]]
             half = float(np.abs(np.asarray(info["half_size"], dtype=np.float64)) @ np.abs(scene.rot(name).T @ bar))
+            u = scene.rot(name) @ np.asarray(spec["axis"], dtype=np.float64)  # the way it opens
+            rel = at - handle[:2]
+            if float(rel @ u[:2]) < 0 and abs(float(rel @ bar[:2])) < half:
+                continue  # behind this front: the subject is in the drawer (or the carcass behind it)
             out.append((handle[:2] - half * bar[:2], handle[:2] + half * bar[:2]))
     return out
 
@@ -110,11 +124,12 @@ def _segment_gap(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi,
-                       period: float = 2 * math.pi) -> float:
+                       period: float = 2 * math.pi, finger_z: float = -math.inf) -> float:
     """Side of the rim to pinch: ``prefer`` (facing the robot; with ``period`` pi, either end of that
-    line) unless a neighbour or a drawer's front (:func:`drawer_fronts`) is there."""
+    line) unless a neighbour or a drawer's front reaching above ``finger_z`` (:func:`drawer_fronts`)
+    is there."""
     best, best_score = math.pi, -1e9
-    fronts = drawer_fronts(scene)
+    fronts = drawer_fronts(scene, subject, finger_z)
     for k in range(16):
         a = prefer + 2 * math.pi * k / 16
         finger = c + (radius + 0.03) * np.array([math.cos(a), math.sin(a)])
