@@ -8,6 +8,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -26,6 +27,21 @@ TASK = "pick_up_the_alphabet_soup_and_place_it_in_the_basket"
 def cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gdbench.cli", *args], capture_output=True, text=True,
                           cwd=REPO_DIR, timeout=900, check=False)
+
+
+def replayed(task: Any, hashes: Any, init: np.ndarray, actions: np.ndarray) -> tuple[str, bool]:
+    """A demo's init state and actions replayed in a fresh env: the restored state's hash, and success."""
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), always_render=False)
+    try:
+        env.init_states = init[None]
+        restored = env.restore_trial({"trial": 0})["init_state_hash"]
+        for _ in range(task.settle_steps):
+            env.advance(env.noop_action)
+        for a in actions:
+            *_, info = env.advance(a)
+        return restored, bool(info["success"])
+    finally:
+        env.close()
 
 
 def test_official_demos_record_replay_and_load(tmp_path: Path) -> None:
@@ -55,17 +71,7 @@ def test_official_demos_record_replay_and_load(tmp_path: Path) -> None:
     np.testing.assert_allclose(world[..., 2], 0.0, atol=0.01)
 
     # the demo's init state and actions replay to success in a fresh env
-    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), always_render=False)
-    try:
-        env.init_states = init[None]
-        assert env.restore_trial({"trial": 0})["init_state_hash"] == init_hash
-        for _ in range(task.settle_steps):
-            env.advance(env.noop_action)
-        for a in actions:
-            *_, info = env.advance(a)
-        assert info["success"]
-    finally:
-        env.close()
+    assert replayed(task, hashes, init, actions) == (init_hash, True)
 
     # the sidecars and the native model's loader read it, in robosuite's raw orientation
     r = cli("sidecars", str(tmp_path))
@@ -95,14 +101,4 @@ def test_layout_randomised_official_demos_start_from_their_shifted_scene(tmp_pat
     assert sampled not in set(load_task_hashes(task))  # the scene before the swap: never an evaluation one
     assert wire.state_digest(init) == detail["perturbed_state_hash"]  # the demo starts where the swap put it
     assert not np.array_equal(init, first)  # (the first frame is after the settle steps)
-    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), always_render=False)
-    try:  # and replays to success from there
-        env.init_states = init[None]
-        env.restore_trial({"trial": 0})
-        for _ in range(task.settle_steps):
-            env.advance(env.noop_action)
-        for a in actions:
-            *_, info = env.advance(a)
-        assert info["success"]
-    finally:
-        env.close()
+    assert replayed(task, hashes, init, actions)[1]  # and replays to success from there
