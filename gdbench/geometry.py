@@ -1,4 +1,4 @@
-"""Small rotation helpers shared by every layer (numpy only; no simulator)."""
+"""Small rotation and geometry helpers shared by every layer (numpy only; no simulator)."""
 
 from __future__ import annotations
 
@@ -47,6 +47,13 @@ def quat_xyzw_to_axis_angle(q_xyzw: np.ndarray) -> np.ndarray:
     if math.isclose(den, 0.0):
         return np.zeros(3)
     return q[:3] * 2.0 * math.acos(w) / den
+
+
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from the point ``p`` to the segment from ``a`` to ``b``."""
+    ab = b - a
+    t = 0.0 if not ab.any() else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
 
 
 def rot_z(a: float) -> np.ndarray:

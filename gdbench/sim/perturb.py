@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from gdbench.catalogue import ObjectModel
+from gdbench.geometry import segment_distance
 from gdbench.sim.placement import Footprint, footprint
 
 JSON = dict[str, Any]
@@ -355,12 +356,6 @@ def park_pose(k: int, model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     return np.array([PARK_X, PARK_Y0 + PARK_STEP * k, -model.bottom + 0.002]), np.array([1.0, 0.0, 0.0, 0.0])
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = 0.0 if not ab.any() else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + t * ab)))
-
-
 def sweep_zone(fixture: Footprint) -> Footprint:
     """The patch in front of a fixture (its -x face, towards the robot) that its door sweeps or its drawer
     slides over, as deep as the fixture is wide: kept clear of distractors when a goal works that fixture."""
@@ -392,7 +387,7 @@ def place_distractors(table: Table, qpos: np.ndarray, distractors: Sequence[Plac
                 continue
             if not _free(grown(fp, GOAL_CLEARANCE / 2), [grown(g, GOAL_CLEARANCE / 2) for g in goal_fps]):
                 continue
-            if any(_segment_distance(np.array([x, y]), a, b) < radius + PATH_CLEARANCE for a, b in paths):
+            if any(segment_distance(np.array([x, y]), a, b) < radius + PATH_CLEARANCE for a, b in paths):
                 continue
             trial = qpos.copy()
             a = d.qpos_adr

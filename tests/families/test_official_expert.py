@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +48,19 @@ def test_the_goal_and_the_geometry_come_from_the_benchmarks_bddl_and_meshes() ->
                                                                                              sort_keys=True)
 
 
+def expert_episode(suite: str, task_name: str, trial: int) -> Any:
+    """The scripted expert's episode of one official trial (privileged, no camera)."""
+    from gdbench.policies.expert import ScriptedExpert
+    from gdbench.protocol.episode import run_episode
+
+    task, hashes = open_task(suite, task_name)
+    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
+    try:
+        return run_episode(env, ScriptedExpert(), task, trial, "scripted")
+    finally:
+        env.close()
+
+
 def test_a_drawer_is_opened_before_something_is_put_in_it() -> None:
     goal, objects, priv = facts_after(GOAL, DRAWER_TASK, 0)
     assert goal == (("In", "akita_black_bowl_1", "wooden_cabinet_1", "top_region"),)  # the BDDL says only that
@@ -75,15 +89,7 @@ def test_the_expert_solves_official_trials_through_gdbench_run(tmp_path: Path) -
 def test_the_expert_pushes_the_goal_plate_from_inside_its_rim() -> None:
     """The Goal suite's plate stands before the cabinet, nearer than the hand is wide: the push sets
     up inside the plate's rim (it found no way down behind it before: 0/50)."""
-    from gdbench.policies.expert import ScriptedExpert
-    from gdbench.protocol.episode import run_episode
-
-    task, hashes = open_task(GOAL, "push_the_plate_to_the_front_of_the_stove")
-    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
-    try:
-        result = run_episode(env, ScriptedExpert(), task, 0, "scripted")
-    finally:
-        env.close()
+    result = expert_episode(GOAL, "push_the_plate_to_the_front_of_the_stove", 0)
     assert result.error is None and result.success, (result.error, result.steps)
 
 
@@ -120,15 +126,7 @@ def test_a_low_drawer_under_another_is_filled_and_pushed_shut_level() -> None:
     across the slide (the hand clear of the drawer fronts above), set down in front of the carcass,
     and the drawer pushed shut by the hand pointing in and down (pushed from above, the hand met the
     middle drawer's handle and the forearm the carcass, 6 cm short of shut: 0/50 before)."""
-    from gdbench.policies.expert import ScriptedExpert
-    from gdbench.protocol.episode import run_episode
-
-    task, hashes = open_task(LONG, BOTTOM_DRAWER_TASK)
-    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
-    try:
-        result = run_episode(env, ScriptedExpert(), task, 3, "scripted")
-    finally:
-        env.close()
+    result = expert_episode(LONG, BOTTOM_DRAWER_TASK, 3)
     assert result.error is None and result.success, (result.error, result.steps, result.subgoals)
 
 
@@ -136,14 +134,6 @@ def test_drawer_fronts_below_the_pinch_or_around_the_subject_are_not_in_the_way(
     """Spatial's bowl in the pulled-out top drawer: the closed drawers' fronts under it and its own
     drawer's front leave its rim side as it was (counted as obstacles, they sent the hand to a side
     it could not take the bowl from: trial 9 failed)."""
-    from gdbench.policies.expert import ScriptedExpert
-    from gdbench.protocol.episode import run_episode
-
-    task, hashes = open_task(SPATIAL, "pick_up_the_black_bowl_in_the_top_drawer_of_the_wooden_cabinet_and_place_it_"
-                                      "on_the_plate")
-    env = OfficialLiberoEnv(task, init_states=hashes, cameras=(), privileged=True)
-    try:
-        result = run_episode(env, ScriptedExpert(), task, 9, "scripted")
-    finally:
-        env.close()
+    result = expert_episode(SPATIAL, "pick_up_the_black_bowl_in_the_top_drawer_of_the_wooden_cabinet_and_place_it_"
+                                     "on_the_plate", 9)
     assert result.error is None and result.success, (result.error, result.steps)

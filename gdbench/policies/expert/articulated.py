@@ -114,18 +114,24 @@ class LevelShutStep(SkillStep):
 
     @property
     def turning(self) -> bool:
-        """A big turn of the wrist first (see the pick's approach)."""
-        return bool(self.steps <= 45 and angle_of(self.r_des @ self.rot.T) > 0.6)
+        return big_turn(self)
 
 
-def _level_approach(c: LevelShutStep) -> Step:
+def big_turn(c: LevelShutStep | JointStep) -> bool:
+    """A big turn of the wrist to make first, in a skill's first 45 steps (see the pick's approach)."""
+    return bool(c.steps <= 45 and angle_of(c.r_des @ c.rot.T) > 0.6)
+
+
+def turn_then_go(c: LevelShutStep | JointStep, grip: float) -> Step:
+    """A handle skill's approach: a big turn first (back at home, where the wrist turns freely, then
+    turned in place), then to the waiting point in front of the handle (``pre``)."""
     if c.turning:
-        return (c.hand.toward_home(c.pos), c.rot, CLOSE) if c.hand.far_from_home(c.pos) else (c.pos, c.r_des, CLOSE)
-    return c.pre, c.r_des, CLOSE
+        return (c.hand.toward_home(c.pos), c.rot, grip) if c.hand.far_from_home(c.pos) else (c.pos, c.r_des, grip)
+    return c.pre, c.r_des, grip
 
 
 LEVEL_SHUT: Ladder[LevelShutStep] = Ladder(
-    Phase("approach", _level_approach, speed=1.0, timeout=80, then="reach",
+    Phase("approach", lambda c: turn_then_go(c, CLOSE), speed=1.0, timeout=80, then="reach",
           exit=lambda c: not c.turning and np.linalg.norm(c.pre - c.pos) < 0.02),
     Phase("reach", lambda c: (c.front, c.r_des, CLOSE), speed=0.6,
           exit=lambda c: np.linalg.norm(c.front - c.pos) < 0.01, timeout=30, then="move"),
@@ -171,18 +177,12 @@ class JointStep(SkillStep):
 
     @property
     def turning(self) -> bool:
-        """A big turn of the wrist first (see the pick's approach)."""
-        return bool(not self.done and self.steps <= 45 and angle_of(self.r_des @ self.rot.T) > 0.6)
+        """A big turn of the wrist first (never once the goal is met)."""
+        return not self.done and big_turn(self)
 
     @property
     def retreat_steps(self) -> int:
         return 16 if self.slide else 10
-
-
-def _joint_approach(c: JointStep) -> Step:
-    if c.turning:
-        return (c.hand.toward_home(c.pos), c.rot, OPEN) if c.hand.far_from_home(c.pos) else (c.pos, c.r_des, OPEN)
-    return c.pre, c.r_des, OPEN
 
 
 def _at_handle(c: JointStep) -> bool:
@@ -210,7 +210,7 @@ def _joint_retreat(c: JointStep) -> Step:
 
 
 JOINT: Ladder[JointStep] = Ladder(
-    Phase("approach", _joint_approach, speed=1.0, timeout=80, then="reach",
+    Phase("approach", lambda c: turn_then_go(c, OPEN), speed=1.0, timeout=80, then="reach",
           exit=lambda c: "retreat_joint" if c.done else not c.turning and np.linalg.norm(c.pre - c.pos) < 0.02),
     Phase("reach", lambda c: (c.handle, c.r_des, OPEN), speed=0.6, exit=_at_handle, timeout=40, then="grip"),
     Phase("grip", lambda c: (c.handle, c.r_des, CLOSE), exit=held(8), then="move"),

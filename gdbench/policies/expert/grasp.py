@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gdbench.geometry import wrap_half_pi
+from gdbench.geometry import segment_distance, wrap_half_pi
 from gdbench.policies.expert.motion import Goal, Hand, Scene
 from gdbench.policies.expert.phases import Progress, SkillStep
 from gdbench.policies.expert.regions import part_below_another
@@ -67,16 +67,16 @@ def plan_grasp(scene: Scene, hand: Hand, goal: Goal, rim_facing_robot: bool = Tr
     bottom = c[2] + info["bottom"]
     if g["kind"] == "rim":
         across = rim_across_slide(scene, goal)
-        low = bottom + g["z"] - FINGER_BELOW_GRASP
+        period = 2 * math.pi
         if rim_facing_robot or across is not None:
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.pi if across is None else across,
-                                         finger_z=low)
+            prefer = math.pi if across is None else across
         elif np.linalg.norm(hand.home[:2] - c[:2]) < NEAR_HOME:
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], hand.axis0, period=math.pi, finger_z=low)
+            prefer, period = hand.axis0, math.pi
         else:  # far out, where the arm barely reaches down: the side facing the hand's home
             to_home = hand.home[:2] - c[:2]
-            u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], math.atan2(to_home[1], to_home[0]),
-                                         finger_z=low)
+            prefer = math.atan2(to_home[1], to_home[0])
+        u_angle = free_rim_direction(scene, subject, c[:2], g["radius"], prefer, period,
+                                     finger_z=bottom + g["z"] - FINGER_BELOW_GRASP)
         u = np.array([math.cos(u_angle), math.sin(u_angle)])
         point = np.array([c[0] + g["radius"] * u[0], c[1] + g["radius"] * u[1], bottom + g["z"]])
         closing = u_angle
@@ -117,12 +117,6 @@ def drawer_fronts(scene: Scene, subject: str, finger_z: float) -> list[tuple[np.
     return out
 
 
-def _segment_gap(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    s = min(1.0, max(0.0, float((p - a) @ ab) / (float(ab @ ab) or 1e-12)))
-    return float(np.linalg.norm(p - (a + s * ab)))
-
-
 def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float, prefer: float = math.pi,
                        period: float = 2 * math.pi, finger_z: float = -math.inf) -> float:
     """Side of the rim to pinch: ``prefer`` (facing the robot; with ``period`` pi, either end of that
@@ -133,7 +127,7 @@ def free_rim_direction(scene: Scene, subject: str, c: np.ndarray, radius: float,
     for k in range(16):
         a = prefer + 2 * math.pi * k / 16
         finger = c + (radius + 0.03) * np.array([math.cos(a), math.sin(a)])
-        clearance = min((_segment_gap(finger, p, q) - 0.01 for p, q in fronts), default=1.0)
+        clearance = min((segment_distance(finger, p, q) - 0.01 for p, q in fronts), default=1.0)
         for name, info in scene.objects.items():
             if name == subject or info["fixture"]:
                 continue
